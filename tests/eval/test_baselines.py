@@ -6,10 +6,8 @@ import pytest
 import torch
 
 from matforge.errors import UserError
-from matforge.eval.baselines import brute_force, flat, heuristic, quilt_separately
+from matforge.eval.baselines import brute_force, flat, heuristic, joint_quilt, quilt_jointly, quilt_separately
 from matforge.eval.metrics import cross_map_consistency
-from matforge.eval.quilting import quilt
-from matforge.materials.maps import MaterialMaps, normalize
 from matforge.materials.photo_sim import flash_photo, to_linear
 from matforge.materials.procedural import preset
 
@@ -47,19 +45,42 @@ def test_brute_force_takes_any_recovery(photo_case):
     assert bool(torch.isin(out.roughness, maps.roughness).all())
 
 
+def test_joint_quilt_doubles_the_maps(photo_case):
+    """Joint quilting of the heuristic: 2x maps, unit normals, marked as the joint baseline."""
+    _, photo = photo_case
+    out = joint_quilt(photo, block=16, seed=0)
+    assert out.shape == (1, 128, 128) and out.extra["baseline"] == "joint_quilt"
+    assert torch.allclose(out.normal.norm(dim=1), torch.ones(1, 128, 128), atol=1e-5)
+
+
+def _pixels(maps) -> set[tuple[float, ...]]:
+    """The (diffuse, specular, roughness) vectors of all pixels of ``maps``."""
+    stack = torch.cat([maps.diffuse, maps.specular, maps.roughness], dim=1)
+    return set(map(tuple, stack[0].flatten(1).T.tolist()))
+
+
+def test_joint_quilting_keeps_every_pixel_whole():
+    """Jointly quilted, every output pixel takes all its maps' values from one input pixel (exactly: the
+    per-map weighting of the block matching is undone); separately quilted, most pixels mix maps of
+    different input pixels."""
+    ref = preset("red_bricks", 48, seed=1)
+    source = _pixels(ref)
+    joint, separate = _pixels(quilt_jointly(ref, 2, block=16)), _pixels(quilt_separately(ref, 2, block=16))
+    assert joint <= source
+    assert len(separate - source) > 0.5 * len(separate)
+
+
 def test_separate_synthesis_breaks_cross_map_consistency():
-    """Quilting the four maps separately (the paper's brute force, Fig. 12) gives maps whose mutual
-    dependence is far from the reference's; quilting them jointly (one stack, one block choice) keeps it."""
-    ref = preset("red_bricks", 64, seed=1)
-    separate = quilt_separately(ref, 2, block=16, seed=0)
-    stack = torch.cat([ref.diffuse, ref.specular, ref.roughness, ref.normal], dim=1)
-    q = quilt(stack, 128, block=16, seed=0)
-    joint = MaterialMaps(diffuse=q[:, :3], specular=q[:, 3:4], roughness=q[:, 4:5], normal=normalize(q[:, 5:8]))
-    c_joint, c_sep = cross_map_consistency(joint, ref), cross_map_consistency(separate, ref)
-    assert c_joint > 0.5 and c_joint - c_sep > 0.4, (c_joint, c_sep)
+    """Against the maps they were quilted from, separately quilted maps (the paper's brute force, Fig. 12)
+    score near 0 and jointly quilted ones (one stack, one block choice) near 1."""
+    ref = preset("brown_leather", 64, seed=1)
+    c_joint = cross_map_consistency(quilt_jointly(ref, 2, block=16, seed=0), ref)
+    c_sep = cross_map_consistency(quilt_separately(ref, 2, block=16, seed=0), ref)
+    assert c_joint > 0.6 and abs(c_sep) < 0.2, (c_joint, c_sep)
 
 
 def test_scale_must_be_a_positive_integer():
     """A fractional or zero scale is a user error."""
-    with pytest.raises(UserError, match="scale"):
-        quilt_separately(preset("granite", 32, seed=0), 0)
+    for synthesise in (quilt_separately, quilt_jointly):
+        with pytest.raises(UserError, match="scale"):
+            synthesise(preset("granite", 32, seed=0), 0)

@@ -74,6 +74,10 @@ def test_gan_records_are_2x_with_iterations(tiny_run):
         assert 1 <= short["info"]["iterations"] <= long["info"]["iterations"]
         assert rec[("heuristic", None)]["metrics"]["diffuse_ncc"] > 0.9
         assert rec[("flat", None)]["metrics"]["diffuse_ncc"] == 0.0
+        # Every method gets both consistencies; 1x methods synthesise nothing, flat maps have no dependence.
+        assert "synthesis_consistency" in short["metrics"] and "truth_consistency" in short["metrics"]
+        assert rec[("heuristic", None)]["metrics"]["synthesis_consistency"] is None
+        assert rec[("flat", None)]["metrics"]["truth_consistency"] is None
 
 
 def test_unknown_names_are_user_errors(tmp_path):
@@ -121,6 +125,27 @@ def test_gan_result_registers_2x_maps_to_the_photo(oak_case, layout):
     errors = map_errors(result.aligned, truth)
     assert errors["diffuse_rmse_srgb"] < 1e-4 and errors["specular_rmse"] < 1e-5 and errors["normal_mean_deg"] < 0.1
     assert result.seconds == 1.5 and result.info["stopped_by"] == "budget"
+    # The reading is the synthesis' source; a centre crop is left out of the synthesis consistency.
+    assert result.source is result.aligned
+    if layout == "centre-crop":
+        assert result.source_mask.shape == (128, 128) and not result.source_mask[32:96, 32:96].any()
+        assert int(result.source_mask.sum()) == 128 * 128 - 64 * 64
+    else:
+        assert result.source_mask is None
+
+
+def test_synthesis_consistency_tells_joint_from_separate_quilting(oak_case, monkeypatch):
+    """brute-force and joint-quilt enlarge the same heuristic maps (their source); scored against that
+    source, the joint one keeps the maps' dependence (near 1), the separate one does not (near 0)."""
+    monkeypatch.setattr(bench, "weights_available", lambda net: False)  # no VGG features: faster
+    scorer = bench.Scorer(oak_case)
+    scores = {}
+    for name in ("brute-force", "joint-quilt"):
+        result = bench.run_baseline(bench.METHODS[name], oak_case)
+        assert result.maps.shape == (1, 128, 128) and result.source.shape == (1, 64, 64)
+        assert result.aligned is None
+        scores[name] = scorer(result)["synthesis_consistency"]
+    assert scores["joint-quilt"] > 0.5 and abs(scores["brute-force"]) < 0.3, scores
 
 
 def test_fitted_config_shrinks_the_tile_to_the_photo():

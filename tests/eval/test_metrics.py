@@ -138,29 +138,70 @@ def test_vgg_statistics_see_texture_not_position(lpips_weights):
 # --- cross-map consistency -------------------------------------------------------------------
 def test_consistency_separates_joint_from_independent_synthesis():
     """Maps rolled jointly (a consistent re-synthesis) score near 1; the same maps each rolled by its own
-    offset (synthesised separately) score near 0."""
+    offset (synthesised separately) score far lower, near 0 (periodic bricks shifted against each other
+    keep some structured dependence, so not exactly 0)."""
     ref = preset("red_bricks", 96, seed=1)
     joint = roll_maps(ref, [(13, 29)] * 4)
     separate = roll_maps(ref, [(13, 29), (40, 7), (21, 50), (5, 33)])
     c_joint = M.cross_map_consistency(joint, ref)
     c_sep = M.cross_map_consistency(separate, ref)
-    assert c_joint > 0.6 and c_sep < 0.25 and c_joint - c_sep > 0.5, (c_joint, c_sep)
+    assert c_joint > 0.8 and abs(c_sep) < 0.35 and c_joint - c_sep > 0.7, (c_joint, c_sep)
 
 
-def test_consistency_ignores_changes_of_a_single_map_values():
-    """With 1-pixel patches the copula is exactly unchanged by an increasing remapping of one map's values
-    (here roughness ↦ roughness²): only the dependence between maps counts."""
-    ref = preset("brown_leather", 48, seed=2)
-    remapped = MaterialMaps(diffuse=ref.diffuse, specular=ref.specular, roughness=ref.roughness ** 2,
-                            normal=ref.normal)
-    assert M.sliced_copula_distance(ref, ref, patch=1)["distance"] == 0.0
-    assert M.sliced_copula_distance(remapped, ref, patch=1)["distance"] == 0.0
+def test_consistency_of_a_result_equal_to_its_reference_is_one():
+    """A result equal to its reference samples the same patches: distance 0, score exactly 1, also when
+    the maps have more patch positions than are sampled."""
+    ref = preset("granite", 80, seed=0)
+    assert M.cross_map_consistency(ref, ref, n_points=1000) == 1.0
+    assert M.sliced_copula_distance(ref, ref, n_points=1000)["distance"] == 0.0
 
 
-def test_consistency_undefined_without_dependence():
-    """Constant maps carry no dependence to reproduce: the score refuses with a UserError."""
-    with pytest.raises(UserError, match="do not depend"):
-        M.cross_map_consistency(flat_maps(16, 16), flat_maps(16, 16))
+def test_consistency_ignores_increasing_remappings_of_a_map():
+    """The maps' values are replaced by their ranks first, so increasing remappings of single maps
+    (roughness², a gamma on diffuse, an affine specular) change nothing, with any patch size. (In
+    float64, so that the remappings keep distinct values distinct.)"""
+    ref = preset("brown_leather", 48, seed=2).map(lambda t: t.double())
+    other = roll_maps(ref, [(0, 0), (5, 9), (0, 0), (11, 3)])
+
+    def remapped(m: MaterialMaps) -> MaterialMaps:
+        return MaterialMaps(diffuse=m.diffuse ** 0.5, specular=0.5 * m.specular + 0.1, roughness=m.roughness ** 2,
+                            normal=m.normal)
+
+    assert M.cross_map_consistency(remapped(ref), ref) == 1.0
+    assert M.cross_map_consistency(remapped(other), ref) == M.cross_map_consistency(other, ref)
+    assert M.cross_map_consistency(other, remapped(ref)) == M.cross_map_consistency(other, ref)
+
+
+def test_consistency_leaves_constant_maps_out():
+    """A map constant in either set (within one 8-bit step) is left out: making the result's specular
+    constant scores as making both constant; with fewer than two varying maps the score is NaN."""
+    ref = preset("white_tiles", 48, seed=0)
+    other = roll_maps(ref, [(0, 0), (0, 0), (7, 7), (0, 0)])
+
+    def flat_specular(m: MaterialMaps) -> MaterialMaps:
+        return MaterialMaps(diffuse=m.diffuse, specular=torch.full_like(m.specular, 0.04) + 1e-3 * m.specular,
+                            roughness=m.roughness, normal=m.normal)
+
+    assert M.sliced_copula_distance(flat_specular(other), ref)["maps"] == 3
+    assert M.cross_map_consistency(flat_specular(other), ref) == \
+        M.cross_map_consistency(flat_specular(other), flat_specular(ref))
+    assert math.isnan(M.cross_map_consistency(flat_maps(16, 16), ref))
+    assert math.isnan(M.cross_map_consistency(ref, flat_maps(48, 48)))
+
+
+def test_consistency_mask_scores_only_the_synthesised_part():
+    """A result whose left half is its source and whose right half holds separately shifted maps scores
+    near 1 on its left half and near 0 on its right half (the ``mask``)."""
+    ref = preset("red_bricks", 64, seed=3)
+    separate = roll_maps(ref, [(0, 0), (23, 40), (9, 17), (31, 5)])
+    both = MaterialMaps(**{n: torch.cat([getattr(ref, n), getattr(separate, n)], dim=-1)
+                           for n in ("diffuse", "specular", "roughness", "normal")})
+    right = torch.zeros(64, 128, dtype=torch.bool)
+    right[:, 64:] = True
+    assert M.cross_map_consistency(both, ref, mask=~right) > 0.8
+    assert abs(M.cross_map_consistency(both, ref, mask=right)) < 0.25
+    with pytest.raises(UserError, match="mask"):
+        M.cross_map_consistency(both, ref, mask=right[:, :64])
 
 
 # --- tileability -----------------------------------------------------------------------------
@@ -186,9 +227,11 @@ def test_seam_scores_of_a_tileable_material():
 
 
 def test_synthesis_metrics_of_reference_itself(lpips_weights):
-    """A result equal to the reference has zero feature distances and full consistency."""
+    """A result equal to the reference has zero feature distances and full consistency with the truth and
+    with its source; without a source the synthesis consistency is NaN."""
     ref = preset("red_bricks", 48, seed=0)
-    out = M.synthesis_metrics(ref, ref)
+    out = M.synthesis_metrics(ref, ref, source=ref)
     assert out["swd_vgg"] == 0.0 and out["gram_vgg"] == 0.0
-    assert out["cross_map_consistency"] == pytest.approx(1.0)
+    assert out["truth_consistency"] == 1.0 and out["synthesis_consistency"] == 1.0
     assert set(out) >= {"seam/diffuse", "seam/normal"}
+    assert math.isnan(M.synthesis_metrics(ref, ref)["synthesis_consistency"])

@@ -8,11 +8,15 @@
   map **separately** with a texture synthesis method, here image quilting
   (:mod:`matforge.eval.quilting`), each map with its own random seed. The maps are each plausible
   but no longer agree with each other, which
-  :func:`matforge.eval.metrics.cross_map_consistency` measures.
+  :func:`matforge.eval.metrics.cross_map_consistency` measures;
+- :func:`joint_quilt`: its control, the same 1x maps enlarged **jointly** (:func:`quilt_jointly`: all
+  maps stacked channel-wise, one set of block choices), which keeps them in agreement. Between the
+  two, only whether the maps are synthesised together changes: the paper's Fig. 12 claim.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 import torch
@@ -57,6 +61,36 @@ def quilt_separately(maps: MaterialMaps, scale: int = 2, *, block: int = 32, see
     return MaterialMaps(**out, extra=extra)
 
 
+def quilt_jointly(maps: MaterialMaps, scale: int = 2, *, block: int = 32, seed: int = 0) -> MaterialMaps:
+    """Enlarge diffuse, specular, roughness and normal by ``scale`` with one quilting of their stack.
+
+    The maps are stacked channel-wise and quilted once (batch item b with seed ``seed + 1000 b``), so
+    every output pixel takes all its maps from one input pixel. For the block matching each map is
+    scaled so that its channels' variances sum to 1 (constant maps are left as they are): every map
+    weighs alike in the overlap error, whatever its channel count and value range; the scale is
+    undone after, so the output holds the input's values. Normals are renormalised; height, opacity
+    and transmittance are not synthesised (as in :func:`quilt_separately`).
+    """
+    if not isinstance(scale, int) or scale < 1:
+        raise UserError(f"scale must be a positive integer, got {scale!r}")
+    b, h, w = maps.shape
+    parts = [getattr(maps, name).double() for name in SYNTHESISED_MAPS]
+    weights = []
+    for x in parts:
+        var = float(x.var(dim=(0, 2, 3)).sum()) if x.shape[0] * x.shape[2] * x.shape[3] > 1 else 0.0
+        weights.append(1.0 / math.sqrt(var) if var > 1e-12 else 1.0)
+    stack = torch.cat([x * wt for x, wt in zip(parts, weights)], dim=1)
+    quilted = torch.cat([quilt(stack[i:i + 1], (scale * h, scale * w), block=block, seed=seed + 1000 * i)
+                         for i in range(b)])
+    out, c0 = {}, 0
+    for name, x, wt in zip(SYNTHESISED_MAPS, parts, weights):
+        out[name] = (quilted[:, c0:c0 + x.shape[1]] / wt).to(getattr(maps, name).dtype)
+        c0 += x.shape[1]
+    out["normal"] = normalize(out["normal"])
+    extra = {**maps.extra, "baseline": "joint_quilt", "scale": scale, "block": block, "seed": seed}
+    return MaterialMaps(**out, extra=extra)
+
+
 def brute_force(linear_photo: torch.Tensor, *, settings: RenderSettings = PAPER,
                 recover: Callable[[torch.Tensor], MaterialMaps] | None = None, scale: int = 2,
                 block: int = 32, seed: int = 0) -> MaterialMaps:
@@ -68,3 +102,12 @@ def brute_force(linear_photo: torch.Tensor, *, settings: RenderSettings = PAPER,
     """
     maps = recover(linear_photo) if recover is not None else heuristic(linear_photo, settings=settings)
     return quilt_separately(maps, scale, block=block, seed=seed)
+
+
+def joint_quilt(linear_photo: torch.Tensor, *, settings: RenderSettings = PAPER,
+                recover: Callable[[torch.Tensor], MaterialMaps] | None = None, scale: int = 2,
+                block: int = 32, seed: int = 0) -> MaterialMaps:
+    """:func:`brute_force`'s control: the same 1x maps from ``recover`` (default :func:`heuristic`),
+    enlarged by :func:`quilt_jointly` instead of map by map."""
+    maps = recover(linear_photo) if recover is not None else heuristic(linear_photo, settings=settings)
+    return quilt_jointly(maps, scale, block=block, seed=seed)

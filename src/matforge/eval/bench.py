@@ -9,6 +9,8 @@ Methods
 - ``flat``, ``heuristic``: the baselines of :mod:`matforge.eval.baselines`, pixel-aligned (1x).
 - ``brute-force``: the heuristic at 1x, then each map quilted separately to 2x (paper Sec. 4.2,
   Fig. 12); not pixel-aligned, so it gets the synthesis metrics only.
+- ``joint-quilt``: its control, the heuristic at 1x quilted to 2x with all maps stacked (one set of
+  block choices); the two differ only in whether the maps are synthesised together.
 - ``fast``, ``paper``: the per-photo GAN (seed 000) with that preset of
   :mod:`matforge.methods.egsr2020.config`, 2x maps.
 - The paper's Sec. 4.3 ablations, each the ``fast`` preset with one change so that they run on a
@@ -41,8 +43,23 @@ taken on whichever of the two photo-sized readings, the centre ``H x W`` crop or
 from the photo alone (:func:`register_2x`, recorded as ``aligned_by``). Whether the result then
 lines up with the truth is measured, not assumed: ``diffuse_ncc`` is the normalised cross-correlation
 of the scored diffuse luminance with the truth's (≈ 1 aligned, ≈ 0 for maps that only resemble the
-photo). The synthesis metrics (VGG SWD and Gram distances, cross-map consistency, seams) compare the
+photo). The synthesis metrics (VGG SWD and Gram distances, ``truth_consistency``, seams) compare the
 whole 2x result with the 1x truth.
+
+Synthesis consistency
+---------------------
+``synthesis_consistency`` (:func:`~matforge.eval.metrics.cross_map_consistency` against the maps a
+result was synthesised from, its source) isolates synthesis from recovery: whether enlarging kept
+the dependence between the maps that the method's own 1x maps have. The source of ``brute-force``
+and ``joint-quilt`` is the heuristic's 1x maps they quilt. The GAN has no separate 1x recovery; its
+source is its own photo-sized reading (:func:`register_2x`), the part of its output that stands for
+the photo. Read by centre crop, that centre is left out of the scored result (the consistency's
+``mask``), so only the synthesised surround is scored, as quilting's whole output is. Read by area
+average (a generator early in training, whose output is the photo's layout enlarged), the source is
+the output itself at half scale: the score is then close to 1 by construction and can only show
+that the enlargement did not pull the maps apart. Either way it cannot tell whether the GAN's own dependence between
+maps is right; ``truth_consistency`` can, mixed with recovery errors. 1x methods synthesise nothing
+and get ``None``.
 
 The GAN knows nothing of the camera's exposure: its albedos are in the photo's units, off the
 truth's by the factor 2^e of the simulated photo's exposure e
@@ -56,8 +73,8 @@ Metrics per result: :func:`~matforge.eval.metrics.map_errors`, ``diffuse_ncc``,
 weights of ``matforge weights fetch`` are present, else ``None``) and
 the quantities of :func:`~matforge.eval.metrics.synthesis_metrics` (SWD and Gram ``None`` without
 the VGG weights), computed by :class:`Scorer`, which extracts the truth's VGG features once per case.
-Cases without ground truth (the ``photos`` suite) get the seam scores only. A method that fails on a
-case is recorded with its error and the run goes on.
+Cases without ground truth (the ``photos`` suite) get the seam scores and the synthesis consistency
+only. A method that fails on a case is recorded with its error and the run goes on.
 """
 
 from __future__ import annotations
@@ -80,7 +97,7 @@ import torch.nn.functional as F
 
 from matforge.errors import UserError
 from matforge.eval import baselines
-from matforge.eval.metrics import (gram_features, map_errors, render_errors, seam_scores, sliced_copula_distance,
+from matforge.eval.metrics import (cross_map_consistency, gram_features, map_errors, render_errors, seam_scores,
                                    swd_features, synthesis_renders, vgg_features)
 from matforge.eval.suites import SUITES, STK_SETS, Case, load_suite
 from matforge.eval.weights import FETCH_HINT, weight_path
@@ -99,6 +116,8 @@ class Method:
         name: its name on the command line.
         description: one line for the report.
         recover: for learning-free methods, ``recover(case) -> MaterialMaps``.
+        synthesise: for learning-free synthesis baselines, what enlarges the recovered maps
+            (``synthesise(maps) -> MaterialMaps``); the recovered maps are the result's source.
         config: for the GAN, its training options.
         aligned: whether the result (for 2x GAN maps, a photo-sized reading of it) lies on the photo's
             pixel grid.
@@ -107,6 +126,7 @@ class Method:
     name: str
     description: str
     recover: Callable[[Case], MaterialMaps] | None = None
+    synthesise: Callable[[MaterialMaps], MaterialMaps] | None = None
     config: TrainConfig | None = None
     aligned: bool = True
 
@@ -123,8 +143,12 @@ def _heuristic(case: Case) -> MaterialMaps:
     return baselines.heuristic(case.photo, settings=case.settings)
 
 
-def _brute_force(case: Case) -> MaterialMaps:
-    return baselines.brute_force(case.photo, settings=case.settings)
+def _quilt_separately(maps: MaterialMaps) -> MaterialMaps:
+    return baselines.quilt_separately(maps, 2)
+
+
+def _quilt_jointly(maps: MaterialMaps) -> MaterialMaps:
+    return baselines.quilt_jointly(maps, 2)
 
 
 def _fast_with(**network_changes) -> TrainConfig:
@@ -135,7 +159,9 @@ METHODS: dict[str, Method] = {m.name: m for m in (
     Method("flat", "best constant Lambertian material (baseline)", recover=_flat),
     Method("heuristic", "learning-free single-photo estimate (baseline)", recover=_heuristic),
     Method("brute-force", "heuristic at 1x, each map quilted separately to 2x (paper Sec. 4.2)",
-           recover=_brute_force, aligned=False),
+           recover=_heuristic, synthesise=_quilt_separately, aligned=False),
+    Method("joint-quilt", "heuristic at 1x, all maps quilted together to 2x (brute force's control)",
+           recover=_heuristic, synthesise=_quilt_jointly, aligned=False),
     Method("fast", "per-photo GAN, CPU preset 'fast'", config=FAST),
     Method("paper", "per-photo GAN, preset 'paper' (as published)", config=PRESETS["paper"]),
     Method("ablation-trained-encoder", "fast, encoder trained too (Sec. 4.3)", config=_fast_with(train_encoder=True)),
@@ -217,12 +243,18 @@ class Result:
         aligned: the pixel-aligned maps scored against the truth, or ``None``.
         seconds: wall time of the method (training time up to the budget plus the synthesis).
         info: what else the report records (iterations, tile, training status).
+        source: the maps ``maps`` were synthesised from, or ``None`` when nothing was synthesised
+            (module docstring, "Synthesis consistency").
+        source_mask: ``(H, W)`` bool of ``maps``, false where ``maps`` holds its source itself
+            (left out of the synthesis consistency), or ``None``.
     """
 
     maps: MaterialMaps
     aligned: MaterialMaps | None
     seconds: float
     info: dict
+    source: MaterialMaps | None = None
+    source_mask: torch.Tensor | None = None
 
 
 def exposure_calibrated(maps: MaterialMaps, photo_settings, train_settings) -> MaterialMaps:
@@ -262,9 +294,11 @@ def register_2x(maps: MaterialMaps, photo: torch.Tensor, config: TrainConfig) ->
 
 def run_baseline(method: Method, case: Case) -> Result:
     start = time.perf_counter()
-    maps = method.recover(case)
+    source = method.recover(case)
+    maps = method.synthesise(source) if method.synthesise is not None else source
     seconds = time.perf_counter() - start
-    return Result(maps, maps if method.aligned else None, seconds, {})
+    return Result(maps, maps if method.aligned else None, seconds, {},
+                  source=source if method.synthesise is not None else None)
 
 
 def run_gan(method: Method, case: Case, budgets: list[float | None], device: str,
@@ -285,7 +319,7 @@ def run_gan(method: Method, case: Case, budgets: list[float | None], device: str
     def take(generator, seconds: float, iteration: int) -> None:
         nonlocal paused
         t = time.perf_counter()
-        maps = synthesize(generator, photo)
+        maps = synthesize(generator, photo, settings=config.render_settings())
         synth = time.perf_counter() - t
         snapshots.append((maps, seconds, synth, iteration))
         paused += synth
@@ -316,7 +350,13 @@ def gan_result(maps: MaterialMaps, train_seconds: float, synth_seconds: float, i
     if config.network.pixel_aligned:
         return Result(maps, maps, train_seconds + synth_seconds, info)
     aligned, how = register_2x(maps, case.photo, config)
-    return Result(maps, aligned, train_seconds + synth_seconds, {**info, **how})
+    mask = None
+    if how["aligned_by"] == "centre-crop":
+        (_, big_h, big_w), (_, h, w) = maps.shape, aligned.shape
+        mask = torch.ones(big_h, big_w, dtype=torch.bool)
+        top, left = (big_h - h) // 2, (big_w - w) // 2
+        mask[top:top + h, left:left + w] = False
+    return Result(maps, aligned, train_seconds + synth_seconds, {**info, **how}, source=aligned, source_mask=mask)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -11,7 +11,8 @@ Three kinds, for three kinds of result:
 3. **Synthesis metrics** for results that are not pixel-aligned (the 2x synthesis, brute-force
    quilting; the paper's Fig. 12 shows them without errors): sliced Wasserstein distance
    (:func:`swd_vgg`) and Gram-matrix distance (:func:`gram_distance`) of VGG16 features of renders,
-   the cross-map consistency (:func:`cross_map_consistency`) and the tileability seam score
+   the cross-map consistency (:func:`cross_map_consistency`: against the truth, and against the
+   maps a result was synthesised from, which isolates synthesis) and the tileability seam score
    (:func:`seam_score`).
 
 Convention
@@ -27,6 +28,7 @@ from __future__ import annotations
 import math
 
 import kornia.metrics
+import numpy as np
 import torch
 import torch.nn.functional as F
 
@@ -143,10 +145,18 @@ def _quantiles(sorted_x: torch.Tensor, k: int) -> torch.Tensor:
     return sorted_x[..., lo] * (1 - t) + sorted_x[..., hi] * t
 
 
+def _sorted(x: torch.Tensor) -> torch.Tensor:
+    """``x`` sorted along its last dim; on the CPU through NumPy, whose vectorised sort is tens of times
+    faster than torch's there (a consistency score sorts millions of values)."""
+    if x.device.type != "cpu":
+        return torch.sort(x, dim=-1).values
+    return torch.from_numpy(np.sort(x.detach().numpy(), axis=-1))
+
+
 def _sliced_w2_squared(pa: torch.Tensor, pb: torch.Tensor) -> torch.Tensor:
     """Mean over the leading dims of W₂² between 1-D samples ``pa`` (..., N) and ``pb`` (..., M)."""
-    pa = torch.sort(pa, dim=-1).values
-    pb = torch.sort(pb, dim=-1).values
+    pa = _sorted(pa)
+    pb = _sorted(pb)
     k = min(pa.shape[-1], pb.shape[-1])
     return ((_quantiles(pa, k) - _quantiles(pb, k)) ** 2).mean()
 
@@ -226,58 +236,120 @@ def gram_distance(result: torch.Tensor, reference: torch.Tensor) -> torch.Tensor
 # ---------------------------------------------------------------------------------------------
 # cross-map consistency
 # ---------------------------------------------------------------------------------------------
-def _map_stack(maps: MaterialMaps) -> list[torch.Tensor]:
-    """The maps the consistency compares: diffuse (sRGB), specular, roughness, normal."""
-    return [linear_to_srgb(maps.diffuse), maps.specular, maps.roughness, maps.normal]
+#: The maps whose dependence on each other the consistency compares.
+CONSISTENCY_MAPS = ("diffuse", "specular", "roughness", "normal")
+
+#: A map whose every channel spans at most this range is constant: it has no dependence to keep. One
+#: 8-bit step: the map would be constant saved to an 8-bit file, and the rank transform of the
+#: consistency would otherwise blow its float noise or faint drift up to full weight.
+CONSTANT_RANGE = 1.0 / 255.0
 
 
-def _patch_rows(x: torch.Tensor, patch: int, index: torch.Tensor) -> torch.Tensor:
-    """Flattened ``patch``² neighbourhoods of ``(B, C, H, W)`` at ``index`` among the positions where a
-    whole patch fits (no wrap-around, so a result's own seams stay out)."""
-    cols = F.unfold(x, patch)  # (B, C·p², (H − p + 1)(W − p + 1))
-    return cols.permute(0, 2, 1).reshape(-1, cols.shape[1])[index]
+def _varies(x: torch.Tensor) -> bool:
+    """Whether some channel of ``(B, C, H, W)`` spans more than :data:`CONSTANT_RANGE`."""
+    spans = x.transpose(0, 1).flatten(1)
+    return bool(((spans.amax(dim=1) - spans.amin(dim=1)) > CONSTANT_RANGE).any())
 
 
 def _mid_ranks(y: torch.Tensor) -> torch.Tensor:
-    """Ranks in (0, 1) along the last dim of ``y`` (..., N), ties sharing their mean rank."""
-    s = torch.sort(y, dim=-1).values
-    lo = torch.searchsorted(s, y, side="left")
-    hi = torch.searchsorted(s, y, side="right")
-    return (lo + hi).to(y.dtype) / (2.0 * y.shape[-1])
+    """Ranks in (0, 1) along the last dim of ``y`` (..., N), ties sharing their mean rank; on the CPU.
+
+    In NumPy: its sort is many times faster than torch's on the CPU, and its accumulations do not
+    slow down on a busy machine as torch's threaded small ops do.
+    """
+    a = y.detach().cpu().numpy()
+    order = np.argsort(a, axis=-1)
+    s = np.take_along_axis(a, order, axis=-1)
+    n = a.shape[-1]
+    pos = np.broadcast_to(np.arange(n), s.shape)
+    starts = np.ones(s.shape, dtype=bool)
+    starts[..., 1:] = s[..., 1:] != s[..., :-1]
+    ends = np.ones(s.shape, dtype=bool)
+    ends[..., :-1] = starts[..., 1:]
+    # A run of ties [lo, hi) in sorted order: lo is the last run start so far, hi the next run end.
+    lo = np.maximum.accumulate(np.where(starts, pos, 0), axis=-1)
+    hi = np.flip(np.minimum.accumulate(np.flip(np.where(ends, pos + 1, n), -1), axis=-1), -1)
+    ranks = np.empty(s.shape, dtype=np.float64 if a.dtype == np.float64 else np.float32)
+    np.put_along_axis(ranks, order, (lo + hi) / (2.0 * n), axis=-1)
+    return torch.from_numpy(ranks)
 
 
-def _copulas(maps: MaterialMaps, patch: int, n_points: int, dirs: list[torch.Tensor],
-             gen: torch.Generator) -> torch.Tensor:
-    """Copula samples (M, K, N): for K slices, the mid-ranks of each of the M maps' patch projections."""
-    b, h, w = maps.shape
-    n_all = b * (h - patch + 1) * (w - patch + 1)
-    if n_all < 2:
+def _channel_ranks(x: torch.Tensor) -> torch.Tensor:
+    """``(B, C, H, W)`` with each channel's values replaced by their mid-ranks among all of that
+    channel's values (batch and positions pooled): any increasing remapping of a channel leaves it as is."""
+    b, c, h, w = x.shape
+    # Ranked in the maps' own precision: a cast first could merge distinct values into ties.
+    ranks = _mid_ranks(x.transpose(0, 1).reshape(c, -1).contiguous()).float()
+    return ranks.reshape(c, b, h, w).transpose(0, 1)
+
+
+def _patch_positions(shape: tuple[int, int, int], patch: int, n_points: int, seed: int,
+                     mask: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Batch, row and column ``(N,)`` of the top-left corners of up to ``n_points`` random ``patch``²
+    neighbourhoods lying wholly inside the maps (no wrap-around, so a result's own seams stay out) and
+    inside ``mask`` ``(H, W)`` when given."""
+    b, h, w = shape
+    if h < patch or w < patch:
         raise UserError(f"maps of size {(h, w)} are too small for {patch}x{patch} patches")
-    index = torch.randperm(n_all, generator=gen)[:n_points] if n_all > n_points else torch.arange(n_all)
-    ranks = []
-    for x, d in zip(_map_stack(maps), dirs):
-        rows = _patch_rows(x.float(), patch, index.to(x.device))
-        ranks.append(_mid_ranks((rows @ d.to(rows.device)).T.contiguous()))
-    return torch.stack(ranks)
+    if mask is None:
+        inside = torch.ones(h - patch + 1, w - patch + 1, dtype=torch.bool)
+    else:
+        if tuple(mask.shape) != (h, w):
+            raise UserError(f"the consistency mask has shape {tuple(mask.shape)}, the maps {(h, w)}")
+        inside = F.avg_pool2d(mask.float().cpu()[None, None], patch, stride=1)[0, 0] > 1.0 - 1e-6
+    allowed = torch.nonzero(inside.flatten().repeat(b)).squeeze(1)
+    if allowed.numel() < 2:
+        raise UserError(f"fewer than two {patch}x{patch} patches fit in the maps (or their mask)")
+    if allowed.numel() > n_points:
+        allowed = allowed[torch.randperm(allowed.numel(), generator=torch.Generator().manual_seed(seed))[:n_points]]
+    per_item = inside.numel()
+    pos = allowed % per_item
+    return allowed // per_item, pos // inside.shape[1], pos % inside.shape[1]
+
+
+def _patches(x: torch.Tensor, where: tuple[torch.Tensor, torch.Tensor, torch.Tensor], patch: int) -> torch.Tensor:
+    """The ``patch``² neighbourhoods of ``(B, C, H, W)`` at ``where`` flattened to ``(N, C·patch²)``."""
+    bi, yi, xi = (t.to(x.device) for t in where)
+    d = torch.arange(patch, device=x.device)
+    ys = (yi[:, None, None] + d[None, :, None]).expand(-1, patch, patch)
+    xs = (xi[:, None, None] + d[None, None, :]).expand(-1, patch, patch)
+    return x[bi[:, None, None], :, ys, xs].reshape(bi.shape[0], -1)  # (N, patch, patch, C) flattened
+
+
+def _copula(maps: list[torch.Tensor], where, patch: int, dirs: list[torch.Tensor]) -> torch.Tensor:
+    """Copula samples (M, K, N): for K slices, the mid-ranks of each of the M maps' patch projections."""
+    return torch.stack([_mid_ranks((_patches(x, where, patch) @ d.to(x.device)).T.contiguous())
+                        for x, d in zip(maps, dirs)])
 
 
 def sliced_copula_distance(result: MaterialMaps, reference: MaterialMaps, *, patch: int = 4,
-                           n_points: int = 4096, n_slices: int = 32, n_proj: int = 8,
-                           seed: int = 0) -> dict[str, float]:
+                           n_points: int = 16384, n_slices: int = 16, n_proj: int = 8, seed: int = 0,
+                           mask: torch.Tensor | None = None) -> dict[str, float]:
     """How differently the maps of ``result`` and ``reference`` depend on each other (see
-    :func:`cross_map_consistency`). Returns ``{"distance": d, "independent": d0}``: the distance of
-    the result's copula to the reference's, and that of the reference's maps made independent."""
-    names = ("diffuse", "specular", "roughness", "normal")
-    for name, a, b in zip(names, _map_stack(result), _map_stack(reference)):
-        if a.shape[1] != b.shape[1]:
-            raise UserError(f"{name} maps have {a.shape[1]} and {b.shape[1]} channels; convert one first")
+    :func:`cross_map_consistency`). Returns ``{"distance": d, "independent": d0, "maps": m}``: the
+    distance of the result's copula to the reference's, that of the reference's maps made
+    independent, and the number of maps compared (those that vary in both); d and d0 are NaN when
+    fewer than two do. ``mask`` ``(H, W)`` (bool, the result's size) limits the result's patches to
+    where it is true."""
+    for name in CONSISTENCY_MAPS:
+        ca, cb = getattr(result, name).shape[1], getattr(reference, name).shape[1]
+        if ca != cb:
+            raise UserError(f"{name} maps have {ca} and {cb} channels; convert one first")
     gen = torch.Generator().manual_seed(seed)
-    dirs = []
-    for x in _map_stack(reference):
-        d = torch.randn(x.shape[1] * patch * patch, n_slices, generator=gen)
-        dirs.append(d / d.norm(dim=0, keepdim=True))
-    cu_res = _copulas(result, patch, n_points, dirs, gen)
-    cu_ref = _copulas(reference, patch, n_points, dirs, gen)
+    # Directions for all four maps whichever vary, so that leaving one out leaves the others' slices alone.
+    dirs = {}
+    for name in CONSISTENCY_MAPS:
+        d = torch.randn(getattr(reference, name).shape[1] * patch * patch, n_slices, generator=gen)
+        dirs[name] = d / d.norm(dim=0, keepdim=True)
+    names = [n for n in CONSISTENCY_MAPS if _varies(getattr(result, n)) and _varies(getattr(reference, n))]
+    if len(names) < 2:
+        return {"distance": math.nan, "independent": math.nan, "maps": len(names)}
+    # The same sampling stream for both, so a result compared with itself sits at distance 0.
+    cu_res = _copula([_channel_ranks(getattr(result, n)) for n in names],
+                     _patch_positions(result.shape, patch, n_points, seed + 1, mask), patch, [dirs[n] for n in names])
+    cu_ref = _copula([_channel_ranks(getattr(reference, n)) for n in names],
+                     _patch_positions(reference.shape, patch, n_points, seed + 1, None), patch,
+                     [dirs[n] for n in names])
     m, _, n = cu_ref.shape
     # The product copula: each map's ranks shuffled on their own, which keeps every marginal.
     cu_ind = torch.stack([cu_ref[i][:, torch.randperm(n, generator=gen)] for i in range(m)])
@@ -289,38 +361,61 @@ def sliced_copula_distance(result: MaterialMaps, reference: MaterialMaps, *, pat
         pu, pv = torch.einsum("pm,mkn->pkn", proj, u), torch.einsum("pm,mkn->pkn", proj, v)
         return math.sqrt(float(_sliced_w2_squared(pu, pv)))
 
-    return {"distance": dist(cu_res, cu_ref), "independent": dist(cu_ind, cu_ref)}
+    return {"distance": dist(cu_res, cu_ref), "independent": dist(cu_ind, cu_ref), "maps": m}
 
 
 def cross_map_consistency(result: MaterialMaps, reference: MaterialMaps, **kwargs) -> float:
-    """Whether the result's maps depend on each other as the reference's do: ≈ 1 when they do, ≈ 0 when
-    the maps were made independently (e.g. each synthesised separately, the paper's Fig. 12), < 0 when
-    worse than independent.
+    """Whether the maps of ``result`` depend on each other as those of ``reference`` do: 1 when they do,
+    ≈ 0 when they are as unrelated as maps synthesised each on its own, < 0 when further from the
+    reference's dependence than unrelated maps; NaN when fewer than two maps vary in both.
 
-    Sklar's theorem splits a joint distribution into its marginals and a copula, the dependence
-    structure alone. For each of K random slices, every map m (diffuse in sRGB, specular, roughness,
-    normal) is reduced to one number per location: the projection of its ``patch``² neighbourhood on a
-    random direction u_m. Replacing each number by its rank among the N sampled locations (mid-ranks
-    for ties, so a constant map sits at 0.5) gives N points in [0, 1]^M whose distribution is the
-    copula of that slice: it does not change when a map's projected values are distorted by any
-    increasing function, so errors in a map's own values (its marginal) do not enter. The copula
-    point sets of result and reference, made with the same directions, are compared by the sliced
-    Wasserstein distance, root-mean-square over slices: ``d``. The same distance between the
-    reference's copula and the reference with each map's ranks shuffled on their own (the product
-    copula: same marginals, no dependence) is ``d0``, the distance a separately synthesised result
-    would have. The score is 1 − d / d0.
+    Which reference decides what the score says (the two keys of :func:`synthesis_metrics` and
+    ``matforge bench``):
 
-    The patches are sampled at random positions, so the score needs no pixel alignment and compares
-    results of any size. It needs a reference whose maps do depend on each other (d0 > 0); raises
-    :class:`UserError` when they do not. ``kwargs`` go to :func:`sliced_copula_distance`.
+    - ``synthesis_consistency``, reference = the maps the result was synthesised from (its source,
+      e.g. the 1x recovery a quilting enlarged): synthesis alone, the paper's Fig. 12 claim. The same
+      recovery enlarged jointly (:func:`matforge.eval.baselines.quilt_jointly`, one block choice for
+      all maps) scores close to 1, enlarged map by map (the brute force,
+      :func:`matforge.eval.baselines.quilt_separately`) close to 0. It cannot tell whether the
+      source's own dependence is right: a recovery with unrelated maps, kept unrelated, scores 1.
+    - ``truth_consistency``, reference = the ground truth: recovery and synthesis together. A
+      recovery whose maps depend on each other otherwise than the truth's scores low however it is
+      enlarged, and may score below 0, so that breaking its dependence (separate synthesis) moves the
+      score towards 0, i.e. up: this score alone cannot rank synthesis methods.
 
-    This replaces "SWD of stacked multi-map patches minus the mean per-map SWD": that difference mixes
-    distances measured in spaces of different dimension, and any error of a single map's values raises
-    the joint term, so it cannot tell inconsistent maps from maps that are each a little off.
+    Method. Sklar's theorem splits a joint distribution into its marginals and a copula, the
+    dependence structure alone. Each channel of each map (diffuse, specular, roughness, normal) is
+    first replaced by the ranks of its values, so that any increasing remapping of a map's values
+    (sRGB or linear, a gamma, a wrong scale) changes nothing. For each of K random slices, every map
+    m is then reduced to one number per location: the projection of its ``patch``² neighbourhood on a
+    random direction u_m; replacing each number by its rank among the N sampled locations gives N
+    points in [0, 1]^M, the copula of that slice. The copula point sets of result and reference,
+    made with the same directions, are compared by the sliced Wasserstein distance, root-mean-square
+    over slices: ``d``. The same distance between the reference's copula and the reference with each
+    map's ranks shuffled on their own (the product copula: same marginals, no dependence) is ``d0``.
+    The score is 1 − d / d0.
+
+    This is the "joint statistics of all maps stacked against their per-map statistics" made exact:
+    the copula is what the joint distribution holds beyond the per-map marginals. (A difference of
+    stacked and per-map feature distances would mix distances in spaces of different dimension and
+    grow with any single map's error.)
+
+    What it cannot see: each map's own values (its marginal; the render SWD and Gram distances
+    measure those) and dependence that only shows beyond ``patch``-pixel neighbourhoods. It does see
+    maps whose patterns are misaligned by more than their correlation length, wherever that happens.
+
+    Constant maps (every channel within :data:`CONSTANT_RANGE`) in either set have no dependence to
+    keep or break and are left out (a flat material's maps give NaN). Patches are sampled at random
+    positions, with the same stream for both sets, so a result equal to its reference scores
+    exactly 1, and sizes may differ (no pixel alignment needed). Sampling noise keeps an ideal
+    synthesis of another size slightly below 1, the more so where the maps depend weakly on each
+    other (small d0). ``kwargs`` go to :func:`sliced_copula_distance`; its ``mask`` leaves out
+    the part of a result that is a copy of its source (the centre of a 2x GAN result read by centre
+    crop, :mod:`matforge.eval.bench`), so that only the synthesised part is scored.
     """
     d = sliced_copula_distance(result, reference, **kwargs)
-    if d["independent"] < 1e-6:
-        raise UserError("the reference maps do not depend on each other; cross-map consistency is undefined")
+    if not d["independent"] >= 1e-6:  # NaN (fewer than two varying maps) or no dependence to keep
+        return math.nan
     return 1.0 - d["distance"] / d["independent"]
 
 
@@ -347,7 +442,8 @@ def seam_score(x: torch.Tensor, eps: float = 1e-12) -> torch.Tensor:
 def seam_scores(maps: MaterialMaps) -> dict[str, float]:
     """:func:`seam_score` of diffuse (sRGB), specular, roughness and normal, averaged over the batch."""
     names = ("diffuse", "specular", "roughness", "normal")
-    return {f"seam/{n}": float(seam_score(x).mean()) for n, x in zip(names, _map_stack(maps))}
+    stack = (linear_to_srgb(maps.diffuse), maps.specular, maps.roughness, maps.normal)
+    return {f"seam/{n}": float(seam_score(x).mean()) for n, x in zip(names, stack)}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -378,18 +474,23 @@ def synthesis_renders(maps: MaterialMaps, settings: RenderSettings = PAPER) -> t
     return torch.cat(renders)
 
 
-def synthesis_metrics(result: MaterialMaps, reference: MaterialMaps, settings: RenderSettings = PAPER,
+def synthesis_metrics(result: MaterialMaps, reference: MaterialMaps, settings: RenderSettings = PAPER, *,
+                      source: MaterialMaps | None = None, source_mask: torch.Tensor | None = None,
                       **consistency_kwargs) -> dict[str, float]:
-    """Metrics for results that need not be pixel-aligned with ``reference``.
+    """Metrics for results that need not be pixel-aligned with ``reference`` (the truth).
 
-    Keys: ``swd_vgg`` and ``gram_vgg`` (between :func:`synthesis_renders`), ``cross_map_consistency``
-    (NaN when the reference maps are independent) and ``seam/{map}`` of the result.
+    Keys: ``swd_vgg`` and ``gram_vgg`` (between :func:`synthesis_renders`), ``truth_consistency``
+    (:func:`cross_map_consistency` against ``reference``), ``synthesis_consistency`` (against
+    ``source``, the maps the result was synthesised from, with ``source_mask`` as the result's
+    ``mask``; NaN without a source) and ``seam/{map}`` of the result. Consistencies are NaN where
+    fewer than two maps vary.
     """
     with torch.no_grad():
         fa = vgg_features(synthesis_renders(result, settings))
         fb = vgg_features(synthesis_renders(reference, settings))
         out = {"swd_vgg": float(swd_features(fa, fb)), "gram_vgg": float(gram_features(fa, fb))}
-    d = sliced_copula_distance(result, reference, **consistency_kwargs)
-    out["cross_map_consistency"] = (1.0 - d["distance"] / d["independent"]) if d["independent"] >= 1e-6 else math.nan
+    out["truth_consistency"] = cross_map_consistency(result, reference, **consistency_kwargs)
+    out["synthesis_consistency"] = math.nan if source is None else \
+        cross_map_consistency(result, source, mask=source_mask, **consistency_kwargs)
     out.update(seam_scores(result))
     return out

@@ -47,7 +47,8 @@ COLUMNS: tuple[tuple[str, str, int], ...] = (
     ("mean/lpips", "render LPIPS", 4),
     ("swd_vgg", "SWD", 4),
     ("gram_vgg", "Gram", 4),
-    ("cross_map_consistency", "consistency", 3),
+    ("truth_consistency", "consistency vs truth", 3),
+    ("synthesis_consistency", "synthesis consistency", 3),
     ("seam", "seam", 3),
 )
 
@@ -163,14 +164,18 @@ Notes:
   output is the photo's layout enlarged 2x), whichever correlates better with the photo's guessed
   diffuse map (no truth used; `aligned_by` in results.json). `diffuse NCC` (correlation of the
   scored diffuse luminance with the truth's) shows whether it lines up (≈ 1) or only resembles the
-  photo (≈ 0). SWD, Gram (VGG16 features of renders under four directional lights), consistency
-  (cross-map copula, 1 = maps depend on each other as the truth's do, 0 = as if made separately) and
-  seam (1 = tiles without a seam) compare the whole result with the truth.
+  photo (≈ 0). SWD, Gram (VGG16 features of renders under four directional lights), consistency vs
+  truth (cross-map copula, 1 = maps depend on each other as the truth's do, 0 = as if made
+  separately) and seam (1 = tiles without a seam) compare the whole result with the truth.
+  Synthesis consistency compares it with the maps it was synthesised from (brute force and joint
+  quilt: the heuristic's 1x maps; the GAN: its photo-sized reading, and when that is the centre
+  crop the centre is left out), so it scores synthesis alone; n/a for 1x methods and where fewer
+  than two maps vary.
 - GAN diffuse and specular maps are divided by the simulated photo's exposure factor 2^e before
   scoring (the baselines know it from their render settings).
 - Wall-clock budgets: on a shared machine a budget buys fewer iterations than on an idle one; see
   the iterations column. Learned methods stop at their budget or their preset's iterations.
-- RMSE, normal error, LPIPS, SWD, Gram: lower is better; SSIM, NCC, consistency: higher is better."""
+- RMSE, normal error, LPIPS, SWD, Gram: lower is better; SSIM, NCC, consistencies: higher is better."""
 
 
 def report_markdown(meta: dict, records: list[dict]) -> str:
