@@ -76,6 +76,28 @@ CANDIDATES: dict[str, TrainConfig] = {
     "w0.125-up-guessed": candidate(0.125, 128, 2e-4, align="upsample"),
     "w0.125-up-heur-guide-render3-adv0.02": candidate(0.125, 128, 2e-4, guide="heuristic", lambda_guide=1.0,
                                                       lambda_render=3.0, lambda_adv=0.02, align="upsample"),
+    # The generator corrects the heuristic's maps instead of making maps from scratch (residual.py).
+    "res-adv0.02-render3-guide1": FAST.replace(network=NetworkConfig(width=0.125, base="heuristic"),
+                                                iterations=10**6, preview_every=0, checkpoint_every=0, log_every=50),
+    "res-render": FAST.replace(network=NetworkConfig(width=0.125, base="heuristic"), loss="adv+render",
+                               lambda_render=0.0, lambda_guide=0.0, iterations=10**6, preview_every=0,
+                               checkpoint_every=0, log_every=50),
+    "res-render-guide0.1": FAST.replace(network=NetworkConfig(width=0.125, base="heuristic"), loss="adv+render",
+                                        lambda_render=0.0, lambda_guide=0.1, iterations=10**6, preview_every=0,
+                                        checkpoint_every=0, log_every=50),
+    "res-area-render": FAST.replace(network=NetworkConfig(width=0.125, base="heuristic"), loss="adv+render",
+                                    lambda_render=0.0, lambda_guide=0.0, align="area", iterations=10**6,
+                                    preview_every=0, checkpoint_every=0, log_every=50),
+    "res-area-render-guide0.3": FAST.replace(network=NetworkConfig(width=0.125, base="heuristic"),
+                                             loss="adv+render", lambda_render=0.0, lambda_guide=0.3, align="area",
+                                             iterations=10**6, preview_every=0, checkpoint_every=0, log_every=50),
+    "res-area-all": FAST.replace(network=NetworkConfig(width=0.125, base="heuristic"), align="area",
+                                 iterations=10**6, preview_every=0, checkpoint_every=0, log_every=50),
+    "res-area-all-adv0": FAST.replace(network=NetworkConfig(width=0.125, base="heuristic"), align="area",
+                                      lambda_adv=0.0, iterations=10**6, preview_every=0, checkpoint_every=0,
+                                      log_every=50),
+    "res-area-all-111": FAST.replace(network=NetworkConfig(width=0.125, base="heuristic"), align="area",
+                                     steps_nr=1, iterations=10**6, preview_every=0, checkpoint_every=0, log_every=50),
 }
 
 
@@ -100,7 +122,7 @@ def novel_rmse(pred: MaterialMaps, pred_settings: RenderSettings, true: Material
 
 def gan_rmse(generator: Generator, photo: torch.Tensor, cfg: TrainConfig, true: MaterialMaps,
              exposed: RenderSettings) -> float:
-    maps = synthesize(generator, photo)
+    maps = synthesize(generator, photo, settings=cfg.render_settings())
     if not cfg.network.pixel_aligned:
         maps = downsample_maps(maps)
     return novel_rmse(maps, cfg.render_settings(), true, exposed)

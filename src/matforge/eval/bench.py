@@ -387,8 +387,9 @@ class Scorer:
 
     Per result (module docstring): pixel-aligned map errors, ``diffuse_ncc`` and render errors when
     it has aligned maps; the synthesis metrics of :func:`matforge.eval.metrics.synthesis_metrics`
-    (VGG SWD and Gram distances of renders, cross-map consistency, seams) of the whole result; and
-    ``seam``, the mean of the four seam scores. Cases without truth get the seam scores only.
+    (VGG SWD and Gram distances of renders, ``truth_consistency``, seams) of the whole result;
+    ``synthesis_consistency`` against the result's source (also for cases without truth); and
+    ``seam``, the mean of the four seam scores. Cases without truth get no truth-relative metric.
     ``None`` marks a metric that does not apply, or whose pretrained weights are missing.
     """
 
@@ -417,10 +418,9 @@ class Scorer:
                     fa = vgg_features(synthesis_renders(result.maps, case.settings))
                 metrics.update(swd_vgg=float(swd_features(fa, self.truth_features)),
                                gram_vgg=float(gram_features(fa, self.truth_features)))
-            pred, true = _same_specular_channels(result.maps, case.maps)
-            d = sliced_copula_distance(pred, true)
-            metrics["cross_map_consistency"] = (1.0 - d["distance"] / d["independent"]
-                                                if d["independent"] >= 1e-6 else None)
+            metrics["truth_consistency"] = cross_map_consistency(*_same_specular_channels(result.maps, case.maps))
+        metrics["synthesis_consistency"] = None if result.source is None else \
+            cross_map_consistency(*_same_specular_channels(result.maps, result.source), mask=result.source_mask)
         seams = seam_scores(result.maps)
         metrics.update(seams)
         metrics["seam"] = sum(seams.values()) / len(seams)

@@ -268,27 +268,35 @@ def test_fast_preset_options_change_the_training(changes):
 
 def test_upsample_alignment_targets_the_input_region():
     """With align='upsample' the generator steps get the generator input's region enlarged 2x as the render
-    target (and its surface points and guide at twice the density); with 'tile' they get the candidate tile."""
+    target (and its surface points and guide at twice the density); with 'area' that region itself and
+    the surface points of its 2x output; with 'tile' they get the candidate tile."""
     import torch.nn.functional as F
 
     from matforge.methods.egsr2020.training import centre_crop
 
     seen = {}
-    for align in ("tile", "upsample"):
-        trainer = Trainer(_photo(), TINY.replace(align=align, iterations=1), CPU)
+    for align in ("tile", "upsample", "area"):
+        cfg = TINY.replace(align=align, iterations=1, tile=64 if align == "area" else TINY.tile)
+        trainer = Trainer(_photo(128), cfg, CPU)
         trainer.state.tile_rng.manual_seed(5)
         x, points, _ = trainer.sample_tile()
         trainer.state.tile_rng.manual_seed(5)
         original = trainer._generator_steps
 
-        def spy(name, steps, x_c, features, target, pts, guess, _orig=original, _align=align):
+        def spy(name, steps, x_c, features, target, pts, guess, base, _orig=original, _align=align):
             seen[_align] = (target, pts)
-            return _orig(name, steps, x_c, features, target, pts, guess)
+            return _orig(name, steps, x_c, features, target, pts, guess, base)
 
         trainer._generator_steps = spy
         trainer.iteration()
         if align == "tile":
             assert torch.equal(seen[align][0], x) and torch.equal(seen[align][1], points)
+        elif align == "area":
+            # The photo's own pixels of the input region; the points of its 2x output, whose 2x2
+            # blocks sit on the photo's pixels.
+            torch.testing.assert_close(seen[align][0], centre_crop(x, cfg.input_size))
+            assert seen[align][1].shape[-2:] == (2 * cfg.input_size,) * 2
+            torch.testing.assert_close(seen[align][1][..., ::2, ::2], centre_crop(points, cfg.input_size))
         else:
             def enlarge(t):
                 return F.interpolate(centre_crop(t, TINY.input_size), scale_factor=2, mode="bilinear")

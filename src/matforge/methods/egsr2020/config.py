@@ -44,9 +44,11 @@ RESULT_FIELDS = ("network", "tile", "steps_nr", "steps_ds", "steps_d", "lr", "be
 GUIDES = ("guessed", "heuristic")
 
 #: What the L1 terms compare the 2x output with: the candidate tile at the photo's scale (the paper's
-#: adversarial expansion), or the generator input's own region enlarged 2x (so the output follows the
-#: photo's layout at twice its resolution).
-ALIGNS = ("tile", "upsample")
+#: adversarial expansion); the generator input's own region enlarged 2x (so the output follows the
+#: photo's layout at twice its resolution); or that region at the photo's own size, the 2x maps and
+#: their render averaged over 2x2 blocks (the photo as the area average of a twice finer surface; the
+#: discriminator then sees the averaged render beside the generator input).
+ALIGNS = ("tile", "upsample", "area")
 
 
 @dataclass(frozen=True)
@@ -78,7 +80,8 @@ class TrainConfig:
         lambda_render: weight of L_render (eq. 11) added to the loss variant (paper: 0).
         align: targets of the L1 terms (L_d, L_render, the guide): ``"tile"`` (the candidate tile, paper)
             or ``"upsample"`` (the generator input's region enlarged 2x, bilinear; the render then uses
-            that region's surface points at twice the density). The discriminator always sees the tile.
+            that region's surface points at twice the density) or ``"area"`` (that region at 1x, the 2x
+            maps and render averaged over 2x2 blocks, see :data:`ALIGNS`).
         min_photo_std: photos whose linear values vary less than this (spatial standard deviation of
             the most varied channel) are refused as too uniform to train on.
         autocast: ``None`` (float32) or ``"bf16"`` (networks in bfloat16; maps and renderer stay float32).
@@ -137,6 +140,11 @@ class TrainConfig:
             raise UserError("lambda_guide needs guide='heuristic' (the guessed diffuse map has no other maps)")
         if self.align not in ALIGNS:
             raise UserError(f"align must be one of {', '.join(ALIGNS)}, got {self.align!r}")
+        if self.align == "area" and not self.network.pixel_aligned and self.input_size < 32:
+            raise UserError(f"align='area' shows the discriminator the {self.input_size}px generator input; "
+                            f"it needs at least 32 px (tile >= 64)")
+        if self.network.base != "none" and self.align == "tile":
+            raise UserError("a generator with a base follows the photo's layout at 2x; use align='upsample' or 'area'")
         if self.lambda_guide < 0 or self.lambda_render < 0:
             raise UserError("lambda_guide and lambda_render must be non-negative")
         if self.autocast not in AUTOCAST_DTYPES:

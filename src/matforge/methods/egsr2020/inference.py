@@ -26,6 +26,7 @@ import torch.nn.functional as F
 from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps
 from matforge.methods.egsr2020.networks import Generator, input_multiple
+from matforge.methods.egsr2020.residual import base_from_maps, combine_rows, heuristic_base
 from matforge.methods.egsr2020.tiled import output_scale, tiled_generate
 from matforge.render.flash import PAPER, RenderSettings, render, surface_points
 
@@ -72,7 +73,8 @@ def _on_device(generator: Generator, device) -> Generator:
 
 
 def synthesize(generator: Generator, photo_linear: torch.Tensor, *, tile: int | None = None,
-               halo: int | None = None, device=None, progress=None) -> MaterialMaps:
+               halo: int | None = None, device=None, progress=None, settings: RenderSettings = PAPER,
+               base: torch.Tensor | None = None) -> MaterialMaps:
     """Maps at 2x the photo's size from one pass of the generator over the whole photo.
 
     Args:
@@ -83,6 +85,10 @@ def synthesize(generator: Generator, photo_linear: torch.Tensor, *, tile: int | 
         halo: the tiles' halo (default: the smallest exact one).
         device: where the network runs (default: the generator's device).
         progress: a :class:`rich.progress.Progress` for the tiled passes, or ``None``.
+        settings: the flash renderer the generator was trained with; a generator with a base
+            (``config.base = "heuristic"``) computes the heuristic's maps of the photo under it.
+        base: for such a generator, its base at the photo's size ``(B, 6, H, W)``
+            (:mod:`~matforge.methods.egsr2020.residual`) instead of the heuristic's.
 
     Returns:
         :class:`MaterialMaps` of size ``2H x 2W`` (``H x W`` for the pixel-aligned variant) on the CPU.
@@ -110,6 +116,10 @@ def synthesize(generator: Generator, photo_linear: torch.Tensor, *, tile: int | 
 
         tiled_generate(generator, padded, write, tile=tile, halo=halo, out_size=(out_h, out_w), progress=progress)
     del padded
+    if generator.config.base != "none":
+        if base is None:
+            base = heuristic_base(photo_linear.cpu(), settings)
+        return combine_rows(height_rough, diffuse_spec, base.cpu())
     with torch.no_grad():
         return MaterialMaps.from_generator_outputs(height_rough, diffuse_spec)
 
@@ -162,15 +172,19 @@ def expand(generator: Generator, photo_linear: torch.Tensor, scale: int, setting
     passes = int(math.log2(scale))
     task = progress.add_task("expansion", total=passes) if progress is not None else None
     x = photo_linear
+    base = None
     for number in range(passes):
         h, w = x.shape[-2:]
         if task is not None:
             progress.update(task, description=f"expansion: pass {number + 1}/{passes} ({w}x{h} → {2 * w}x{2 * h})")
         maps = synthesize(generator, x, tile=tile if h * w > untiled_pixels else None, halo=halo,
-                          progress=progress)
+                          progress=progress, settings=settings, base=base)
         del x
         if number + 1 < passes:
             x = render_rows(maps, settings).clamp_(0.0, 1.0)
+            if generator.config.base != "none":
+                # The next pass corrects these maps (enlarged), not a heuristic estimate of their render.
+                base = base_from_maps(maps, maps.extra["height_scale"])
             del maps
         if task is not None:
             progress.update(task, advance=1)

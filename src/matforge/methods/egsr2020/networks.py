@@ -16,6 +16,9 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from matforge.errors import UserError
+from matforge.methods.egsr2020.residual import check_base
+
 LEAK = 0.2
 
 
@@ -190,12 +193,20 @@ class NetworkConfig:
         two_stream: two decoders (paper) or one decoder for all six channels (Sec. 4.3 ablation).
         train_encoder: optimise the encoder too (Sec. 4.3 ablation); the paper's is frozen.
         pixel_aligned: output at the input's size (Sec. 4.2) instead of 2x.
+        base: ``"none"`` (paper: the decoders output the maps) or ``"heuristic"`` (they output
+            corrections of the heuristic method's maps, :mod:`matforge.methods.egsr2020.residual`).
     """
 
     width: float = 1.0
     two_stream: bool = True
     train_encoder: bool = False
     pixel_aligned: bool = False
+    base: str = "none"
+
+    def __post_init__(self) -> None:
+        check_base(self.base)
+        if self.base != "none" and self.pixel_aligned:
+            raise UserError("a base is enlarged 2x; it cannot be used with the pixel-aligned (1x) variant")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -241,6 +252,13 @@ class Generator(nn.Module):
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.decode(self.encode(x))
+
+    def zero_output_layers(self) -> None:
+        """Zero the decoders' last convolutions: every output is tanh(0) = 0 until they train."""
+        decoders = [self.decoder_nr, self.decoder_ds] if self.config.two_stream else [self.decoder]
+        with torch.no_grad():
+            for d in decoders:
+                d.up4.conv_b.weight.zero_()
 
 
 def init_weights(module: nn.Module, generator: torch.Generator | None = None) -> None:

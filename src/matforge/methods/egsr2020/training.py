@@ -58,6 +58,7 @@ from matforge.methods.egsr2020.guessed_diffuse import guessed_diffuse
 from matforge.methods.egsr2020.losses import discriminator_loss, generator_loss, guide_loss, render_loss
 from matforge.methods.egsr2020.model_io import save_generator
 from matforge.methods.egsr2020.networks import Generator, PatchDiscriminator, init_weights
+from matforge.methods.egsr2020.residual import combine, enlarge as enlarge_base, heuristic_base
 from matforge.render.flash import RenderSettings, shade, surface_points
 
 PREVIEW_NAME = "preview.png"
@@ -134,6 +135,9 @@ class Trainer:
         discriminator = PatchDiscriminator(config.network.width)
         init_weights(generator, init_rng)
         init_weights(discriminator, init_rng)
+        if config.network.base != "none":
+            # A correction starts at zero (the base itself), as residual branches are initialised.
+            generator.zero_output_layers()
         generator.to(device, memory_format=self.memory_format)
         discriminator.to(device, memory_format=self.memory_format)
 
@@ -162,6 +166,11 @@ class Trainer:
 
             h = heuristic_maps(self.photo.cpu(), settings=self.settings)
             self.guess = torch.cat([h.diffuse, h.specular[:, :1], h.roughness, h.normal], dim=1).to(device)
+        # With a base the decoders output corrections of the heuristic's maps enlarged 2x (residual.py).
+        self.base = (enlarge_base(heuristic_base(self.photo, self.settings)) if config.network.base == "heuristic"
+                     else None)
+        self.corner = (0, 0)
+        self.points2x: torch.Tensor | None = None
 
         compile_ = torch.compile if config.compile else (lambda m: m)
         if config.network.two_stream:
@@ -189,7 +198,27 @@ class Trainer:
         top = int(torch.randint(0, h - t + 1, (1,), generator=self.state.tile_rng))
         left = int(torch.randint(0, w - t + 1, (1,), generator=self.state.tile_rng))
         crop = (Ellipsis, slice(top, top + t), slice(left, left + t))
+        self.corner = (top, left)
         return self.photo[crop], self.points[crop], self.guess[crop]
+
+    def points2x_crop(self, top: int, left: int) -> torch.Tensor:
+        """The surface points of the photo sampled twice as densely, under the generator input of the
+        candidate tile at ``(top, left)``: the points of its 2x output."""
+        if self.points2x is None:
+            h, w = self.photo.shape[-2:]
+            self.points2x = surface_points(2 * h, 2 * w, pixel_centers=self.settings.pixel_centers,
+                                           device=self.device)
+        offset, side = (self.config.tile - self.config.input_size) // 2, 2 * self.config.input_size
+        r, c = 2 * (top + offset), 2 * (left + offset)
+        return self.points2x[..., r : r + side, c : c + side]
+
+    def base_crop(self, top: int, left: int) -> torch.Tensor | None:
+        """The 2x base under the generator input of the candidate tile at ``(top, left)`` (or None)."""
+        if self.base is None:
+            return None
+        offset, side = (self.config.tile - self.config.input_size) // 2, 2 * self.config.input_size
+        r, c = 2 * (top + offset), 2 * (left + offset)
+        return self.base[..., r : r + side, c : c + side]
 
     def _features(self, x_c: torch.Tensor) -> torch.Tensor:
         with self._amp():
@@ -199,10 +228,13 @@ class Trainer:
         with self._amp():
             return self.decoders[name](features)
 
-    def _render(self, height_rough: torch.Tensor, diffuse_spec: torch.Tensor, points: torch.Tensor
-                ) -> tuple[torch.Tensor, torch.Tensor]:
+    def _render(self, height_rough: torch.Tensor, diffuse_spec: torch.Tensor, points: torch.Tensor,
+                base: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """The fake image y and the maps (ρd, ρs, r, n), float32 (the renderer never runs in bfloat16)."""
-        diffuse, specular, roughness, normal = maps_from_outputs(height_rough, diffuse_spec)
+        if base is None:
+            diffuse, specular, roughness, normal = maps_from_outputs(height_rough, diffuse_spec)
+        else:
+            diffuse, specular, roughness, _, normal = combine(height_rough, diffuse_spec, base)
         return shade(diffuse, specular, roughness, normal, points, self.settings), (diffuse, specular, roughness, normal)
 
     def _logits(self, image: torch.Tensor) -> torch.Tensor:
@@ -210,13 +242,14 @@ class Trainer:
             return self.disc(image.contiguous(memory_format=self.memory_format)).float()
 
     def _generator_steps(self, stepped: str, steps: int, x_c: torch.Tensor, features: torch.Tensor | None,
-                         x: torch.Tensor, points: torch.Tensor, guess: torch.Tensor):
+                         x: torch.Tensor, points: torch.Tensor, guess: torch.Tensor, base: torch.Tensor | None):
         """``steps`` Adam steps on decoder ``stepped`` ('nr', 'ds' or the one-stream 'g').
 
         ``features`` are the frozen encoder's (None when the encoder is trained: then they are
         recomputed with gradients per step). Returns the last ``(loss, adv, second, fake)``.
         """
         cfg = self.config
+        area = cfg.align == "area" and not cfg.network.pixel_aligned
         other = {"nr": "ds", "ds": "nr"}.get(stepped)
         opts = [self.state.optimizers[stepped]]
         if cfg.network.train_encoder:
@@ -234,7 +267,11 @@ class Trainer:
                 hr, ds = out[:, :2], out[:, 2:]
             else:
                 hr, ds = (out, fixed) if stepped == "nr" else (fixed, out)
-            fake, (diffuse, specular, roughness, normal) = self._render(hr, ds, points)
+            fake, (diffuse, specular, roughness, normal) = self._render(hr, ds, points, base)
+            if area:
+                # The photo's pixels are 2x2 blocks of the maps' (ALIGNS).
+                fake, diffuse, specular, roughness, normal = (F.avg_pool2d(t, 2) for t in
+                                                              (fake, diffuse, specular, roughness, normal))
             loss, adv, second = generator_loss(cfg.loss, cfg.lambda_adv, self._logits(fake), diffuse=diffuse,
                                                guessed=guess[:, :3], render=fake, photo=x)
             if cfg.lambda_render:
@@ -249,16 +286,18 @@ class Trainer:
         self.discriminator.requires_grad_(True)
         return last
 
-    def _fake_now(self, x_c: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+    def _fake_now(self, x_c: torch.Tensor, points: torch.Tensor, base: torch.Tensor | None) -> torch.Tensor:
         """A render with the current weights (only when no generator step ran this iteration)."""
         with torch.no_grad():
             hr, ds = self.generator.decode(self._features(x_c))
-            return self._render(hr, ds, points)[0]
+            fake = self._render(hr, ds, points, base)[0]
+            return F.avg_pool2d(fake, 2) if self.config.align == "area" else fake
 
     def iteration(self) -> torch.Tensor:
         """One training iteration (tile, 5:1:1 steps); returns the losses of :func:`loss_names`, detached."""
         cfg = self.config
         x, points, guess = self.sample_tile()
+        base = self.base_crop(*self.corner)
         x_c = centre_crop(x, cfg.input_size).contiguous(memory_format=self.memory_format)
         features = None if cfg.network.train_encoder else self._features(x_c)
         target = x
@@ -267,6 +306,11 @@ class Trainer:
                 return F.interpolate(centre_crop(t, cfg.input_size), scale_factor=2, mode="bilinear")
 
             points, guess, target = enlarge(points), enlarge(guess), enlarge(x)
+        real = x
+        if cfg.align == "area" and not cfg.network.pixel_aligned:
+            points = self.points2x_crop(*self.corner)
+            guess, target = centre_crop(guess, cfg.input_size), x_c
+            real = x_c
 
         logged: list[torch.Tensor] = []
         last = None
@@ -274,14 +318,14 @@ class Trainer:
             else [("g", cfg.steps_nr + cfg.steps_ds)]
         nan = torch.full((), math.nan, device=self.device)
         for name, steps in groups:
-            result = self._generator_steps(name, steps, x_c, features, target, points, guess) if steps else None
+            result = self._generator_steps(name, steps, x_c, features, target, points, guess, base) if steps else None
             logged.append(result[0] if result is not None else nan)
             last = result or last
-        fake = last[3] if last is not None else self._fake_now(x_c, points)
+        fake = last[3] if last is not None else self._fake_now(x_c, points, base)
 
         loss_d = nan
         for _ in range(cfg.steps_d):
-            logits = self._logits(torch.cat([x, fake], dim=0))
+            logits = self._logits(torch.cat([real, fake], dim=0))
             loss_d = discriminator_loss(logits[:1], logits[1:])
             opt = self.state.optimizers["d"]
             loss_d.backward()
@@ -300,8 +344,14 @@ class Trainer:
         x = centre_crop(self.photo, cfg.tile)
         points = centre_crop(self.points, cfg.tile)
         hr, ds = self.generator.decode(self._features(centre_crop(x, cfg.input_size)))
-        diffuse, specular, roughness, normal = maps_from_outputs(hr, ds)
-        render = shade(diffuse, specular, roughness, normal, points, self.settings)
+        base = self.base_crop((self.photo.shape[-2] - cfg.tile) // 2, (self.photo.shape[-1] - cfg.tile) // 2)
+        if base is not None:
+            # The maps follow the generator input's layout at 2x: show and light that region.
+            def enlarge2(t: torch.Tensor) -> torch.Tensor:
+                return F.interpolate(centre_crop(t, cfg.input_size), scale_factor=2, mode="bilinear")
+
+            x, points = enlarge2(x), enlarge2(points)
+        render, (diffuse, specular, roughness, normal) = self._render(hr, ds, points, base)
         curve = cfg.photo_curve
         tiles = [encode_photo(x, curve), encode_photo(render, curve), encode_photo(diffuse, curve),
                  encode_normal(normal), roughness.expand(-1, 3, -1, -1), specular.expand(-1, 3, -1, -1)]
