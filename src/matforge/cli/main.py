@@ -340,8 +340,11 @@ def example(
 def scan(
     scan_path: Path = typer.Argument(..., help="A flatbed scan (PNG, JPEG, TIFF or EXR)."),
     out: Path = typer.Option(..., "-o", "--out", help="Output folder."),
-    model: Optional[Path] = typer.Option(None, help="A model.safetensors from `matforge train-flatbed` (or its folder)."),
+    model: Optional[Path] = typer.Option(None, help="A model.safetensors from `matforge train-scan` (or its folder); "
+                                                    "default: the model shipped with matforge."),
     tta: bool = typer.Option(True, help="Average the 8 flips/rotations and write per-map uncertainty."),
+    tile: int = typer.Option(512, help="Tile side in pixels for large scans (overlapping, blended); 0: no tiling."),
+    precision: str = typer.Option("auto", help="auto (fp16 on CUDA, fp32 on CPU), fp32, fp16 or bf16."),
     formats: str = typer.Option("png", help="Comma-separated: png, exr, gltf, usd."),
     bits: int = typer.Option(16, help="16 or 8."),
     normal: str = typer.Option("opengl", help="Normal map convention: opengl or directx."),
@@ -352,18 +355,18 @@ def scan(
     try:
         from matforge.methods.flatbed.infer import scan_command
 
-        scan_command(scan_path, out, model, tta=tta, formats=_formats(formats), bits=bits,
-                     normal_convention=normal, device=device, force=force)
+        scan_command(scan_path, out, model, tta=tta, tile=tile, precision=precision, formats=_formats(formats),
+                     bits=bits, normal_convention=normal, device=device, force=force, progress=True)
     except UserError as e:
         _fail(str(e))
     typer.echo(f"wrote {out}")
 
 
-@app.command("train-flatbed")
-def train_flatbed(
+def train_scan(
     out: Path = typer.Option(..., "-o", "--out", help="Run folder (data, checkpoints, model.safetensors)."),
     data: Optional[Path] = typer.Option(None, help="Simulated data folder (default OUT/data; made once)."),
-    preset: str = typer.Option("small", help="small (CPU, minutes) or paper (the supplementary's settings)."),
+    preset: str = typer.Option("small", help="small (CPU, minutes), ship (the shipped model, ~35 CPU minutes) "
+                                             "or paper (the supplementary's settings)."),
     stage: str = typer.Option("all", help="all, delighting or estimator."),
     steps: Optional[int] = typer.Option(None, help="Override the preset's steps."),
     batch: Optional[int] = typer.Option(None, help="Override the global batch."),
@@ -373,7 +376,7 @@ def train_flatbed(
     resume: bool = typer.Option(False, help="Continue from the checkpoints."),
     device: str = typer.Option("auto", help="cpu, cuda or auto."),
 ) -> None:
-    """Train the flatbed delighting and SVBSDF networks on simulated scans."""
+    """Train the flatbed-scan delighting and SVBSDF networks on simulated scans."""
     try:
         from matforge.methods.flatbed.train import train_command
 
@@ -383,6 +386,11 @@ def train_flatbed(
     except UserError as e:
         _fail(str(e))
     typer.echo(f"wrote {path}")
+
+
+app.command("train-scan")(train_scan)
+# The command's first name, kept (out of --help) so that older notes still work.
+app.command("train-flatbed", hidden=True)(train_scan)
 
 
 @app.command()

@@ -21,6 +21,9 @@ from matforge.render.flash import PAPER
 def _reference_enlarge(base: torch.Tensor) -> torch.Tensor:
     up = F.interpolate(base, scale_factor=2, mode="bilinear", align_corners=False)
     up = up + F.interpolate(base - F.avg_pool2d(up, 2), scale_factor=2, mode="nearest")
+    bad = ((up[:, :5] < 1e-3) | (up[:, :5] > 1 - 1e-3)).float()
+    bad = F.interpolate(F.max_pool2d(bad, 2), scale_factor=2, mode="nearest") > 0
+    up[:, :5] = torch.where(bad, F.interpolate(base[:, :5], scale_factor=2, mode="nearest"), up[:, :5])
     return torch.cat([torch.logit(up[:, :5].clamp(1e-3, 1 - 1e-3)), 2.0 * up[:, 5:]], dim=1)
 
 
@@ -45,8 +48,11 @@ def test_enlarge_rows_equal_the_whole_enlargement():
 
 
 def test_enlarging_keeps_the_2x2_means():
-    """Averaged back over 2x2 blocks, the enlarged base is the base (values; the height halves back)."""
+    """Averaged back over 2x2 blocks, the enlarged base is the base (values; the height halves back), also
+    where sharp contrasts near 0 and 1 would push an interpolation out of range."""
     base = _random_base(1, 6, 9, 12, seed=4)
+    base[:, :5, ::2] = 0.002  # dark stripes next to bright ones
+    base[:, :5, 1::2] = 0.998
     up = enlarge(base)
     assert torch.allclose(F.avg_pool2d(torch.sigmoid(up[:, :5]), 2), base[:, :5], atol=1e-5)
     assert torch.allclose(F.avg_pool2d(up[:, 5:], 2), 2.0 * base[:, 5:], atol=1e-5)
@@ -119,9 +125,7 @@ def test_synthesis_with_a_base_starts_from_the_heuristic_and_tiles_exactly():
     assert maps.shape == (1, 128, 128)
     heur = heuristic_maps(photo, settings=PAPER)
     assert torch.allclose(F.avg_pool2d(maps.roughness, 2), heur.roughness, atol=1e-4)
-    # Only where an enlarged value passes 0 or 1 (white tiles of albedo ≈ 1 next to grout) is it clipped.
-    off = (F.avg_pool2d(maps.diffuse, 2) - heur.diffuse).abs()
-    assert float((off < 1e-3).float().mean()) > 0.97 and float(off.mean()) < 2e-3
+    assert torch.allclose(F.avg_pool2d(maps.diffuse, 2), heur.diffuse.clamp(1e-3, 1 - 1e-3), atol=1e-4)
     random = Generator(NetworkConfig(width=0.125, base="heuristic"))
     init_weights(random, torch.Generator().manual_seed(3))
     whole = synthesize(random.eval(), photo, settings=PAPER)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from matforge.errors import UserError
-from matforge.methods.flatbed.config import PAPER, PRESETS, SMALL, TrainConfig, preset
+from matforge.methods.flatbed.config import PAPER, PRESETS, SHIP, SMALL, TrainConfig, preset
 
 
 def test_paper_preset_is_the_supplementary():
@@ -29,6 +29,15 @@ def test_small_preset_is_tiny_and_needs_no_weights():
     assert (SMALL.augment.crop, SMALL.batch, SMALL.losses.style) == (64, 2, 0.0)
     assert max(SMALL.network.widths) <= 32
     assert (SMALL.lr_g, SMALL.lr_d, SMALL.betas, SMALL.losses.angular) == (PAPER.lr_g, PAPER.lr_d, PAPER.betas, 3.0)
+
+
+def test_ship_preset_trains_on_held_in_seeds():
+    """The shipped model's preset: both stages valid, style loss off (no pretrained weights needed), and its
+    training materials (seeds seed·100003 + i, i < materials) stay below the benchmark's held-out seeds (10^6 on)."""
+    for stage in ("delighting", "estimator"):
+        assert preset("ship", stage).stage == stage
+    assert SHIP.losses.style == 0.0 and SHIP.augment.crop % SHIP.network.multiple == 0
+    assert SHIP.data.seed * 100_003 + SHIP.data.materials - 1 < 10**6
 
 
 def test_round_trip_and_preset_lookup():

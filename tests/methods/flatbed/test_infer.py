@@ -1,8 +1,10 @@
-"""Inference: the 8-fold test-time augmentation, model files and the scan command end to end."""
+"""Inference: the 8-fold test-time augmentation, tiles and their blending, precision, model files (the shipped
+one included) and the scan command end to end."""
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 import torch
@@ -12,12 +14,50 @@ from matforge.io.images import write_png
 from matforge.io.mapset import read_map_set
 from matforge.materials.maps import height_to_normal
 from matforge.methods.flatbed import config as config_mod
+from matforge.methods.flatbed import infer
+from matforge.methods.flatbed.config import SHIP
 from matforge.methods.flatbed.data import ScanDataset
-from matforge.methods.flatbed.infer import (DIHEDRAL, MODEL_NAME, estimate, inverse_image, inverse_normals,
-                                            load_model, scan_command, transform_image, transform_normals)
+from matforge.methods.flatbed.estimator import build_estimator
+from matforge.methods.flatbed.families import generate_material
+from matforge.methods.flatbed.generators import ImageGenerator
+from matforge.methods.flatbed.infer import (DIHEDRAL, MODEL_NAME, SHIPPED_MODEL, FlatbedModel, blend_weights, estimate,
+                                            inverse_image, inverse_normals, load_model, scan_command, tile_windows,
+                                            transform_image, transform_normals)
+from matforge.methods.flatbed.scanners import directional_scan, random_scanner
 from matforge.methods.flatbed.train import train_command
 
-from .helpers import tiny_config
+from .helpers import tiny_config, tiny_network
+
+#: The held-out benchmark's first seed (benchmarks/bench_flatbed.py): materials the shipped model never saw.
+HELD_OUT_SEED = 10**6
+
+# Tolerances, about 3-7x what the shipped model gives in the two tests' own computations:
+# tiled vs untiled, 128 px tiles of a 256 px leather (lace alike): scalar maps' MAE <= 0.002 (opacity 0.004 on
+# lace), normals 0.025° (lace 0.09°); the tiled-minus-untiled difference's largest column step is 6.5% (lace 10%)
+# of what stitched quadrants leave. bf16 vs fp32 on a 96 px stone: MAE <= 0.0026 (albedo; roughness 0.0014),
+# normals 0.027° — bfloat16's 8-bit mantissa, 2^-8 ≈ 0.004 relative, rounds every layer's output.
+TILED_MAE, TILED_NORMAL_DEG, SEAM_FRACTION = 0.01, 0.5, 0.3
+BF16_MAE, BF16_NORMAL_DEG = 0.01, 0.2
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    return load_model()
+
+
+def held_out_scan(family: str, size: int, offset: int = 0) -> tuple[torch.Tensor, object]:
+    """A directional scan ``(1, 3, size, size)`` of an unseen procedural material, and the material."""
+    maps = generate_material(family, size, HELD_OUT_SEED + 100 + offset)
+    scanner = random_scanner(torch.Generator().manual_seed(HELD_OUT_SEED + 100 + offset))
+    return directional_scan(maps, scanner), maps
+
+
+def random_model(network) -> FlatbedModel:
+    """An untrained model (for what holds whatever the weights: shapes, tiles, exactness)."""
+    torch.manual_seed(0)
+    cfg = tiny_config().replace(network=network)
+    return FlatbedModel(ImageGenerator(network).eval(), build_estimator(network).eval(), 2.2,
+                        {"delighting": cfg.replace(stage="delighting"), "estimator": cfg}, Path("random"))
 
 
 @pytest.mark.parametrize("k,flip", DIHEDRAL)
@@ -32,19 +72,125 @@ def test_dihedral_transforms_carry_the_normals(k, flip):
     assert torch.allclose(inverse_normals(transform_normals(n, k, flip), k, flip), n, atol=1e-15)
 
 
-def test_missing_model_says_how_to_train(tmp_path):
-    """No model, a missing path or a file that is not a model: UserErrors that name `matforge train-flatbed`."""
-    for path in (None, tmp_path / "nope.safetensors"):
-        with pytest.raises(UserError, match="matforge train-flatbed"):
-            load_model(path)
+def test_missing_model_says_how_to_train(tmp_path, monkeypatch):
+    """A missing path, a file that is not a model, or no model in an installation without the shipped one:
+    UserErrors that name `matforge train-scan`."""
+    with pytest.raises(UserError, match="matforge train-scan"):
+        load_model(tmp_path / "nope.safetensors")
     bad = tmp_path / "bad.safetensors"
     bad.write_bytes(b"not a model")
-    with pytest.raises(UserError, match="matforge train-flatbed"):
+    with pytest.raises(UserError, match="matforge train-scan"):
         scan_command(tmp_path / "scan.png", tmp_path / "out", bad)
+    monkeypatch.setattr(infer, "SHIPPED_MODEL", tmp_path / "absent.safetensors")
+    with pytest.raises(UserError, match="no shipped model.*matforge train-scan"):
+        load_model()
+
+
+def test_shipped_model_is_the_ship_preset(shipped):
+    """matforge ships a model (package data, at most 20 MB) that loads by default and was trained with the
+    `ship` preset's networks."""
+    assert shipped.path == SHIPPED_MODEL and SHIPPED_MODEL.stat().st_size <= 20 * 2**20
+    assert shipped.configs["estimator"].network == SHIP.network
+    assert shipped.configs["delighting"].stage == "delighting"
+
+
+@pytest.mark.parametrize("length,tile,overlap", [(457, 128, 64), (301, 128, 64), (1000, 512, 64), (100, 128, 64),
+                                                 (700, 512, 128), (513, 512, 64)])
+def test_tile_weights_are_a_partition_of_unity(length, tile, overlap):
+    """The tiles cover [0, length), neighbours overlap by at least the overlap (less one pixel of rounding),
+    the blending weights are in [0, 1] and sum to one at every pixel, and no pixel is shared by three tiles."""
+    windows = tile_windows(length, tile, overlap)
+    assert windows[0][0] == 0 and sum(windows[-1]) == length
+    assert all(s + n - s2 >= overlap - 1 for (s, n), (s2, _) in zip(windows, windows[1:]))
+    total = torch.zeros(length, dtype=torch.float64)
+    sharing = torch.zeros(length)
+    for (start, size), w in zip(windows, blend_weights(windows)):
+        assert w.shape == (size,) and float(w.min()) >= 0 and float(w.max()) <= 1
+        total[start:start + size] += w.double()
+        sharing[start:start + size] += (w > 0).float()
+    assert torch.allclose(total, torch.ones(length, dtype=torch.float64), atol=1e-6)
+    assert float(sharing.max()) <= 2
+
+
+class _Counter:
+    """A stand-in for rich's Progress that records the tile count."""
+
+    def __init__(self):
+        self.total, self.done = None, 0
+
+    def add_task(self, description, total):
+        self.total = total
+        return 0
+
+    def advance(self, task):
+        self.done += 1
+
+
+def test_odd_sizes_tile_and_one_tile_is_untiled():
+    """A 301 x 457 scan (no side a multiple of anything) is estimated in 128 px tiles: every map has the scan's
+    size, the normals are unit vectors, the progress counts both passes' tiles; a scan that fits one tile
+    gives exactly what the untiled estimate gives."""
+    model = random_model(tiny_network(widths=(8,), heads=1, dim_head=4, vit_dim=8, vit_heads=1, mlp_hidden=8,
+                                      groups=4))
+    scan = torch.rand(1, 3, 301, 457, generator=torch.Generator().manual_seed(0))
+    counter = _Counter()
+    maps, extra = estimate(model, scan, tta=False, tile=128, progress=counter)
+    assert maps.shape == (1, 301, 457) and extra["delit"].shape == (1, 3, 301, 457)
+    assert counter.total == counter.done == 2 * len(tile_windows(301, 128, 64)) * len(tile_windows(457, 128, 64))
+    assert torch.allclose(maps.normal.norm(dim=1), torch.ones(1, 301, 457), atol=1e-5)
+    assert all(torch.isfinite(getattr(maps, k)).all() for k in maps.names())
+    small = scan[..., :90, :120]
+    one, _ = estimate(model, small, tta=False, tile=128)
+    untiled, _ = estimate(model, small, tta=False, tile=0)
+    assert all(torch.equal(getattr(one, k), getattr(untiled, k)) for k in one.names())
+    with pytest.raises(UserError, match="tile"):
+        estimate(model, small, tile=64)
+
+
+def _column_jumps(x: torch.Tensor) -> torch.Tensor:
+    """Mean over rows and channels of |x[..., j + 1] − x[..., j]|, per column boundary j, ``(W − 1,)``."""
+    return (x[..., 1:] - x[..., :-1]).abs().mean(dim=(0, 1, 2))
+
+
+def test_tiles_blend_without_seams(shipped):
+    """On a 256 px scan of an unseen leather, 128 px tiles (3 x 3, 64 px overlaps) give maps close to the untiled
+    estimate away from the borders, and the tiled-minus-untiled difference has no step anywhere: its largest
+    column-to-column jump is a fraction of the one that stitching four separately estimated quadrants leaves."""
+    scan, _ = held_out_scan("leather", 256)
+    untiled, _ = estimate(shipped, scan, tta=False, tile=0)
+    tiled, _ = estimate(shipped, scan, tta=False, tile=128)
+    quadrants = torch.zeros(1, 1, 256, 256)
+    for ys in (slice(0, 128), slice(128, 256)):
+        for xs in (slice(0, 128), slice(128, 256)):
+            quadrants[..., ys, xs] = estimate(shipped, scan[..., ys, xs], tta=False, tile=0)[0].roughness
+    inner = (..., slice(16, -16), slice(16, -16))
+    for name in ("roughness", "opacity", "specular", "transmittance"):
+        diff = (getattr(tiled, name) - getattr(untiled, name))[inner].abs().mean()
+        assert diff < TILED_MAE, (name, float(diff))
+    angle = torch.rad2deg(torch.arccos((tiled.normal * untiled.normal).sum(dim=1).clamp(-1, 1)))[inner]
+    assert angle.mean() < TILED_NORMAL_DEG, float(angle.mean())
+    blended_step = _column_jumps(tiled.roughness - untiled.roughness).max()
+    stitched_step = _column_jumps(quadrants - untiled.roughness).max()
+    assert blended_step < SEAM_FRACTION * stitched_step, (float(blended_step), float(stitched_step))
+
+
+def test_bf16_is_close_to_fp32(shipped):
+    """bfloat16 autocast on the CPU changes the shipped model's maps of an unseen scan by little: scalar maps by
+    less than BF16_MAE on average (bfloat16 keeps 8 significant bits, 2^-8 ≈ 0.004 relative) and normals by less
+    than BF16_NORMAL_DEG."""
+    scan, _ = held_out_scan("stone", 96, offset=1)
+    full, _ = estimate(shipped, scan, tta=False, tile=0, precision="fp32")
+    half, _ = estimate(shipped, scan, tta=False, tile=0, precision="bf16")
+    for name in ("diffuse", "roughness", "opacity", "specular", "transmittance"):
+        assert (getattr(half, name) - getattr(full, name)).abs().mean() < BF16_MAE, name
+    angle = torch.rad2deg(torch.arccos((half.normal * full.normal).sum(dim=1).clamp(-1, 1)))
+    assert angle.mean() < BF16_NORMAL_DEG, float(angle.mean())
+    with pytest.raises(UserError, match="precision"):
+        estimate(shipped, scan, precision="fp8")
 
 
 def test_train_command_then_scan_command(tiny_data, tmp_path, monkeypatch, capsys):
-    """`train-flatbed` trains both stages and packages model.safetensors; `scan` turns a scan into the six maps,
+    """`train-scan` trains both stages and packages model.safetensors; `scan` turns a scan into the six maps,
     the delit image and the uncertainties, with a manifest; TTA spreads are zero-or-positive and the maps valid."""
     monkeypatch.setitem(config_mod.PRESETS, "tiny", tiny_config(steps=2))
     model_path = train_command(tmp_path / "run", tiny_data, preset_name="tiny", steps=2)
@@ -68,4 +214,5 @@ def test_train_command_then_scan_command(tiny_data, tmp_path, monkeypatch, capsy
     assert float(extra["uncertainty_normal"].min()) >= 0 and float(extra["uncertainty_specular"].min()) >= 0
     single, _ = estimate(model, scan.unsqueeze(0), tta=False)
     assert not torch.allclose(single.roughness, maps.roughness)
-    assert json.loads((out / "manifest.json").read_text())["config"]["tta"] is True
+    config = json.loads((out / "manifest.json").read_text())["config"]
+    assert config["tta"] is True and config["model"]["path"] == str(model_path) and not config["model"]["shipped"]

@@ -74,7 +74,8 @@ def enlarge_rows(base: torch.Tensor, r0: int, r1: int) -> torch.Tensor:
     the slopes are kept).
 
     The enlargement keeps 2x2 means: U(x) = b(x) + n(x − a(b(x))), with b bilinear (half-pixel
-    centres), a the 2x2 mean and n nearest-neighbour.
+    centres), a the 2x2 mean and n nearest-neighbour; a block of a bounded map where U leaves
+    (EPS, 1 − EPS) is n(x) instead.
     """
     h = base.shape[-2]
     lo, hi = max(0, r0 // 2 - 2), min(h, (r1 + 1) // 2 + 2)
@@ -83,6 +84,12 @@ def enlarge_rows(base: torch.Tensor, r0: int, r1: int) -> torch.Tensor:
     # of its result happens only where it does on the whole image.
     up = F.interpolate(part, scale_factor=2, mode="bilinear", align_corners=False)
     up = up + F.interpolate(part - F.avg_pool2d(up, 2), scale_factor=2, mode="nearest")
+    # Where that leaves (EPS, 1 − EPS) in a 2x2 block of a bounded map, the block is the base's value
+    # instead, so clipping never shifts a block's mean (sharp dark weave gaps next to bright threads).
+    bounded = up[:, :5]
+    out_of_range = ((bounded < EPS) | (bounded > 1.0 - EPS)).to(up.dtype)
+    blocky = F.interpolate(F.max_pool2d(out_of_range, 2), scale_factor=2, mode="nearest") > 0
+    up[:, :5] = torch.where(blocky, F.interpolate(part[:, :5], scale_factor=2, mode="nearest"), bounded)
     out = up[..., r0 - 2 * lo : r1 - 2 * lo, :]
     return torch.cat([_logit(out[:, :5]), 2.0 * out[:, 5:]], dim=1)
 

@@ -1,7 +1,7 @@
 """Configuration of the flatbed-scanner estimator (seed 001): networks, losses, augmentation, data, training.
 
 One frozen dataclass per concern, gathered in :class:`TrainConfig` (nanoGPT style). :data:`PRESETS`
-names two of them:
+names three of them:
 
 - ``paper``: the supplementary's Sec. 2 — loss weights λ_∠ = 3, λ_spec = 1, λ_rough = 1,
   λ_transmittance = 0.33, λ_opacity = 0.5, λ_adv = 0.2, λ_style = 0.2 (LPIPS-AlexNet),
@@ -14,6 +14,16 @@ names two of them:
 - ``small``: the same model and losses at tiny widths, 64 px crops and batch 2, so that both stages
   train on a CPU in about a minute. Its style loss is off (λ_style = 0) so it needs no pretrained
   weights; the ``paper`` preset needs them (``matforge weights fetch``).
+- ``ship``: the model shipped with matforge (``matforge scan`` uses it when no ``--model`` is given):
+  the largest that trains both stages on a 2-core CPU with one thread in about 35 minutes. Measured
+  (one thread, 64 px crops, batch 4): widths 16-32 at 0.46 s per estimator step, 16-32-64 at 0.67 s,
+  24-48-96 at 0.87 s (1.2 s per delighting step); with the other jobs on the machine a 16-32-64 step
+  took 1.1-1.7 s — so 16-32-64, 800 steps per stage (about 0.7 s per step alone), on 384
+  procedural 128 px materials x 2 scanners (data seeds 0-383; the held-out benchmark,
+  ``benchmarks/bench_flatbed.py``, draws its materials from seed 10^6 on, so the two never meet).
+  Style loss off, as ``small``; dropout off (ours: an 800-step run underfits, dropout only slows it).
+  The shipped run took 31 min 24 s wall clock (1,114 s of CPU) and gave 9.97 MB of float32 weights
+  (``benchmarks/results/flatbed_ship_train.json``; its evaluation: ``flatbed_ship_eval.json``).
 
 What the paper does not state, we decide (``shared/spec/flatbed.md``) and mark "ours" below: the
 encoder widths and depth, the number of training steps, the pooled token count of the linear
@@ -268,7 +278,22 @@ SMALL = TrainConfig(
     checkpoint_every=0,
 )
 
-PRESETS: dict[str, TrainConfig] = {"paper": PAPER, "small": SMALL}
+SHIP = TrainConfig(
+    network=NetworkConfig(widths=(16, 32, 64), groups=8, heads=2, dim_head=16, attn_tokens=4, vit_dim=48,
+                          vit_layers=2, vit_heads=2, mlp_hidden=16, dropout=0.0),
+    discriminator=DiscriminatorConfig(widths=(16, 32, 64), cbam_reduction=4, patch_width=16, patch_layers=4),
+    losses=LossWeights(style=0.0, paired=1.0),
+    augment=AugmentConfig(crop=64, cutmix_warmup=200),
+    data=DataConfig(materials=384, size=128, scanners_per_material=2, shard_size=64),
+    batch=4,
+    steps=800,
+    min_lr_ratio=0.05,
+    workers=0,
+    log_every=10,
+    checkpoint_every=250,
+)
+
+PRESETS: dict[str, TrainConfig] = {"paper": PAPER, "small": SMALL, "ship": SHIP}
 
 
 def preset(name: str, stage: str = "estimator", **changes) -> TrainConfig:

@@ -48,7 +48,7 @@ from matforge.methods.flatbed.scanners import backlit_scan, diffuse_scan, direct
 FORMAT = "matforge.flatbed.data/1"
 INDEX_NAME = "index.json"
 MAP_NAMES = ("diffuse", "normal", "specular", "roughness", "opacity", "transmittance")
-GENERATE_HINT = "generate it with `matforge train-flatbed` (it writes the data first) or data.generate_dataset"
+GENERATE_HINT = "generate it with `matforge train-scan` (it writes the data first) or data.generate_dataset"
 
 # ---------------------------------------------------------------------------------------------
 # MatSynth folders

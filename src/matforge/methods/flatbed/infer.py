@@ -1,7 +1,9 @@
 """Estimating thin-layer maps from a flatbed scan with a trained model (``matforge scan``).
 
 A model file (``model.safetensors``, written by :func:`package_model` after both stages trained) holds
-the delighting model M_D, the relighting model M_R and the estimator, with their configs. Inference:
+the delighting model M_D, the relighting model M_R and the estimator, with their configs. matforge
+ships one (:data:`SHIPPED_MODEL`, trained by ``matforge train-scan --preset ship``), used when no
+model is given. Inference:
 
 1. delight: I_d = M_D(scan), the diffuse scan of the reference scanner;
 2. estimate: the estimator on (scan, I_d) under the 8 flips and rotations of the square (test-time
@@ -10,17 +12,35 @@ the delighting model M_D, the relighting model M_R and the estimator, with their
    the spirit of UMat's uncertainty (``flatbed.md``);
 3. albedo: A = I_d^γ / Ô (:func:`~.estimator.albedo_from_delit`).
 
-On CUDA the networks run in float16 (supplementary: "half precision for model evaluation").
+Tiling: GroupNorm and the attention layers see the whole input, so a network's output at a pixel depends
+on the extent of the image around it, and a large scan does not fit in memory anyway. Steps 1 and 2 run
+on overlapping square tiles (:func:`tile_windows`; tile sides a multiple of the networks' padding
+multiple), and the tiles' outputs are blended with raised-cosine hand-overs inside each overlap, weights
+that sum to one everywhere (:func:`blend_weights`), so there is no seam. Memory grows with the tile, not
+the scan: only the blended results are scan-sized, on the CPU (a 1024 px scan without TTA peaked at
+1151 MB untiled, 485 MB in 256 px tiles, and took 18.7 s against 13.9 s). Step 1 is blended over the
+whole scan before step 2 starts, so the estimator's input has no seam either.
+
+Precision (``precision``): ``auto`` is float16 autocast on CUDA (supplementary: "half precision for
+model evaluation") and float32 on the CPU. Measured on this project's 2-core CPU (one thread, the
+shipped model, a 256 px scan with TTA, best of 3; ``benchmarks/results/flatbed_precision.json``):
+float32 3.2 s, bfloat16 autocast 2.7 s (15% faster: the CPU has AMX-BF16), float16 autocast 5.0 s.
+bfloat16 moves the maps by up to 0.0035 (mean 0.0026 at most), so ``auto`` stays float32 for so small
+a gain; ask for ``bf16`` to take it.
+
 The scan's values are used as stored (scanner-encoded); float (linear) files are encoded with the
 reference scanner's γ first.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import torch
 from safetensors import SafetensorError, safe_open
@@ -37,11 +57,23 @@ from matforge.methods.flatbed.scanners import DIFFUSE_REFERENCE
 
 MODEL_NAME = "model.safetensors"
 MODEL_FORMAT = "matforge.flatbed.model/1"
-TRAIN_HINT = ("train one with `matforge train-flatbed --out runs/flatbed` (--preset small trains on a CPU in a few "
+#: The model shipped with matforge (package data), trained by ``matforge train-scan --preset ship``.
+SHIPPED_MODEL = Path(__file__).parent / "weights" / "ship.safetensors"
+TRAIN_HINT = ("train one with `matforge train-scan --out runs/flatbed` (--preset small trains on a CPU in a few "
               "minutes), then pass --model runs/flatbed/model.safetensors")
 
 #: The 8 symmetries of the square as (quarter turns counter-clockwise, mirror left-right first).
 DIHEDRAL = tuple((k, flip) for flip in (False, True) for k in range(4))
+
+PRECISIONS = ("auto", "fp32", "fp16", "bf16")
+_DTYPES = {"fp16": torch.float16, "bf16": torch.bfloat16}
+
+#: Default tile side of :func:`estimate` and ``matforge scan --tile`` (pixels).
+DEFAULT_TILE = 512
+#: Tiles smaller than this leave too little room for the overlap.
+MIN_TILE = 128
+#: The smallest overlap between neighbouring tiles (pixels).
+MIN_OVERLAP = 64
 
 
 # ---------------------------------------------------------------------------------------------
@@ -70,31 +102,44 @@ def package_model(run_dir: str | os.PathLike) -> Path | None:
 
 @dataclass
 class FlatbedModel:
-    """The trained networks (eval mode) and the reference scanner's γ."""
+    """The trained networks (eval mode), the reference scanner's γ and the file they came from."""
 
     delighting: ImageGenerator
     estimator: SVBSDFEstimator
     gamma: float
     configs: dict[str, TrainConfig]
+    path: Path
+
+    @property
+    def multiple(self) -> int:
+        """Tile sides are multiples of this (both networks pad their inputs to a multiple of it)."""
+        return math.lcm(*(c.network.multiple for c in self.configs.values()))
 
 
 def _sub_state(tensors: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:
     return {k[len(prefix) + 1:]: v for k, v in tensors.items() if k.startswith(prefix + ".")}
 
 
-def load_model(path: str | os.PathLike | None, device: torch.device | str = "cpu") -> FlatbedModel:
-    """Load a ``model.safetensors``; :class:`UserError` (saying how to train one) if absent or invalid."""
+def resolve_model_path(path: str | os.PathLike | None) -> Path:
+    """``path`` (a model file or the run folder holding one), or the shipped model when None."""
     if path is None:
-        raise UserError(f"no flatbed model given; {TRAIN_HINT}")
+        if not SHIPPED_MODEL.is_file():
+            raise UserError(f"no flatbed model given and this installation has no shipped model; {TRAIN_HINT}")
+        return SHIPPED_MODEL
     path = Path(path)
-    if path.is_dir():
-        path = path / MODEL_NAME
+    return path / MODEL_NAME if path.is_dir() else path
+
+
+def load_model(path: str | os.PathLike | None = None, device: torch.device | str = "cpu") -> FlatbedModel:
+    """Load a ``model.safetensors`` (the shipped model when ``path`` is None); :class:`UserError` (saying
+    how to train one) if absent or invalid. Tensors stored in half precision are loaded as float32."""
+    path = resolve_model_path(path)
     if not path.is_file():
         raise UserError(f"no trained flatbed model at {path}; {TRAIN_HINT}")
     try:
         with safe_open(str(path), framework="pt") as f:
             meta = f.metadata() or {}
-        tensors = load_file(str(path))
+        tensors = {k: v.float() for k, v in load_file(str(path)).items()}
     except (SafetensorError, OSError) as e:
         raise UserError(f"{path} is not a safetensors model file ({e}); {TRAIN_HINT}") from None
     if meta.get("format") != MODEL_FORMAT:
@@ -105,7 +150,7 @@ def load_model(path: str | os.PathLike | None, device: torch.device | str = "cpu
     delighting.load_state_dict(_sub_state(tensors, "delighting"))
     estimator.load_state_dict(_sub_state(tensors, "estimator"))
     return FlatbedModel(delighting.to(device).eval(), estimator.to(device).eval(), float(meta["reference_gamma"]),
-                        configs)
+                        configs, path)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -147,33 +192,161 @@ def inverse_normals(n: torch.Tensor, k: int, flip: bool) -> torch.Tensor:
     return torch.cat([x, y, z], dim=1)
 
 
+# ---------------------------------------------------------------------------------------------
+# precision and tiles
+# ---------------------------------------------------------------------------------------------
+def autocast_dtype(precision: str, device: torch.device) -> torch.dtype | None:
+    """The autocast dtype of ``precision`` on ``device`` (module docstring); None means float32."""
+    if precision not in PRECISIONS:
+        raise UserError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    if precision == "auto":
+        return torch.float16 if device.type == "cuda" else None
+    return _DTYPES.get(precision)
+
+
+def tile_windows(length: int, tile: int, overlap: int) -> list[tuple[int, int]]:
+    """``(start, size)`` of the tiles covering ``[0, length)``: one when ``length <= tile``, else
+    n = ⌈(length − overlap) / (tile − overlap)⌉ tiles of side ``tile`` at evenly spaced starts from 0 to
+    ``length − tile``, so neighbours overlap by at least ``overlap`` (rounding may take one pixel)."""
+    if length <= tile:
+        return [(0, length)]
+    n = math.ceil((length - overlap) / (tile - overlap))
+    return [(round(i * (length - tile) / (n - 1)), tile) for i in range(n)]
+
+
+def _ramp(n: int) -> torch.Tensor:
+    """Raised cosine rising over ``n`` pixels, r(j) = ½ − ½ cos(π (j + ½) / n); r(j) + r(n − 1 − j) = 1."""
+    j = torch.arange(n, dtype=torch.float64)
+    return (0.5 - 0.5 * torch.cos(math.pi * (j + 0.5) / n)).float()
+
+
+def blend_weights(windows: list[tuple[int, int]]) -> list[torch.Tensor]:
+    """1-D blending weights ``(size,)`` of each window of :func:`tile_windows`, a partition of unity.
+
+    Between neighbours the hand-over is a raised cosine of length a = min(overlap, step between their
+    starts), centred in their overlap: the first window's weight falls over it as the second's rises, the
+    two summing to one, and each is 0 beyond (the pixels nearest a tile's edge, which saw the least
+    context, count for nothing) and 1 elsewhere, the scan's borders included. Taking a no longer than
+    the step keeps one window's two hand-overs apart, so at most two windows share a pixel.
+    """
+    out = [torch.ones(size) for _, size in windows]
+    for i in range(len(windows) - 1):
+        (s0, n0), (s1, _) = windows[i], windows[i + 1]
+        overlap = s0 + n0 - s1
+        a = min(overlap, s1 - s0)
+        r0 = s1 + (overlap - a) // 2
+        ramp = _ramp(a)
+        out[i][r0 - s0:r0 - s0 + a] *= ramp.flip(0)
+        out[i][r0 - s0 + a:] = 0.0
+        out[i + 1][:r0 - s1] = 0.0
+        out[i + 1][r0 - s1:r0 - s1 + a] *= ramp
+    return out
+
+
+def _tile_grid(h: int, w: int, tile: int, overlap: int) -> list[tuple[slice, slice, torch.Tensor]]:
+    """(rows, columns, weight ``(1, 1, th, tw)``) of every tile of an ``h`` x ``w`` scan."""
+    rows, cols = tile_windows(h, tile, overlap), tile_windows(w, tile, overlap)
+    wr, wc = blend_weights(rows), blend_weights(cols)
+    return [(slice(y, y + th), slice(x, x + tw), (ry[:, None] * rx[None, :]).view(1, 1, th, tw))
+            for (y, th), ry in zip(rows, wr) for (x, tw), rx in zip(cols, wc)]
+
+
+def _blend(fn: Callable[[torch.Tensor], dict[str, torch.Tensor]], image: torch.Tensor,
+           grid: list[tuple[slice, slice, torch.Tensor]], advance: Callable[[], None]) -> dict[str, torch.Tensor]:
+    """Σ_t w_t · fn(tile_t) / Σ_t w_t for every output of ``fn``, accumulated on ``image``'s device (the CPU)."""
+    acc: dict[str, torch.Tensor] = {}
+    total = torch.zeros(1, 1, *image.shape[-2:])
+    for rows, cols, weight in grid:
+        out = fn(image[..., rows, cols])
+        for name, v in out.items():
+            if name not in acc:
+                acc[name] = torch.zeros(1, v.shape[1], *image.shape[-2:])
+            acc[name][..., rows, cols] += v.float().cpu() * weight
+        total[..., rows, cols] += weight
+        advance()
+    return {name: v.div_(total) for name, v in acc.items()}
+
+
+def _tta_estimate(model: FlatbedModel, inp: torch.Tensor, tta: bool) -> dict[str, torch.Tensor]:
+    """The estimator over the 8 flips/rotations of ``inp`` (or once): mean maps (the normal's mean vector
+    unnormalised) and ``uncertainty_<map>`` (module docstring), running sums so that memory stays one run."""
+    runs = DIHEDRAL if tta else DIHEDRAL[:1]
+    total: dict[str, torch.Tensor] = {}
+    squares: dict[str, torch.Tensor] = {}
+    for k, flip in runs:
+        out = model.estimator(transform_image(inp, k, flip))
+        for name, v in out.items():
+            if name == "normal_square":
+                continue
+            v = inverse_image(v.float(), k, flip)
+            if name == "normal":
+                v = inverse_normals(v, k, flip)
+            else:
+                squares[name] = squares.get(name, 0.0) + v * v
+            total[name] = total.get(name, 0.0) + v
+    mean = {name: t / len(runs) for name, t in total.items()}
+    result = dict(mean)
+    result["uncertainty_normal"] = 1.0 - mean["normal"].norm(dim=1, keepdim=True).clamp(0.0, 1.0)
+    for name, sq in squares.items():
+        variance = (sq / len(runs) - mean[name] ** 2).clamp_min(0.0)
+        result[f"uncertainty_{name}"] = variance.mean(dim=1, keepdim=True)
+    return result
+
+
 @torch.no_grad()
-def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True) -> tuple[MaterialMaps, dict[str, torch.Tensor]]:
+def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile: int = DEFAULT_TILE,
+             overlap: int | None = None, precision: str = "auto",
+             progress=None) -> tuple[MaterialMaps, dict[str, torch.Tensor]]:
     """Maps and per-pixel uncertainties from a scan ``(1, 3, H, W)`` in [0, 1] (module docstring).
 
-    Returns ``(maps, extra)``; ``extra`` holds ``delit`` (the delighting output) and ``uncertainty_<map>``
-    for normal, specular, roughness, opacity and transmittance, each ``(1, 1, H, W)``.
+    Args:
+        tta: average over the 8 flips/rotations (else one run; the uncertainties are then 0).
+        tile: tile side (rounded up to a multiple of ``model.multiple``); 0 runs the whole scan at once.
+        overlap: between neighbouring tiles (default max(64, tile / 8)).
+        precision: ``auto``, ``fp32``, ``fp16`` or ``bf16`` (autocast; module docstring).
+        progress: a :class:`rich.progress.Progress` on which the tiles are counted, or None.
+
+    Returns ``(maps, extra)`` on the CPU; ``extra`` holds ``delit`` (the delighting output) and
+    ``uncertainty_<map>`` for normal, specular, roughness, opacity and transmittance, each ``(1, 1, H, W)``.
+    The blending weights sum to one at every pixel, so a scan that fits in one tile gives exactly what
+    ``tile=0`` gives.
     """
     device = next(model.estimator.parameters()).device
-    scan = scan.to(device, torch.float32)
-    with torch.autocast(device.type, dtype=torch.float16, enabled=device.type == "cuda"):
-        delit = model.delighting(scan).float().clamp(0.0, 1.0)
-        inp = estimator_input(scan, delit)
-        runs = []
-        for k, flip in (DIHEDRAL if tta else DIHEDRAL[:1]):
-            out = model.estimator(transform_image(inp, k, flip))
-            back = {name: inverse_image(v.float(), k, flip) for name, v in out.items() if name != "normal_square"}
-            back["normal"] = inverse_normals(back["normal"], k, flip)
-            runs.append(back)
-    stacked = {name: torch.stack([r[name] for r in runs]) for name in runs[0]}
-    mean = {name: t.mean(dim=0) for name, t in stacked.items()}
-    extra = {"delit": delit}
-    for name, t in stacked.items():
-        if name == "normal":
-            extra["uncertainty_normal"] = 1.0 - mean["normal"].norm(dim=1, keepdim=True).clamp(0.0, 1.0)
-        else:
-            extra[f"uncertainty_{name}"] = t.var(dim=0, unbiased=False).mean(dim=1, keepdim=True)
-    # Every run's normal has z > 0, so their mean does too.
+    dtype = autocast_dtype(precision, device)
+    if tile and tile < MIN_TILE:
+        raise UserError(f"tile must be 0 (no tiling) or at least {MIN_TILE} pixels, got {tile}")
+    scan = scan.detach().to("cpu", torch.float32)
+    h, w = scan.shape[-2:]
+    if tile:
+        tile = -(-tile // model.multiple) * model.multiple
+        overlap = max(MIN_OVERLAP, tile // 8) if overlap is None else overlap
+        if not 0 < overlap < tile:
+            raise UserError(f"tile overlap must be between 1 and the tile side {tile} - 1, got {overlap}")
+        grid = _tile_grid(h, w, tile, overlap)
+    else:
+        grid = [(slice(0, h), slice(0, w), torch.ones(1, 1, h, w))]
+
+    task = progress.add_task("flatbed scan: tiles", total=2 * len(grid)) if progress is not None else None
+
+    def advance() -> None:
+        if task is not None:
+            progress.advance(task)
+
+    def autocast():
+        return torch.autocast(device.type, dtype=dtype or torch.bfloat16, enabled=dtype is not None)
+
+    def delight(x: torch.Tensor) -> dict[str, torch.Tensor]:
+        with autocast():
+            return {"delit": model.delighting(x.to(device)).float().clamp(0.0, 1.0)}
+
+    def estimator(x: torch.Tensor) -> dict[str, torch.Tensor]:
+        with autocast():
+            return _tta_estimate(model, x.to(device), tta)
+
+    delit = _blend(delight, scan, grid, advance)["delit"]
+    mean = _blend(estimator, estimator_input(scan, delit), grid, advance)
+    extra = {"delit": delit, **{k: v for k, v in mean.items() if k.startswith("uncertainty_")}}
+    # Every run's normal has z > 0, so their blended mean does too.
     maps = MaterialMaps(diffuse=albedo_from_delit(delit, mean["opacity"], model.gamma), specular=mean["specular"],
                         roughness=mean["roughness"], normal=normalize(mean["normal"]), opacity=mean["opacity"],
                         transmittance=mean["transmittance"])
@@ -192,34 +365,51 @@ def read_scan(path: str | os.PathLike, gamma: float) -> tuple[torch.Tensor, dict
     return t, info
 
 
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
 def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model_path: str | os.PathLike | None = None,
-                 *, tta: bool = True, formats: tuple[str, ...] = ("png",), bits: int = 16,
-                 normal_convention: str = "opengl", device: str = "auto", force: bool = False) -> Path:
+                 *, tta: bool = True, tile: int = DEFAULT_TILE, precision: str = "auto",
+                 formats: tuple[str, ...] = ("png",), bits: int = 16, normal_convention: str = "opengl",
+                 device: str = "auto", force: bool = False, progress: bool = False) -> Path:
     """``matforge scan``: estimate albedo, normal, specular, roughness, opacity and transmittance from a scan.
 
     Args:
-        scan_path: a flatbed scan (PNG, JPEG, TIFF or EXR).
+        scan_path: a flatbed scan (PNG, JPEG, TIFF or EXR), any size.
         out_dir: result folder (the map set of :func:`matforge.export.export_all`, ``delit.png``,
-            ``uncertainty_<map>.png`` and ``manifest.json``).
-        model_path: a ``model.safetensors`` from ``matforge train-flatbed`` (or its folder).
+            ``uncertainty_<map>.png`` and ``manifest.json``, which records the model file and its SHA-256).
+        model_path: a ``model.safetensors`` from ``matforge train-scan`` (or its folder); None: the shipped model.
         tta: average over the 8 flips and rotations and write the uncertainties.
+        tile, precision: as for :func:`estimate`.
         formats, bits, normal_convention: as for ``matforge capture``.
         device: auto, cpu or cuda.
         force: replace an existing result.
+        progress: show a progress bar over the tiles.
 
     Returns ``out_dir``.
     """
     from matforge.export import export_all
     from matforge.io import outdir
     from matforge.methods.flatbed.ddp import resolve_device
+    from matforge.pipeline import synthesis_progress
 
     out = Path(out_dir)
     outdir.check_target(out, force)
+    if precision not in PRECISIONS:
+        raise UserError(f"--precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    if tile and tile < MIN_TILE:
+        raise UserError(f"--tile must be 0 (no tiling) or at least {MIN_TILE} pixels, got {tile}")
     dev = resolve_device(device)
-    model = load_model(model_path, dev)
+    path = resolve_model_path(model_path)
+    model = load_model(path, dev)
     scan, info = read_scan(scan_path, model.gamma)
-    maps, extra = estimate(model, scan, tta=tta)
-    maps = maps.to("cpu")
+    with synthesis_progress(progress) as bar:
+        maps, extra = estimate(model, scan, tta=tta, tile=tile, precision=precision, progress=bar)
     stage = outdir.begin(out, force)
     aux = []
     for name, t in extra.items():
@@ -227,15 +417,16 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
             continue
         scalar_uncertainty = name.startswith("uncertainty_") and name != "uncertainty_normal"
         value = t.sqrt() if scalar_uncertainty else t
-        write_png(stage / f"{name}.png", value.to("cpu"), bits=16, overwrite=True)
+        write_png(stage / f"{name}.png", value, bits=16, overwrite=True)
         aux.append({"file": f"{name}.png", "map": name, "format": "png", "bit_depth": 16,
                     "color_space": "scanner" if name == "delit" else "linear",
                     "meaning": ("delighting output (reference scanner encoding)" if name == "delit" else
                                 "1 - |mean normal| over the 8 flips/rotations" if name == "uncertainty_normal"
                                 else "standard deviation over the 8 flips/rotations")})
+    model_record = {"path": str(path), "shipped": path == SHIPPED_MODEL, "sha256": _sha256(path)}
     export_all(maps, stage, formats=list(formats), bits=bits, normal_convention=normal_convention,
-               config={"model": str(model_path), "tta": tta,
-                       "estimator": model.configs["estimator"].to_dict()["network"]},
+               config={"model": model_record, "tta": tta, "tile": tile, "precision": precision,
+                       "device": str(dev), "estimator": model.configs["estimator"].to_dict()["network"]},
                extra={"scan": info, "auxiliary": aux}, overwrite=True)
     outdir.commit(stage, out)
     return out

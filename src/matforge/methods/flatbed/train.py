@@ -338,12 +338,12 @@ def _generate(data_dir: Path, cfg: TrainConfig, matsynth: str | None) -> None:
 def train_command(out_dir: str | os.PathLike, data_dir: str | os.PathLike | None = None, *, preset_name: str = "small",
                   stage: str = "all", steps: int | None = None, batch: int | None = None, materials: int | None = None,
                   matsynth: str | None = None, nproc: int = 1, resume: bool = False, device: str = "auto") -> Path:
-    """``matforge train-flatbed``: simulate a data set (once) and train the delighting and estimator models.
+    """``matforge train-scan``: simulate a data set (once) and train the delighting and estimator models.
 
     Args:
         out_dir: run folder: ``delighting/`` and ``estimator/`` (checkpoints) and ``model.safetensors``.
         data_dir: the simulated data (default ``out_dir/data``); generated if it has no index yet.
-        preset_name: ``small`` (CPU, about a minute per stage) or ``paper`` (the supplementary's settings).
+        preset_name: ``small`` (CPU, about a minute per stage), ``ship`` (the shipped model) or ``paper``.
         stage: ``all``, ``delighting`` or ``estimator``.
         steps, batch: override the preset's steps and global batch.
         materials: override the number of procedural materials to generate.

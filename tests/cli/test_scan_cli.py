@@ -1,0 +1,99 @@
+"""``matforge scan`` with the shipped model: maps, uncertainty and manifest from a simulated scan with holes, and
+bad input answered with one line and exit code 2."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from matforge.cli.main import app
+from matforge.io.images import read_image, write_png
+from matforge.methods.flatbed.families import generate_material
+from matforge.methods.flatbed.infer import SHIPPED_MODEL
+from matforge.methods.flatbed.scanners import directional_scan, random_scanner
+
+runner = CliRunner()
+
+#: benchmarks/bench_flatbed.py draws held-out materials from this seed on; the shipped model never saw them.
+HELD_OUT_SEED = 10**6
+
+
+def invoke(*args):
+    return runner.invoke(app, [str(a) for a in args], catch_exceptions=False)
+
+
+def assert_one_line_error(result, *fragments: str) -> None:
+    assert result.exit_code == 2, result.output
+    lines = [ln for ln in result.output.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in result.output, result.output
+    assert all(f in lines[0] for f in fragments), lines[0]
+
+
+@pytest.fixture(scope="module")
+def lace(tmp_path_factory):
+    """A simulated 128 px scan of an unseen lace (holes where its opacity is 0), and its true opacity."""
+    torch.set_num_threads(1)
+    maps = generate_material("lace", 128, HELD_OUT_SEED + 7)
+    scan = directional_scan(maps, random_scanner(torch.Generator().manual_seed(HELD_OUT_SEED + 7)))
+    path = tmp_path_factory.mktemp("scan") / "lace.png"
+    write_png(path, scan[0], bits=16)
+    return path, maps.opacity[0, 0]
+
+
+@pytest.fixture(scope="module")
+def result(lace, tmp_path_factory):
+    out = tmp_path_factory.mktemp("res") / "lace"
+    r = invoke("scan", lace[0], "-o", out, "--formats", "png,gltf")
+    assert r.exit_code == 0, r.output
+    return out
+
+
+def test_scan_writes_maps_uncertainty_and_manifest(result):
+    """Without --model the shipped model runs: the six maps, the delit image, the five uncertainty maps, a glTF and
+    a manifest that names the shipped model by path and SHA-256."""
+    manifest = json.loads((result / "manifest.json").read_text())
+    files = {f["map"] for f in manifest["files"]}
+    assert {"diffuse", "normal", "specular", "roughness", "opacity", "transmittance"} <= files
+    aux = {a["file"] for a in manifest["auxiliary"]}
+    assert aux == {"delit.png"} | {f"uncertainty_{m}.png" for m in
+                                    ("normal", "specular", "roughness", "opacity", "transmittance")}
+    assert all((result / f).is_file() for f in aux) and list(result.rglob("*.gltf"))
+    model = manifest["config"]["model"]
+    assert model["shipped"] and model["path"] == str(SHIPPED_MODEL) and len(model["sha256"]) == 64
+
+
+def test_holes_are_less_opaque_than_threads(result, lace):
+    """Where the lace has holes (true opacity < 0.1) the estimated opacity is lower than on its threads (> 0.8)."""
+    truth = lace[1]
+    files = json.loads((result / "manifest.json").read_text())["files"]
+    name = next(f["file"] for f in files if f["map"] == "opacity" and f["format"] == "png" and "/" not in f["file"])
+    opacity, _ = read_image(result / name)
+    estimated = torch.from_numpy(opacity[..., 0])
+    holes, threads = estimated[truth < 0.1].mean(), estimated[truth > 0.8].mean()
+    assert (truth < 0.1).sum() > 100 and (truth > 0.8).sum() > 100
+    assert holes < threads - 0.2, (float(holes), float(threads))
+
+
+def test_bad_input_is_one_line(tmp_path, lace, result):
+    """A missing scan, a corrupt file, a bad --precision or --tile, an existing result without --force: one line,
+    exit code 2."""
+    assert_one_line_error(invoke("scan", tmp_path / "nope.png", "-o", tmp_path / "a"), "not found")
+    corrupt = tmp_path / "corrupt.png"
+    corrupt.write_bytes(b"\x89PNG\r\n\x1a\n" + b"\0" * 40)
+    assert_one_line_error(invoke("scan", corrupt, "-o", tmp_path / "b"), "corrupt.png")
+    assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "c", "--precision", "fp8"), "--precision")
+    assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "d", "--tile", "32"), "--tile")
+    assert_one_line_error(invoke("scan", lace[0], "-o", result), "--force")
+
+
+def test_train_scan_and_its_hidden_old_name():
+    """Training is `matforge train-scan` (listed in --help, with the ship preset); the old name `train-flatbed`
+    still runs the same command but is not listed."""
+    listing = invoke("--help").output
+    assert "train-scan" in listing and "train-flatbed" not in listing
+    for name in ("train-scan", "train-flatbed"):
+        r = invoke(name, "--help")
+        assert r.exit_code == 0 and "ship" in r.output
