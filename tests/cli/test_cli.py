@@ -54,7 +54,7 @@ def test_version():
 
 
 @pytest.mark.parametrize("command", ["capture", "expand", "render", "export", "example", "view", "bench", "scan",
-                                     "train-flatbed"])
+                                     "train-scan"])
 def test_help_everywhere(command):
     """Every command has --help."""
     r = invoke(command, "--help")
