@@ -98,6 +98,12 @@ CANDIDATES: dict[str, TrainConfig] = {
                                       log_every=50),
     "res-area-all-111": FAST.replace(network=NetworkConfig(width=0.125, base="heuristic"), align="area",
                                      steps_nr=1, iterations=10**6, preview_every=0, checkpoint_every=0, log_every=50),
+    "res-area-all-lr5e-5": FAST.replace(network=NetworkConfig(width=0.125, base="heuristic"), align="area",
+                                        lr=5e-5, iterations=10**6, preview_every=0, checkpoint_every=0, log_every=50),
+    "res-area-nr": FAST.replace(network=NetworkConfig(width=0.125, base="heuristic"), align="area", steps_ds=0,
+                                iterations=10**6, preview_every=0, checkpoint_every=0, log_every=50),
+    "res-area-r1": FAST.replace(network=NetworkConfig(width=0.125, base="heuristic"), align="area",
+                                lambda_render=1.0, iterations=10**6, preview_every=0, checkpoint_every=0, log_every=50),
 }
 
 

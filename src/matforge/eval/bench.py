@@ -168,7 +168,9 @@ METHODS: dict[str, Method] = {m.name: m for m in (
     Method("ablation-one-stream", "fast, one decoder for all maps (Sec. 4.3)", config=_fast_with(two_stream=False)),
     Method("ablation-adv-render", "fast, L_adv + L_render (eq. 11) (Sec. 4.3)", config=FAST.replace(loss="adv+render")),
     Method("ablation-adv-only", "fast, L_adv alone (Sec. 4.3)", config=FAST.replace(loss="adv")),
-    Method("pixel-aligned", "fast, pixel-aligned generator, 1x maps (Sec. 4.2)", config=_fast_with(pixel_aligned=True)),
+    # A base is enlarged 2x, so the 1x variant makes its maps from scratch, as the paper's does.
+    Method("pixel-aligned", "fast, pixel-aligned generator, 1x maps (Sec. 4.2)",
+           config=_fast_with(pixel_aligned=True, base="none")),
 )}
 
 

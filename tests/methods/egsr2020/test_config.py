@@ -24,12 +24,14 @@ def test_paper_preset_is_as_published():
 
 
 def test_fast_preset_is_smaller_than_paper():
-    """The fast preset keeps the paper's schedule, loss and renderer, shrinks the cost, and adds the guides."""
+    """The fast preset keeps the paper's schedule, loss and renderer, shrinks the cost, and adds the
+    heuristic base, the guides and L_render at the photo's pixels; the paper has none of them."""
     assert FAST.network.width < PAPER.network.width
     assert FAST.tile < PAPER.tile and FAST.iterations < PAPER.iterations
     assert (FAST.steps_nr, FAST.steps_ds, FAST.steps_d, FAST.loss) == (5, 1, 1, "adv+diffuse")
-    assert (FAST.guide, FAST.align) == ("heuristic", "upsample") and FAST.lambda_render > 0
+    assert (FAST.guide, FAST.align, FAST.network.base) == ("heuristic", "area", "heuristic") and FAST.lambda_render > 0
     assert (PAPER.guide, PAPER.align, PAPER.lambda_guide, PAPER.lambda_render) == ("guessed", "tile", 0.0, 0.0)
+    assert PAPER.network.base == "none"
     assert FAST.render_settings() == PAPER_RENDERER
 
 

@@ -46,8 +46,7 @@ GUIDES = ("guessed", "heuristic")
 #: What the L1 terms compare the 2x output with: the candidate tile at the photo's scale (the paper's
 #: adversarial expansion); the generator input's own region enlarged 2x (so the output follows the
 #: photo's layout at twice its resolution); or that region at the photo's own size, the 2x maps and
-#: their render averaged over 2x2 blocks (the photo as the area average of a twice finer surface; the
-#: discriminator then sees the averaged render beside the generator input).
+#: their render averaged over 2x2 blocks (the photo as the area average of a twice finer surface).
 ALIGNS = ("tile", "upsample", "area")
 
 
@@ -140,9 +139,6 @@ class TrainConfig:
             raise UserError("lambda_guide needs guide='heuristic' (the guessed diffuse map has no other maps)")
         if self.align not in ALIGNS:
             raise UserError(f"align must be one of {', '.join(ALIGNS)}, got {self.align!r}")
-        if self.align == "area" and not self.network.pixel_aligned and self.input_size < 32:
-            raise UserError(f"align='area' shows the discriminator the {self.input_size}px generator input; "
-                            f"it needs at least 32 px (tile >= 64)")
         if self.network.base != "none" and self.align == "tile":
             raise UserError("a generator with a base follows the photo's layout at 2x; use align='upsample' or 'area'")
         if self.lambda_guide < 0 or self.lambda_render < 0:
@@ -193,14 +189,17 @@ class TrainConfig:
 PAPER = TrainConfig()
 
 #: For CPUs, chosen with ``benchmarks/bench_fast_preset.py`` (numbers in ``benchmarks/README.md``): 1/8
-#: of the width, 128² tiles, lr 2e-4, the paper's 5:1:1 schedule and renderer, plus three additions
-#: that made short runs much better than the paper's loss: the heuristic method's maps as L1 guides
-#: (its diffuse for L_d; its specular, roughness and normal), L_render (eq. 11) with weight 3 and
-#: λ_adv 0.02, all aligned with the generator input enlarged 2x. Photos are linearised with the exact
-#: sRGB curve. 1400 iterations plus the 2048² maps of a 1024² photo fit in 10 minutes on 2 cores.
-FAST = TrainConfig(network=NetworkConfig(width=0.125), tile=128, iterations=1400, lr=2e-4, lambda_adv=0.02,
-                   guide="heuristic", lambda_guide=1.0, lambda_render=3.0, align="upsample", photo_curve="srgb",
-                   preview_every=200, checkpoint_every=200)
+#: of the width, 128² tiles, lr 2e-4, the paper's 5:1:1 schedule and renderer, plus matforge's additions
+#: (none of them in the paper): the decoders output corrections of the heuristic method's maps
+#: (``network.base``, :mod:`~matforge.methods.egsr2020.residual`) instead of the maps, so training
+#: starts from a complete estimate; the heuristic's maps as L1 guides (its diffuse for L_d; its
+#: specular, roughness and normal); L_render (eq. 11) with weight 1 and λ_adv 0.02; all compared at
+#: the photo's own pixels, the 2x maps and render averaged over 2x2 blocks (``align="area"``).
+#: Photos are linearised with the exact sRGB curve. 1400 iterations plus the 2048² maps of a 1024²
+#: photo fit in 10 minutes on 2 cores.
+FAST = TrainConfig(network=NetworkConfig(width=0.125, base="heuristic"), tile=128, iterations=1400, lr=2e-4,
+                   lambda_adv=0.02, guide="heuristic", lambda_guide=1.0, lambda_render=1.0, align="area",
+                   photo_curve="srgb", preview_every=200, checkpoint_every=200)
 
 PRESETS: dict[str, TrainConfig] = {"paper": PAPER, "fast": FAST}
 

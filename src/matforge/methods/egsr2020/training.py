@@ -268,11 +268,13 @@ class Trainer:
             else:
                 hr, ds = (out, fixed) if stepped == "nr" else (fixed, out)
             fake, (diffuse, specular, roughness, normal) = self._render(hr, ds, points, base)
+            seen = fake
             if area:
-                # The photo's pixels are 2x2 blocks of the maps' (ALIGNS).
+                # The photo's pixels are 2x2 blocks of the maps' (ALIGNS); the discriminator still sees
+                # the 2x render beside the candidate tile.
                 fake, diffuse, specular, roughness, normal = (F.avg_pool2d(t, 2) for t in
                                                               (fake, diffuse, specular, roughness, normal))
-            loss, adv, second = generator_loss(cfg.loss, cfg.lambda_adv, self._logits(fake), diffuse=diffuse,
+            loss, adv, second = generator_loss(cfg.loss, cfg.lambda_adv, self._logits(seen), diffuse=diffuse,
                                                guessed=guess[:, :3], render=fake, photo=x)
             if cfg.lambda_render:
                 loss = loss + cfg.lambda_render * render_loss(fake, x)
@@ -282,7 +284,7 @@ class Trainer:
             for opt in opts:
                 opt.step()
                 opt.zero_grad(set_to_none=True)  # frees the gradients before the next forward
-            last = (loss.detach(), adv.detach(), None if second is None else second.detach(), fake.detach())
+            last = (loss.detach(), adv.detach(), None if second is None else second.detach(), seen.detach())
         self.discriminator.requires_grad_(True)
         return last
 
@@ -290,8 +292,7 @@ class Trainer:
         """A render with the current weights (only when no generator step ran this iteration)."""
         with torch.no_grad():
             hr, ds = self.generator.decode(self._features(x_c))
-            fake = self._render(hr, ds, points, base)[0]
-            return F.avg_pool2d(fake, 2) if self.config.align == "area" else fake
+            return self._render(hr, ds, points, base)[0]
 
     def iteration(self) -> torch.Tensor:
         """One training iteration (tile, 5:1:1 steps); returns the losses of :func:`loss_names`, detached."""
@@ -306,11 +307,9 @@ class Trainer:
                 return F.interpolate(centre_crop(t, cfg.input_size), scale_factor=2, mode="bilinear")
 
             points, guess, target = enlarge(points), enlarge(guess), enlarge(x)
-        real = x
         if cfg.align == "area" and not cfg.network.pixel_aligned:
             points = self.points2x_crop(*self.corner)
             guess, target = centre_crop(guess, cfg.input_size), x_c
-            real = x_c
 
         logged: list[torch.Tensor] = []
         last = None
@@ -325,7 +324,7 @@ class Trainer:
 
         loss_d = nan
         for _ in range(cfg.steps_d):
-            logits = self._logits(torch.cat([real, fake], dim=0))
+            logits = self._logits(torch.cat([x, fake], dim=0))
             loss_d = discriminator_loss(logits[:1], logits[1:])
             opt = self.state.optimizers["d"]
             loss_d.backward()
