@@ -146,15 +146,16 @@ def inference_seconds(width: float, side: int = 1024) -> float:
 
 
 def run_candidate(name: str, cfg: TrainConfig, photo: torch.Tensor, true: MaterialMaps, exposed: RenderSettings,
-                  budgets: list[float]) -> list[dict]:
-    """Train until the last budget; evaluate whenever the training time passes a budget."""
+                  budgets: list[float], iterations: bool = False) -> list[dict]:
+    """Train until the last budget; evaluate whenever the training time (or, with ``iterations``, the
+    iteration count: comparable on a shared machine) passes a budget."""
     points: list[dict] = []
     pending = sorted(budgets)
     clock = {"start": time.perf_counter(), "eval": 0.0}
 
     def on_iteration(iteration: int, trainer) -> bool:
         trained = time.perf_counter() - clock["start"] - clock["eval"]
-        if trained < pending[0]:
+        if (iteration if iterations else trained) < pending[0]:
             return False
         t = time.perf_counter()
         err = gan_rmse(trainer.generator, photo, cfg, true, exposed)
@@ -182,7 +183,8 @@ def markdown(results: dict) -> str:
     for (name, budget), per in sorted(rows.items(), key=lambda kv: (kv[0][0], kv[0][1])):
         cells = [f"{per[m]['iterations']} | {per[m]['rmse']:.4f}" if m in per else "– | –" for m in mats]
         mean = sum(p["rmse"] for p in per.values()) / len(per)
-        lines.append(f"| {name} | {budget:.0f} s | " + " | ".join(cells) + f" | {mean:.4f} |")
+        unit = "it" if results.get("iterations") else "s"
+        lines.append(f"| {name} | {budget:.0f} {unit} | " + " | ".join(cells) + f" | {mean:.4f} |")
     for method in ("heuristic", "flat"):
         vals = [results["materials"][m][method] for m in mats]
         cells = [f"– | {v['rmse']:.4f}" for v in vals]
@@ -210,6 +212,8 @@ def main() -> None:
     ap.add_argument("--candidates", default="fast,w0.125-t128-lr2e-4",
                     help=f"comma-separated, from: {', '.join(CANDIDATES)}")
     ap.add_argument("--budgets", default="60,120", help="training seconds at which to evaluate")
+    ap.add_argument("--iterations", action="store_true",
+                    help="the budgets are iteration counts, not seconds (for a machine shared with other jobs)")
     ap.add_argument("--paper-budget", type=float, default=120.0, help="train the paper preset this long (0: skip)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--readme", action="store_true", help="write the table into benchmarks/README.md")
@@ -219,7 +223,7 @@ def main() -> None:
     budgets = [float(b) for b in args.budgets.split(",")]
     names = [c for c in args.candidates.split(",") if c]
 
-    results = {"size": args.size, "threads": args.threads, "budgets_s": budgets,
+    results = {"size": args.size, "threads": args.threads, "budgets_s": budgets, "iterations": args.iterations,
                "candidates": {n: CANDIDATES[n].to_dict() for n in names}, "materials": {}, "inference_s": {}}
     for mat in args.materials.split(","):
         true = material(mat, args.size, seed=0)
@@ -235,7 +239,7 @@ def main() -> None:
             entry[method] = {"rmse": novel_rmse(maps, exposed, true, exposed), "seconds": seconds}
             print(f"  {method:22s} {seconds:6.1f} s            rmse {entry[method]['rmse']:.4f}", flush=True)
         for name in names:
-            entry["gan"] += run_candidate(name, CANDIDATES[name], photo, true, exposed, budgets)
+            entry["gan"] += run_candidate(name, CANDIDATES[name], photo, true, exposed, budgets, args.iterations)
         if args.paper_budget > 0:
             paper = PAPER.replace(iterations=10**6, preview_every=0, checkpoint_every=0)
             entry["gan"] += run_candidate("paper", paper, photo, true, exposed, [args.paper_budget])

@@ -195,11 +195,12 @@ PAPER = TrainConfig()
 #: starts from a complete estimate; the heuristic's maps as L1 guides (its diffuse for L_d; its
 #: specular, roughness and normal); L_render (eq. 11) with weight 1 and λ_adv 0.02; all compared at
 #: the photo's own pixels, the 2x maps and render averaged over 2x2 blocks (``align="area"``).
-#: Photos are linearised with the exact sRGB curve. 1400 iterations plus the 2048² maps of a 1024²
-#: photo fit in 10 minutes on 2 cores.
-FAST = TrainConfig(network=NetworkConfig(width=0.125, base="heuristic"), tile=128, iterations=1400, lr=2e-4,
+#: Photos are linearised with the exact sRGB curve. 400 iterations: the novel-light error was lowest
+#: at 150-700 iterations and rose again by 1,450 (red_bricks 512²: 0.1024 at 358, 0.1131 at 1,457);
+#: with the 2048² maps of a 1024² photo they take a few minutes on 2 cores.
+FAST = TrainConfig(network=NetworkConfig(width=0.125, base="heuristic"), tile=128, iterations=400, lr=2e-4,
                    lambda_adv=0.02, guide="heuristic", lambda_guide=1.0, lambda_render=1.0, align="area",
-                   photo_curve="srgb", preview_every=200, checkpoint_every=200)
+                   photo_curve="srgb", preview_every=100, checkpoint_every=100)
 
 PRESETS: dict[str, TrainConfig] = {"paper": PAPER, "fast": FAST}
 
