@@ -159,6 +159,7 @@ def test_interrupted_and_resumed_equals_straight(tmp_path):
     for the rest: identical weights, Adam states and history. Resuming with other options or another
     photo is refused."""
     photo = _photo()
+    handler = signal.getsignal(signal.SIGINT)  # ignored when the tests run in a background job
     straight = train(photo, TINY, out_dir=tmp_path / "a", progress=False)
     for name in ("model.safetensors", "model.json", "preview.png", "training_curves.png", CHECKPOINT_NAME):
         assert (tmp_path / "a" / name).is_file(), name
@@ -170,7 +171,7 @@ def test_interrupted_and_resumed_equals_straight(tmp_path):
     half = train(photo, TINY, out_dir=tmp_path / "b", progress=False, callback=interrupt)
     assert half.status == "interrupted" and half.iteration == TINY.iterations // 2
     assert (tmp_path / "b" / CHECKPOINT_NAME).is_file() and not (tmp_path / "b" / "model.safetensors").exists()
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is handler  # the run's own handler is gone again
 
     with pytest.raises(UserError, match="other training options"):
         train(photo, TINY.replace(lr=1e-3), out_dir=tmp_path / "b", progress=False, resume=True)
