@@ -397,7 +397,7 @@ app.command("train-flatbed", hidden=True)(train_scan)
 def bench(
     suite: str = typer.Option(..., help="procedural, supertuxkart, glmark2 or photos."),
     methods: str = typer.Option("flat,heuristic,fast", help="Comma-separated: flat, heuristic, fast, paper, "
-                                                             "pixel-aligned, brute-force, ablation-*."),
+                                                             "pixel-aligned, brute-force, joint-quilt, ablation-*."),
     budget: str = typer.Option("120", help="Wall-clock seconds per learned capture; several: 60,120."),
     out: Path = typer.Option(..., "-o", "--out", help="Output folder (results.json, report.md, figures)."),
     size: Optional[int] = typer.Option(None, help="Side of the suite's photos."),

@@ -8,5 +8,6 @@
   fetch``) as safetensors, with no downloads at run time;
 - :mod:`~matforge.eval.suites`: seeded procedural, SuperTuxKart, glmark2 and photo suites;
 - :mod:`~matforge.eval.quilting` and :mod:`~matforge.eval.baselines`: image quilting and the flat,
-  heuristic and brute-force (per-map synthesis) baselines of the paper's Sec. 4.2.
+  heuristic, brute-force (per-map synthesis, the paper's Sec. 4.2) and joint-quilt (all maps
+  synthesised together, its control) baselines.
 """
