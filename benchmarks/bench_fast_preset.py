@@ -104,6 +104,10 @@ CANDIDATES: dict[str, TrainConfig] = {
                                 iterations=10**6, preview_every=0, checkpoint_every=0, log_every=50),
     "res-area-r1": FAST.replace(network=NetworkConfig(width=0.125, base="heuristic"), align="area",
                                 lambda_render=1.0, iterations=10**6, preview_every=0, checkpoint_every=0, log_every=50),
+    # Variations of the current preset.
+    "fast-111": FAST.replace(steps_nr=1, iterations=10**6, preview_every=0, checkpoint_every=0, log_every=50),
+    "fast-guide2": FAST.replace(lambda_guide=2.0, iterations=10**6, preview_every=0, checkpoint_every=0,
+                                log_every=50),
 }
 
 
