@@ -25,7 +25,6 @@ and the arguments, so a result can be re-run from its own file.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import sys
 import time
@@ -37,7 +36,7 @@ from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps
 from matforge.methods.flatbed.evaluate import KINDS, SCALAR_MAPS, render_metrics, scanner_spread
 from matforge.methods.flatbed.families import ALL_FAMILIES, generate_material
-from matforge.methods.flatbed.infer import estimate, load_model
+from matforge.methods.flatbed.infer import estimate, file_sha256, load_model
 from matforge.methods.flatbed.scanners import SCANNERS, directional_scan, random_scanner
 
 
@@ -131,7 +130,7 @@ def main(argv: list[str] | None = None) -> dict:
     # The summary of the first version of this benchmark (normal degrees, MAE per map), kept for comparisons.
     legacy = {who: {"normal_deg": render[who]["normal/deg"], **{n: render[who][f"{n}/mae"] for n in SCALAR_MAPS}}
               for who in ("model", "baseline")}
-    digest = hashlib.sha256(Path(model.path).read_bytes()).hexdigest()
+    digest = file_sha256(Path(model.path))
     result = {"checkpoint": {"path": str(model.path), "sha256": digest}, "args": vars(a),
               "materials": a.materials, "size": a.size, "tta": not a.no_tta,
               "seconds_per_scan": seconds / a.materials, **legacy, "render": render, "per_material": rows,

@@ -60,11 +60,14 @@ def base_from_maps(maps: MaterialMaps, height_scale: float | list[float]) -> tor
     return torch.cat([maps.diffuse, spec, maps.roughness, maps.height * (scale / PAPER_HEIGHT_SCALE)], dim=1)
 
 
-def heuristic_base(photo_linear: torch.Tensor, settings: RenderSettings) -> torch.Tensor:
-    """The heuristic method's maps of a linear photo ``(B, 3, H, W)`` as a base at the photo's size."""
+def heuristic_base(photo_linear: torch.Tensor, settings: RenderSettings,
+                   maps: MaterialMaps | None = None) -> torch.Tensor:
+    """The heuristic method's maps of a linear photo ``(B, 3, H, W)`` as a base at the photo's size
+    (``maps``: those maps, when the caller already has them)."""
     from matforge.methods.heuristic import HEIGHT_RELIEF, heuristic_maps
 
-    maps = heuristic_maps(photo_linear.detach().float().cpu(), settings=settings)
+    if maps is None:
+        maps = heuristic_maps(photo_linear.detach().float().cpu(), settings=settings)
     return base_from_maps(maps, HEIGHT_RELIEF * photo_linear.shape[-1]).to(photo_linear.device)
 
 

@@ -158,17 +158,19 @@ class Trainer:
         self.photo = photo.to(device, torch.float32)
         h, w = photo.shape[-2:]
         self.points = surface_points(h, w, pixel_centers=self.settings.pixel_centers, device=device)
+        heur = None
+        if config.guide == "heuristic" or config.network.base == "heuristic":
+            from matforge.methods.heuristic import heuristic_maps
+
+            heur = heuristic_maps(self.photo.cpu(), settings=self.settings)  # once, for the guides and the base
         if config.guide == "guessed":
             self.guess = guessed_diffuse(self.photo, config.guess_kernel, config.guess_sigma)
         else:
             # The heuristic's maps of the whole photo: diffuse (3), specular, roughness, normal (3).
-            from matforge.methods.heuristic import heuristic_maps
-
-            h = heuristic_maps(self.photo.cpu(), settings=self.settings)
-            self.guess = torch.cat([h.diffuse, h.specular[:, :1], h.roughness, h.normal], dim=1).to(device)
+            self.guess = torch.cat([heur.diffuse, heur.specular[:, :1], heur.roughness, heur.normal], dim=1).to(device)
         # With a base the decoders output corrections of the heuristic's maps enlarged 2x (residual.py).
-        self.base = (enlarge_base(heuristic_base(self.photo, self.settings)) if config.network.base == "heuristic"
-                     else None)
+        self.base = (enlarge_base(heuristic_base(self.photo, self.settings, heur).to(device))
+                     if config.network.base == "heuristic" else None)
         self.corner = (0, 0)
         self.points2x: torch.Tensor | None = None
 
@@ -208,17 +210,19 @@ class Trainer:
             h, w = self.photo.shape[-2:]
             self.points2x = surface_points(2 * h, 2 * w, pixel_centers=self.settings.pixel_centers,
                                            device=self.device)
-        offset, side = (self.config.tile - self.config.input_size) // 2, 2 * self.config.input_size
-        r, c = 2 * (top + offset), 2 * (left + offset)
-        return self.points2x[..., r : r + side, c : c + side]
+        return self.points2x[self._output_window(top, left)]
 
     def base_crop(self, top: int, left: int) -> torch.Tensor | None:
         """The 2x base under the generator input of the candidate tile at ``(top, left)`` (or None)."""
         if self.base is None:
             return None
+        return self.base[self._output_window(top, left)]
+
+    def _output_window(self, top: int, left: int) -> tuple:
+        """Index of the 2x output of the candidate tile at ``(top, left)`` in a twice-as-large image."""
         offset, side = (self.config.tile - self.config.input_size) // 2, 2 * self.config.input_size
         r, c = 2 * (top + offset), 2 * (left + offset)
-        return self.base[..., r : r + side, c : c + side]
+        return (Ellipsis, slice(r, r + side), slice(c, c + side))
 
     def _features(self, x_c: torch.Tensor) -> torch.Tensor:
         with self._amp():

@@ -365,7 +365,8 @@ def read_scan(path: str | os.PathLike, gamma: float) -> tuple[torch.Tensor, dict
     return t, info
 
 
-def _sha256(path: Path) -> str:
+def file_sha256(path: Path) -> str:
+    """SHA-256 of a file, read in 1 MiB blocks (recorded with results made by a model file)."""
     digest = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
@@ -423,7 +424,7 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
                     "meaning": ("delighting output (reference scanner encoding)" if name == "delit" else
                                 "1 - |mean normal| over the 8 flips/rotations" if name == "uncertainty_normal"
                                 else "standard deviation over the 8 flips/rotations")})
-    model_record = {"path": str(path), "shipped": path == SHIPPED_MODEL, "sha256": _sha256(path)}
+    model_record = {"path": str(path), "shipped": path == SHIPPED_MODEL, "sha256": file_sha256(path)}
     export_all(maps, stage, formats=list(formats), bits=bits, normal_convention=normal_convention,
                config={"model": model_record, "tta": tta, "tile": tile, "precision": precision,
                        "device": str(dev), "estimator": model.configs["estimator"].to_dict()["network"]},
