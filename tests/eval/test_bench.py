@@ -163,3 +163,18 @@ def test_mean_table_averages_successful_cases():
 
     table = report.mean_table([rec("a", 0.1), rec("b", 0.3), rec("c", None, "failed")])
     assert "| m | 2 | 1 | – | 0.2000 | 1.000 | 2.0 |" in table
+
+
+def test_seed_draws_other_procedural_materials():
+    """--seed gives other materials of the same generators; the photos suite has no seed; negative seeds
+    are refused."""
+    a = bench.load_cases("procedural", 32, 2)
+    b = bench.load_cases("procedural", 32, 2, seed=1)
+    assert [c.name for c in a] == [c.name for c in b]
+    assert not torch.allclose(a[0].maps.diffuse, b[0].maps.diffuse)
+    assert torch.equal(bench.load_cases("procedural", 32, 2, seed=0)[0].photo, a[0].photo)
+    with pytest.raises(UserError, match="photos suite"):
+        bench.load_cases("photos", 32, 1, seed=1)
+    with pytest.raises(UserError, match="seed"):
+        bench.load_cases("procedural", 32, 1, seed=-1)
+    assert "--seed 3" in bench._command_line("procedural", ["heuristic"], None, "out", 32, 1, None, 3)

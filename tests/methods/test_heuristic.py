@@ -149,3 +149,27 @@ def test_blown_out_photo_is_a_user_error():
     """A photo that is clipped almost everywhere cannot be estimated and says so."""
     with pytest.raises(UserError, match="clipped"):
         heuristic_maps(torch.ones(1, 3, 32, 32))
+
+
+def test_relief_scales_the_normals_and_keeps_the_input_view(bricks):
+    """``relief`` scales the normals' slopes (0 = flat) and leaves the height; the diffuse compensates the
+    tilt's diffuse shading, so the input view stays close to the photo (the highlight on the tilted
+    facets is what changes) while novel lights see different reliefs."""
+    _, photo, clean, settings, maps = bricks
+    flat = heuristic_maps(photo, settings=settings, relief=0.0)
+    half = heuristic_maps(photo, settings=settings, relief=0.5)
+    assert torch.equal(flat.height, maps.height) and torch.equal(half.height, maps.height)
+    assert torch.allclose(flat.normal[:, 2], torch.ones(1, 128, 128))
+    slope = lambda m: m.normal[:, :2] / m.normal[:, 2:]  # noqa: E731
+    assert torch.allclose(slope(half), 0.5 * slope(maps), atol=1e-5)
+    assert half.extra["height_scale"] == pytest.approx(0.5 * maps.extra["height_scale"])
+    own = _rmse(render(maps, settings), clean)
+    assert _rmse(render(half, settings), clean) < 1.2 * own and _rmse(render(flat, settings), clean) < 1.5 * own
+    novel = lambda m: torch.stack(list(render_novel(m, settings).values()))  # noqa: E731
+    assert _rmse(novel(flat), novel(maps)) > 0.01
+
+
+@pytest.mark.parametrize("relief", [-0.5, float("nan"), "1"])
+def test_bad_relief_is_a_user_error(bricks, relief):
+    with pytest.raises(UserError, match="relief"):
+        heuristic_maps(bricks[1], relief=relief)

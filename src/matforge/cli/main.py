@@ -402,6 +402,8 @@ def bench(
     out: Path = typer.Option(..., "-o", "--out", help="Output folder (results.json, report.md, figures)."),
     size: Optional[int] = typer.Option(None, help="Side of the suite's photos."),
     limit: Optional[int] = typer.Option(None, help="At most this many materials."),
+    seed: Optional[int] = typer.Option(None, help="Seed of the simulated suites: other procedural materials "
+                                                  "and photo noise (default 0)."),
     device: str = typer.Option("auto", help="cpu, cuda or auto."),
     threads: Optional[int] = typer.Option(None, help="torch CPU threads during the run."),
     force: bool = typer.Option(False, help="Replace existing results."),
@@ -411,7 +413,7 @@ def bench(
         from matforge.eval.bench import bench_command
 
         path = bench_command(suite, methods, budget, out, size=size, limit=limit, force=force, device=device,
-                             threads=threads)
+                             threads=threads, seed=seed)
     except UserError as e:
         _fail(str(e))
     typer.echo(f"wrote {path}")

@@ -210,8 +210,9 @@ def parse_budgets(budget: str | float | Iterable[float] | None) -> list[float | 
     return values
 
 
-def load_cases(suite: str, size: int | None, limit: int | None) -> list[Case]:
-    """The first ``limit`` cases of ``suite`` at ``size`` px (the suite's own default size when ``None``)."""
+def load_cases(suite: str, size: int | None, limit: int | None, seed: int | None = None) -> list[Case]:
+    """The first ``limit`` cases of ``suite`` at ``size`` px (the suite's own default size when ``None``);
+    ``seed`` draws other procedural materials and other photo noise (the suite's default: 0)."""
     if suite not in SUITES:
         raise UserError(f"unknown suite {suite!r}; use one of {', '.join(SUITES)}")
     if limit is not None and limit < 1:
@@ -219,6 +220,12 @@ def load_cases(suite: str, size: int | None, limit: int | None) -> list[Case]:
     if size is not None and size < 32:
         raise UserError(f"--size must be at least 32 pixels, got {size}")
     kwargs: dict = {} if size is None else {"size": size}
+    if seed is not None:
+        if suite == "photos":
+            raise UserError("the photos suite is fixed; --seed applies to the simulated suites")
+        if seed < 0:
+            raise UserError(f"--seed must be non-negative, got {seed}")
+        kwargs["seed"] = seed
     if suite == "procedural" and limit is not None:
         kwargs["n"] = limit
     if suite == "supertuxkart" and limit is not None:
@@ -520,7 +527,8 @@ def run_bench(cases: list[Case], methods: list[str], budgets: list[float | None]
 
 def bench_command(suite: str, methods: str | Iterable[str], budget: str | float | None, out_dir: str | Path,
                   size: int | None = None, limit: int | None = None, force: bool = False, *,
-                  device: str = "auto", threads: int | None = None, progress: bool = True) -> Path:
+                  device: str = "auto", threads: int | None = None, progress: bool = True,
+                  seed: int | None = None) -> Path:
     """``matforge bench``: run ``methods`` over ``suite`` and write results.json, report.md and figures.
 
     Args:
@@ -531,6 +539,7 @@ def bench_command(suite: str, methods: str | Iterable[str], budget: str | float 
         out_dir: the result folder (refused when it holds results, unless ``force``).
         size: photo side in pixels (default: the suite's).
         limit: use only the first ``limit`` cases.
+        seed: the simulated suites' seed (other procedural materials, other photo noise; default 0).
         device: ``auto``, ``cpu`` or ``cuda`` for the GAN.
         threads: torch CPU threads for the run (default: torch's). On a machine whose cores are
             shared, one thread can train several times faster than two that contend with other jobs.
@@ -548,10 +557,10 @@ def bench_command(suite: str, methods: str | Iterable[str], budget: str | float 
         raise UserError(f"--threads must be at least 1, got {threads}")
     out = Path(out_dir)
     outdir.check_target(out, force)
-    cases = load_cases(suite, size, limit)
+    cases = load_cases(suite, size, limit, seed)
     stage = outdir.begin(out, force)
-    meta = {"command": _command_line(suite, names, budget, out, size, limit, threads), "suite": suite,
-            "size": size, "limit": limit, "methods": names, "budgets": budgets, "device": device,
+    meta = {"command": _command_line(suite, names, budget, out, size, limit, threads, seed), "suite": suite,
+            "size": size, "limit": limit, "seed": seed, "methods": names, "budgets": budgets, "device": device,
             "machine": machine_info(),
             "method_descriptions": {n: METHODS[n].description for n in names},
             "configs": {n: METHODS[n].config.to_dict() for n in names if METHODS[n].learned},
@@ -581,7 +590,7 @@ def bench_command(suite: str, methods: str | Iterable[str], budget: str | float 
     return outdir.commit(stage, out)
 
 
-def _command_line(suite, names, budget, out, size, limit, threads) -> str:
+def _command_line(suite, names, budget, out, size, limit, threads, seed=None) -> str:
     parts = ["matforge", "bench", "--suite", suite, "--methods", ",".join(names)]
     if budget is not None:
         parts += ["--budget", str(budget)]
@@ -591,4 +600,6 @@ def _command_line(suite, names, budget, out, size, limit, threads) -> str:
         parts += ["--limit", str(limit)]
     if threads is not None:
         parts += ["--threads", str(threads)]
+    if seed is not None:
+        parts += ["--seed", str(seed)]
     return " ".join(parts + ["-o", str(out)])

@@ -182,7 +182,7 @@ def _gaussian(x: torch.Tensor, sigma: float) -> torch.Tensor:
     return blur(x, k, sigma, border="normalized")
 
 
-def _one(photo: torch.Tensor, settings: RenderSettings) -> dict[str, torch.Tensor]:
+def _one(photo: torch.Tensor, settings: RenderSettings, relief: float) -> dict[str, torch.Tensor]:
     _, _, h, w = photo.shape
     if float((photo.amax(dim=1) < CLIP_LEVEL).float().mean()) < 0.05:
         raise UserError("the photo is almost entirely clipped (over-exposed); take it with a shorter exposure")
@@ -212,7 +212,7 @@ def _one(photo: torch.Tensor, settings: RenderSettings) -> dict[str, torch.Tenso
     lum = luminance(flat)
     smooth = _gaussian(lum, max(1.0, w / 256.0))
     height = _percentile_rescale(smooth - _gaussian(smooth, max(1.0, w / 32.0)))
-    normal = height_to_normal(height, scale=HEIGHT_RELIEF * w)
+    normal = height_to_normal(height, scale=HEIGHT_RELIEF * relief * w)
     # Tilted normals receive less flash light; brighten the diffuse to keep the photo's shading.
     l, _, _ = light_and_view(surface_points(h, w, pixel_centers=settings.pixel_centers, device=photo.device,
                                             dtype=photo.dtype), settings)
@@ -235,8 +235,13 @@ def _one(photo: torch.Tensor, settings: RenderSettings) -> dict[str, torch.Tenso
                 fit=torch.tensor([a, s_g, r_g]))
 
 
-def heuristic_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PAPER) -> MaterialMaps:
+def heuristic_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PAPER, relief: float = 1.0) -> MaterialMaps:
     """Material maps from one linear flash photo ``(B, 3, H, W)`` taken under ``settings``.
+
+    ``relief`` scales the normals' relief (the normal map's scale is ``relief · HEIGHT_RELIEF · W``;
+    1 = the method as described above, 0 = flat normals); the diffuse keeps compensating the tilt's
+    diffuse shading, so the input view changes only where the highlight falls on tilted facets. The
+    height map is the same for all values; ``extra["height_scale"]`` is the normal map's scale.
 
     The photo must be on the scale of ``settings`` (a white Lambertian sample lit head-on gives
     ``intensity · 2^exposure``). Returns diffuse, specular (1 channel), roughness, height and an
@@ -244,11 +249,14 @@ def heuristic_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PAP
     specular, roughness) of each image's highlight fit, ``(B, 3)``.
     """
     _check_photo(linear_photo)
+    if not (isinstance(relief, (int, float)) and math.isfinite(relief) and relief >= 0):
+        raise UserError(f"relief must be a non-negative number (1 = the heuristic's own), got {relief!r}")
     photo = linear_photo.detach().clamp_min(0.0)
-    parts = [_one(photo[i:i + 1], settings) for i in range(photo.shape[0])]
+    parts = [_one(photo[i:i + 1], settings, float(relief)) for i in range(photo.shape[0])]
     maps = {k: torch.cat([p[k] for p in parts]) for k in parts[0] if k != "fit"}
     fit = torch.stack([p["fit"] for p in parts])
-    return MaterialMaps(**maps, extra={"method": "heuristic", "fit": fit, "settings": settings.to_dict()})
+    return MaterialMaps(**maps, extra={"method": "heuristic", "fit": fit, "settings": settings.to_dict(),
+                                       "height_scale": HEIGHT_RELIEF * relief * photo.shape[-1]})
 
 
 def flat_baseline(linear_photo: torch.Tensor, *, settings: RenderSettings = PAPER) -> MaterialMaps:

@@ -19,6 +19,7 @@ def test_paper_preset_is_as_published():
     assert p.photo_curve == "gamma2.2"
     assert (p.guess_kernel, p.guess_sigma) == (101, 101.0)
     assert p.network == NetworkConfig(width=1.0, two_stream=True, train_encoder=False, pixel_aligned=False)
+    assert (p.network.base, p.network.base_relief, p.clip_level) == ("none", 1.0, None)
     assert p.render_settings() == PAPER_RENDERER
     assert (p.autocast, p.channels_last, p.compile) == (None, False, False)
 
@@ -51,7 +52,7 @@ def test_pixel_aligned_generator_sees_the_candidate_tile():
 
 @pytest.mark.parametrize("changes", [dict(tile=100), dict(tile=8), dict(lr=0.0), dict(loss="l2"),
                                      dict(renderer="scanner"), dict(autocast="fp16"), dict(steps_nr=-1),
-                                     dict(photo_curve="log")])
+                                     dict(photo_curve="log"), dict(clip_level=0.0), dict(clip_level=1.5)])
 def test_bad_options_are_user_errors(changes):
     """Invalid options raise UserError naming the option."""
     with pytest.raises(UserError, match=next(iter(changes))):

@@ -107,6 +107,20 @@ def test_heuristic_base_reproduces_the_heuristic():
     assert torch.allclose(base_from_maps(maps, HEIGHT_RELIEF * 64), base)
 
 
+def test_heuristic_base_with_a_relief_scales_its_height():
+    """A base of relief 0.5 is the heuristic's maps of that relief: half the height in paper units, the
+    relief's normals read back, and a negative relief is refused by the config."""
+    true = preset("red_bricks", 64, seed=0)
+    photo = to_linear(flash_photo(true, PAPER, curve="srgb", bits=8, seed=0)[0], "srgb")
+    full, half = heuristic_base(photo, PAPER), heuristic_base(photo, PAPER, relief=0.5)
+    assert torch.allclose(half[:, 5:], 0.5 * full[:, 5:], atol=1e-6)
+    maps = heuristic_maps(photo, settings=PAPER, relief=0.5)
+    *_, n = combine(torch.zeros(1, 2, 64, 64), torch.zeros(1, 4, 64, 64), _logits(half))
+    assert torch.allclose(n, maps.normal, atol=1e-5)
+    with pytest.raises(UserError, match="base_relief"):
+        NetworkConfig(base="heuristic", base_relief=-1.0)
+
+
 def _zero_generator(config: NetworkConfig) -> Generator:
     """A generator whose last convolutions are zero: tanh(0) = 0, so its maps are its base."""
     g = Generator(config)
@@ -115,15 +129,16 @@ def _zero_generator(config: NetworkConfig) -> Generator:
     return g.eval()
 
 
-def test_synthesis_with_a_base_starts_from_the_heuristic_and_tiles_exactly():
-    """A zero-output generator with a base returns the heuristic's maps enlarged 2x (their 2x2 means are
-    the heuristic's), and tiled synthesis equals untiled."""
+@pytest.mark.parametrize("relief", [1.0, 0.5])
+def test_synthesis_with_a_base_starts_from_the_heuristic_and_tiles_exactly(relief):
+    """A zero-output generator with a base returns the heuristic's maps (of the config's relief) enlarged
+    2x (their 2x2 means are the heuristic's), and tiled synthesis equals untiled."""
     true = preset("white_tiles", 64, seed=0)
     photo = to_linear(flash_photo(true, PAPER, curve="srgb", bits=8, seed=0)[0], "srgb")
-    g = _zero_generator(NetworkConfig(width=0.125, base="heuristic"))
+    g = _zero_generator(NetworkConfig(width=0.125, base="heuristic", base_relief=relief))
     maps = synthesize(g, photo, settings=PAPER)
     assert maps.shape == (1, 128, 128)
-    heur = heuristic_maps(photo, settings=PAPER)
+    heur = heuristic_maps(photo, settings=PAPER, relief=relief)
     assert torch.allclose(F.avg_pool2d(maps.roughness, 2), heur.roughness, atol=1e-4)
     assert torch.allclose(F.avg_pool2d(maps.diffuse, 2), heur.diffuse.clamp(1e-3, 1 - 1e-3), atol=1e-4)
     random = Generator(NetworkConfig(width=0.125, base="heuristic"))

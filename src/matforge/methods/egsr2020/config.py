@@ -36,7 +36,7 @@ PHOTO_CURVES = ("gamma2.2", "srgb", "linear")
 #: that agrees on all of them; the others (length, logging, speed knobs) may change between sessions.
 RESULT_FIELDS = ("network", "tile", "steps_nr", "steps_ds", "steps_d", "lr", "betas", "lambda_adv", "loss",
                  "seed", "renderer", "fov_deg", "guess_kernel", "guess_sigma", "guide", "lambda_guide",
-                 "lambda_render", "align")
+                 "lambda_render", "align", "clip_level")
 
 #: Targets of the L1 guide terms: the paper's guessed diffuse map X* (eq. 7), or the maps of the
 #: heuristic method (its colour-matched diffuse for L_d, and its specular, roughness and normal for
@@ -81,6 +81,9 @@ class TrainConfig:
             or ``"upsample"`` (the generator input's region enlarged 2x, bilinear; the render then uses
             that region's surface points at twice the density) or ``"area"`` (that region at 1x, the 2x
             maps and render averaged over 2x2 blocks, see :data:`ALIGNS`).
+        clip_level: photo pixels whose brightest channel reaches this were clipped by the camera and
+            only bound L_render from below (:func:`~matforge.methods.egsr2020.losses.render_loss`);
+            ``None`` (paper) compares them like the others.
         min_photo_std: photos whose linear values vary less than this (spatial standard deviation of
             the most varied channel) are refused as too uniform to train on.
         autocast: ``None`` (float32) or ``"bf16"`` (networks in bfloat16; maps and renderer stay float32).
@@ -110,6 +113,7 @@ class TrainConfig:
     lambda_guide: float = 0.0
     lambda_render: float = 0.0
     align: str = "tile"
+    clip_level: float | None = None
     min_photo_std: float = 1e-3
     autocast: str | None = None
     channels_last: bool = False
@@ -143,6 +147,8 @@ class TrainConfig:
             raise UserError("a generator with a base follows the photo's layout at 2x; use align='upsample' or 'area'")
         if self.lambda_guide < 0 or self.lambda_render < 0:
             raise UserError("lambda_guide and lambda_render must be non-negative")
+        if self.clip_level is not None and not 0.0 < self.clip_level <= 1.0:
+            raise UserError(f"clip_level must be in (0, 1] or None, got {self.clip_level}")
         if self.autocast not in AUTOCAST_DTYPES:
             raise UserError(f"autocast must be None or 'bf16', got {self.autocast!r}")
 
@@ -188,19 +194,24 @@ class TrainConfig:
 #: Exactly as published.
 PAPER = TrainConfig()
 
-#: For CPUs, chosen with ``benchmarks/bench_fast_preset.py`` (numbers in ``benchmarks/README.md``): 1/8
-#: of the width, 128² tiles, lr 2e-4, the paper's 5:1:1 schedule and renderer, plus matforge's additions
-#: (none of them in the paper): the decoders output corrections of the heuristic method's maps
-#: (``network.base``, :mod:`~matforge.methods.egsr2020.residual`) instead of the maps, so training
-#: starts from a complete estimate; the heuristic's maps as L1 guides (its diffuse for L_d; its
-#: specular, roughness and normal); L_render (eq. 11) with weight 1 and λ_adv 0.02; all compared at
-#: the photo's own pixels, the 2x maps and render averaged over 2x2 blocks (``align="area"``).
-#: Photos are linearised with the exact sRGB curve. 400 iterations: the novel-light error was lowest
-#: at 150-700 iterations and rose again by 1,450 (red_bricks 512²: 0.1024 at 358, 0.1131 at 1,457);
-#: with the 2048² maps of a 1024² photo they take a few minutes on 2 cores.
-FAST = TrainConfig(network=NetworkConfig(width=0.125, base="heuristic"), tile=128, iterations=400, lr=2e-4,
-                   lambda_adv=0.02, guide="heuristic", lambda_guide=1.0, lambda_render=1.0, align="area",
-                   photo_curve="srgb", preview_every=100, checkpoint_every=100)
+#: For CPUs, chosen with ``benchmarks/bench_fast_preset.py`` and ``benchmarks/bench_relief_prior.py``
+#: (numbers in ``benchmarks/README.md``): 1/8 of the width, 128² tiles, lr 2e-4, the paper's 5:1:1
+#: schedule and renderer, plus matforge's additions (none of them in the paper): the decoders output
+#: corrections of the heuristic method's maps (``network.base``, :mod:`~matforge.methods.egsr2020.residual`)
+#: instead of the maps, so training starts from a complete estimate; that base commits to half the
+#: heuristic's relief (``network.base_relief = 0.5``: whether dark is deep, and how deep, is not in one
+#: photo, and a wrong relief costs novel lights more than a shallow one); the heuristic's maps as L1
+#: guides with weight 3 (its diffuse for L_d; its specular, roughness and normal; weight 1 let the
+#: adversarial and render terms bend a metal's normals, 0.056 → 0.087); L_render (eq. 11) with weight 1
+#: and λ_adv 0.02, clipped photo pixels only bounding the render from below; all compared at the
+#: photo's own pixels, the 2x maps and render averaged over 2x2 blocks (``align="area"``). Photos are
+#: linearised with the exact sRGB curve. 200 iterations: with these weights the novel-light error of
+#: held-out materials was at or below the heuristic's at 100-200 iterations and rose on the leathers
+#: by 400 (brown_leather, seed 1: 0.0759 at 200, 0.0796 at 400); with the 2048² maps of a 1024² photo they
+#: take about two minutes on 2 cores.
+FAST = TrainConfig(network=NetworkConfig(width=0.125, base="heuristic", base_relief=0.5), tile=128, iterations=200,
+                   lr=2e-4, lambda_adv=0.02, guide="heuristic", lambda_guide=3.0, lambda_render=1.0, align="area",
+                   clip_level=0.98, photo_curve="srgb", preview_every=100, checkpoint_every=100)
 
 PRESETS: dict[str, TrainConfig] = {"paper": PAPER, "fast": FAST}
 

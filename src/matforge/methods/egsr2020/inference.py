@@ -118,7 +118,7 @@ def synthesize(generator: Generator, photo_linear: torch.Tensor, *, tile: int | 
     del padded
     if generator.config.base != "none":
         if base is None:
-            base = heuristic_base(photo_linear.cpu(), settings)
+            base = heuristic_base(photo_linear.cpu(), settings, relief=generator.config.base_relief)
         return combine_rows(height_rough, diffuse_spec, base.cpu())
     with torch.no_grad():
         return MaterialMaps.from_generator_outputs(height_rough, diffuse_spec)

@@ -31,14 +31,23 @@ def diffuse_loss(diffuse: torch.Tensor, guessed: torch.Tensor) -> torch.Tensor:
     return (diffuse - guessed).abs().mean()
 
 
-def render_loss(render: torch.Tensor, photo: torch.Tensor) -> torch.Tensor:
-    """L_render (eq. 11): mean |x − y| between the candidate tile and the render, ``(B, 3, H, W)``."""
-    return (render - photo).abs().mean()
+def render_loss(render: torch.Tensor, photo: torch.Tensor, clip_level: float | None = None) -> torch.Tensor:
+    """L_render (eq. 11): mean |x − y| between the candidate tile and the render, ``(B, 3, H, W)``.
+
+    With ``clip_level`` (matforge's, not the paper's), a pixel whose brightest photo channel reaches it
+    was clipped by the camera: it says only that the render is at least as bright, so there the term is
+    max(0, x − y). Without it, a flash highlight that clipped pulls the maps to render it no brighter
+    than the sensor's white.
+    """
+    if clip_level is None:
+        return (render - photo).abs().mean()
+    clipped = photo.amax(dim=1, keepdim=True) >= clip_level
+    return torch.where(clipped, (photo - render).clamp_min(0.0), (render - photo).abs()).mean()
 
 
 def generator_loss(variant: str, lambda_adv: float, fake_logits: torch.Tensor, *, diffuse: torch.Tensor,
-                   guessed: torch.Tensor, render: torch.Tensor, photo: torch.Tensor
-                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+                   guessed: torch.Tensor, render: torch.Tensor, photo: torch.Tensor,
+                   clip_level: float | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
     """The generator loss of a variant: ``(total, λ·L_adv, second term or None)``.
 
     ``variant`` is ``"adv+diffuse"`` (eq. 8: λ·L_adv + L_d), ``"adv+render"`` (λ·L_adv + L_render)
@@ -48,7 +57,7 @@ def generator_loss(variant: str, lambda_adv: float, fake_logits: torch.Tensor, *
     if variant == "adv+diffuse":
         second = diffuse_loss(diffuse, guessed)
     elif variant == "adv+render":
-        second = render_loss(render, photo)
+        second = render_loss(render, photo, clip_level)
     elif variant == "adv":
         return adv, adv, None
     else:

@@ -195,6 +195,9 @@ class NetworkConfig:
         pixel_aligned: output at the input's size (Sec. 4.2) instead of 2x.
         base: ``"none"`` (paper: the decoders output the maps) or ``"heuristic"`` (they output
             corrections of the heuristic method's maps, :mod:`matforge.methods.egsr2020.residual`).
+        base_relief: the relief of the heuristic's normals in the base (and in the heuristic guides of
+            training), relative to the heuristic's own (``heuristic_maps(relief=...)``; 1 = unchanged,
+            0 = flat).
     """
 
     width: float = 1.0
@@ -202,9 +205,12 @@ class NetworkConfig:
     train_encoder: bool = False
     pixel_aligned: bool = False
     base: str = "none"
+    base_relief: float = 1.0
 
     def __post_init__(self) -> None:
         check_base(self.base)
+        if not (isinstance(self.base_relief, (int, float)) and self.base_relief >= 0):
+            raise UserError(f"base_relief must be a non-negative number, got {self.base_relief!r}")
         if self.base != "none" and self.pixel_aligned:
             raise UserError("a base is enlarged 2x; it cannot be used with the pixel-aligned (1x) variant")
 

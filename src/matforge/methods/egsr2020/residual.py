@@ -36,6 +36,9 @@ BASES = ("none", "heuristic")
 #: K: the largest change of a map's logit the tanh output can make.
 LOGIT_RANGE = 2.0
 
+#: K_H: the largest change of the height (paper units) the tanh output can make.
+HEIGHT_RANGE = 0.5
+
 #: Bounded maps are kept this far inside (0, 1) so their logits stay finite.
 EPS = 1e-3
 
@@ -61,14 +64,15 @@ def base_from_maps(maps: MaterialMaps, height_scale: float | list[float]) -> tor
 
 
 def heuristic_base(photo_linear: torch.Tensor, settings: RenderSettings,
-                   maps: MaterialMaps | None = None) -> torch.Tensor:
-    """The heuristic method's maps of a linear photo ``(B, 3, H, W)`` as a base at the photo's size
-    (``maps``: those maps, when the caller already has them)."""
+                   maps: MaterialMaps | None = None, relief: float = 1.0) -> torch.Tensor:
+    """The heuristic method's maps of a linear photo ``(B, 3, H, W)`` with their relief scaled by
+    ``relief`` (``heuristic_maps(relief=...)``) as a base at the photo's size (``maps``: those maps,
+    made with the same ``relief``, when the caller already has them)."""
     from matforge.methods.heuristic import HEIGHT_RELIEF, heuristic_maps
 
     if maps is None:
-        maps = heuristic_maps(photo_linear.detach().float().cpu(), settings=settings)
-    return base_from_maps(maps, HEIGHT_RELIEF * photo_linear.shape[-1]).to(photo_linear.device)
+        maps = heuristic_maps(photo_linear.detach().float().cpu(), settings=settings, relief=relief)
+    return base_from_maps(maps, HEIGHT_RELIEF * relief * photo_linear.shape[-1]).to(photo_linear.device)
 
 
 def enlarge_rows(base: torch.Tensor, r0: int, r1: int) -> torch.Tensor:
@@ -111,7 +115,7 @@ def combine(height_rough: torch.Tensor, diffuse_spec: torch.Tensor, base: torch.
     diffuse = torch.sigmoid(base[:, 0:3] + LOGIT_RANGE * ds[:, 0:3])
     specular = torch.sigmoid(base[:, 3:4] + LOGIT_RANGE * ds[:, 3:4])
     roughness = torch.sigmoid(base[:, 4:5] + LOGIT_RANGE * hr[:, 1:2])
-    height = base[:, 5:6] + 0.5 * hr[:, 0:1]
+    height = base[:, 5:6] + HEIGHT_RANGE * hr[:, 0:1]
     return diffuse, specular, roughness, height, height_to_normal(height, PAPER_HEIGHT_SCALE)
 
 

@@ -162,14 +162,15 @@ class Trainer:
         if config.guide == "heuristic" or config.network.base == "heuristic":
             from matforge.methods.heuristic import heuristic_maps
 
-            heur = heuristic_maps(self.photo.cpu(), settings=self.settings)  # once, for the guides and the base
+            # once, for the guides and the base; with the base's relief (1 = the heuristic's own)
+            heur = heuristic_maps(self.photo.cpu(), settings=self.settings, relief=config.network.base_relief)
         if config.guide == "guessed":
             self.guess = guessed_diffuse(self.photo, config.guess_kernel, config.guess_sigma)
         else:
             # The heuristic's maps of the whole photo: diffuse (3), specular, roughness, normal (3).
             self.guess = torch.cat([heur.diffuse, heur.specular[:, :1], heur.roughness, heur.normal], dim=1).to(device)
         # With a base the decoders output corrections of the heuristic's maps enlarged 2x (residual.py).
-        self.base = (enlarge_base(heuristic_base(self.photo, self.settings, heur).to(device))
+        self.base = (enlarge_base(heuristic_base(self.photo, self.settings, heur, config.network.base_relief).to(device))
                      if config.network.base == "heuristic" else None)
         self.corner = (0, 0)
         self.points2x: torch.Tensor | None = None
@@ -279,9 +280,9 @@ class Trainer:
                 fake, diffuse, specular, roughness, normal = (F.avg_pool2d(t, 2) for t in
                                                               (fake, diffuse, specular, roughness, normal))
             loss, adv, second = generator_loss(cfg.loss, cfg.lambda_adv, self._logits(seen), diffuse=diffuse,
-                                               guessed=guess[:, :3], render=fake, photo=x)
+                                               guessed=guess[:, :3], render=fake, photo=x, clip_level=cfg.clip_level)
             if cfg.lambda_render:
-                loss = loss + cfg.lambda_render * render_loss(fake, x)
+                loss = loss + cfg.lambda_render * render_loss(fake, x, cfg.clip_level)
             if cfg.lambda_guide:
                 loss = loss + cfg.lambda_guide * guide_loss(specular, roughness, normal, guess[:, 3:])
             loss.backward()
