@@ -60,6 +60,9 @@ def candidate(width: float, tile: int, lr: float, **kw) -> TrainConfig:
                          preview_every=0, checkpoint_every=0, log_every=50, **kw)
 
 
+#: The candidates probed so far. Those written as ``FAST.replace(...)`` inherit the options of the
+#: current ``fast`` preset that they do not set (guide weight, base relief, clip level), so they no
+#: longer reproduce the numbers measured with the preset of their time (``benchmarks/README.md``).
 CANDIDATES: dict[str, TrainConfig] = {
     "fast": FAST.replace(iterations=10**6, preview_every=0, checkpoint_every=0, log_every=50),  # the preset
     "w0.125-t128-lr2e-4": candidate(0.125, 128, 2e-4),  # the fast preset's network, tiles and lr
