@@ -33,6 +33,7 @@ def test_fast_preset_is_smaller_than_paper():
     assert (FAST.guide, FAST.align, FAST.network.base) == ("heuristic", "area", "heuristic") and FAST.lambda_render > 0
     assert (PAPER.guide, PAPER.align, PAPER.lambda_guide, PAPER.lambda_render) == ("guessed", "tile", 0.0, 0.0)
     assert PAPER.network.base == "none"
+    assert 0.0 < FAST.network.base_relief < 1.0 and FAST.clip_level is not None
     assert FAST.render_settings() == PAPER_RENDERER
 
 
