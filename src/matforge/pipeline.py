@@ -213,8 +213,9 @@ def _run_gan(prepared: torch.Tensor, stage: Path, opts: CaptureOptions, config):
     train_s = time.perf_counter() - t
     t = time.perf_counter()
     with synthesis_progress(opts.progress) as bar:
+        # the trainer's heuristic base of this photo, not computed again
         maps = expand(result.generator, prepared, opts.scale, settings=config.render_settings(), device=device,
-                      progress=bar)
+                      progress=bar, base=result.base)
     return maps.to("cpu"), config.to_dict(), {"train_s": train_s, "synthesis_s": time.perf_counter() - t}
 
 

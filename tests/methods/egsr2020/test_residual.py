@@ -183,3 +183,20 @@ def test_a_base_needs_the_upsample_alignment_and_the_2x_network():
         NetworkConfig(base="heuristic", pixel_aligned=True)
     with pytest.raises(UserError, match="base must be"):
         NetworkConfig(base="guessed")
+
+
+def test_training_returns_its_base_and_expansion_reuses_it():
+    """train() returns the base it trained on (the heuristic's of the photo, at the photo's size), and
+    expanding with it gives the maps that recomputing it gives."""
+    from matforge.methods.egsr2020.training import train
+
+    true = preset("red_bricks", 64, seed=0)
+    photo = to_linear(flash_photo(true, PAPER, curve="srgb", bits=8, seed=0)[0], "srgb")
+    cfg = FAST.replace(tile=32, iterations=2, preview_every=0, checkpoint_every=0)
+    run = train(photo, cfg, progress=False, device="cpu")
+    assert run.base.shape == (1, 6, 64, 64)
+    assert torch.allclose(run.base, heuristic_base(photo, cfg.render_settings(), relief=cfg.network.base_relief))
+    again = expand(run.generator, photo, 2, cfg.render_settings())
+    reused = expand(run.generator, photo, 2, cfg.render_settings(), base=run.base)
+    for name in ("diffuse", "specular", "roughness", "normal", "height"):
+        assert torch.allclose(getattr(again, name), getattr(reused, name), atol=1e-6), name

@@ -145,7 +145,7 @@ def render_rows(maps: MaterialMaps, settings: RenderSettings = PAPER, rows: int 
 
 def expand(generator: Generator, photo_linear: torch.Tensor, scale: int, settings: RenderSettings = PAPER, *,
            tile: int = DEFAULT_TILE, untiled_pixels: int = DEFAULT_UNTILED_PIXELS, halo: int | None = None,
-           device=None, progress=None) -> MaterialMaps:
+           device=None, progress=None, base: torch.Tensor | None = None) -> MaterialMaps:
     """Iterative expansion (Sec. 4.1, Fig. 8): maps at ``scale`` x the photo's size in log2(scale) passes.
 
     Each pass is :func:`synthesize` (2x). Between passes the 2x maps are rendered under ``settings``
@@ -162,6 +162,9 @@ def expand(generator: Generator, photo_linear: torch.Tensor, scale: int, setting
             :mod:`matforge.methods.egsr2020.tiled`).
         device: where the network runs.
         progress: a :class:`rich.progress.Progress` on which the passes (and their tiles) are shown.
+        base: for a generator with a base, the first pass's base at the photo's size (as
+            :func:`synthesize` takes it; e.g. the trainer's, :attr:`TrainResult.base`), instead of
+            computing the heuristic's maps of the photo again.
     """
     if scale not in EXPAND_SCALES:
         raise UserError(f"scale must be one of {', '.join(map(str, EXPAND_SCALES))}, got {scale}")
@@ -172,7 +175,6 @@ def expand(generator: Generator, photo_linear: torch.Tensor, scale: int, setting
     passes = int(math.log2(scale))
     task = progress.add_task("expansion", total=passes) if progress is not None else None
     x = photo_linear
-    base = None
     for number in range(passes):
         h, w = x.shape[-2:]
         if task is not None:

@@ -170,8 +170,10 @@ class Trainer:
             # The heuristic's maps of the whole photo: diffuse (3), specular, roughness, normal (3).
             self.guess = torch.cat([heur.diffuse, heur.specular[:, :1], heur.roughness, heur.normal], dim=1).to(device)
         # With a base the decoders output corrections of the heuristic's maps enlarged 2x (residual.py).
-        self.base = (enlarge_base(heuristic_base(self.photo, self.settings, heur, config.network.base_relief).to(device))
-                     if config.network.base == "heuristic" else None)
+        #: The base at the photo's size (what synthesis after training takes), and enlarged 2x.
+        self.photo_base = (heuristic_base(self.photo, self.settings, heur, config.network.base_relief).cpu()
+                           if config.network.base == "heuristic" else None)
+        self.base = enlarge_base(self.photo_base).to(device) if self.photo_base is not None else None
         self.corner = (0, 0)
         self.points2x: torch.Tensor | None = None
 
@@ -440,6 +442,8 @@ class TrainResult:
         iteration: iterations done.
         seconds: wall time of this call.
         out_dir: where the outputs went (or None).
+        base: for a generator with a base, that base at the photo's size ``(1, 6, H, W)`` on the CPU
+            (for :func:`~matforge.methods.egsr2020.inference.synthesize` / ``expand`` of the same photo).
     """
 
     generator: Generator
@@ -450,6 +454,7 @@ class TrainResult:
     iteration: int
     seconds: float
     out_dir: Path | None = None
+    base: torch.Tensor | None = None
 
 
 def _progress(enabled: bool):
@@ -546,4 +551,4 @@ def train(photo_linear: torch.Tensor, config: TrainConfig, *, out_dir: str | Pat
         save_generator(trainer.generator, out, config)
     trainer.generator.eval()
     return TrainResult(trainer.generator, trainer.discriminator, state.history, config, status,
-                       state.iteration, time.perf_counter() - start, out)
+                       state.iteration, time.perf_counter() - start, out, base=trainer.photo_base)
