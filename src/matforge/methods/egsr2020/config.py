@@ -206,8 +206,9 @@ PAPER = TrainConfig()
 #: and λ_adv 0.02, clipped photo pixels only bounding the render from below; all compared at the
 #: photo's own pixels, the 2x maps and render averaged over 2x2 blocks (``align="area"``). Photos are
 #: linearised with the exact sRGB curve. 200 iterations: with these weights the novel-light error of
-#: held-out materials was at or below the heuristic's at 100-200 iterations and rose on the leathers
-#: by 400 (brown_leather, seed 1: 0.0759 at 200, 0.0796 at 400). ``matforge capture`` of a 1024²
+#: held-out materials was at or below the heuristic's at 200 iterations (metal plates had not settled
+#: at 100: 0.074 against 0.057) and rose on the leathers by 400 (brown_leather, seed 1: 0.0759 at 200,
+#: 0.0796 at 400). ``matforge capture`` of a 1024²
 #: photo (training, then 2018x2026 maps) took 50 s on the 2-core machine.
 FAST = TrainConfig(network=NetworkConfig(width=0.125, base="heuristic", base_relief=0.5), tile=128, iterations=200,
                    lr=2e-4, lambda_adv=0.02, guide="heuristic", lambda_guide=3.0, lambda_render=1.0, align="area",
