@@ -87,3 +87,22 @@ def test_edge_highlight_can_fall_back_to_the_centre():
     prepared, rec = prepare_photo(_flash_photo(120, 160, 2, 3), edge_highlight="centre")
     assert tuple(prepared.shape[-2:]) == (120, 160)
     assert rec["center_highlight"] is False and "too near the edge" in rec["highlight_fallback"]
+
+
+def test_weak_highlight_on_bricks_is_found_near_the_centre():
+    """Under the paper's flash (cosine only, no falloff) a brick wall's highlight is weak and its light
+    bricks are the brightest blurred spots: the flash model fitted over the whole photo still finds the
+    centre, where the brightest-spot rule went to a corner (361 px off at 512 px)."""
+    from matforge.materials.photo_sim import flash_photo, to_linear
+    from matforge.materials.procedural import generate
+    from matforge.render.flash import PAPER
+
+    for seed in (0, 3):
+        photo = to_linear(flash_photo(generate("bricks", 256, seed), PAPER, seed=seed)[0])
+        r, c = find_highlight(photo)
+        assert abs(r - 128) <= 26 and abs(c - 128) <= 26, (seed, r, c)
+
+
+def test_uniform_photo_keeps_the_centre():
+    r, c = find_highlight(torch.full((1, 3, 90, 120), 0.4))
+    assert (r, c) == (44, 59) or (abs(r - 44.5) <= 2 and abs(c - 59.5) <= 2)

@@ -5,8 +5,10 @@ move the brightest part to image center and then resize the remaining part to 16
 
 1. ``discard_border`` removes that fraction of each side's length, half from each edge (0.37 of
    3264×2448 keeps the central 2056×1542, which resizes to 1632×1224 as in the paper).
-2. The flash highlight is the argmax of a strongly blurred luminance of the kept region, found on
-   a downsampled copy for speed.
+2. The flash highlight: a model of the flash's light on a flat sample (falloff and lobe, fitted by
+   least squares for every candidate centre on a small copy) finds the lit region from the whole
+   photo, and the maximum of a strongly blurred luminance near it is the highlight
+   (:func:`find_highlight`).
 3. The largest window centred on the highlight that fits in the kept region is cropped, so the
    highlight sits at the centre of the result, as the co-located flash model expects.
 4. The crop is resized (bilinear, antialiased) to the working size.
@@ -41,8 +43,65 @@ def _parabola_peak(left: torch.Tensor, center: torch.Tensor, right: torch.Tensor
     return max(-0.5, min(0.5, 0.5 * float(left - right) / curvature))
 
 
-def find_highlight(photo: torch.Tensor, *, blur_sigma_frac: float = 0.05, analysis_size: int = 256) -> tuple[int, int]:
-    """Pixel ``(row, col)`` of the flash highlight: the argmax of the blurred luminance.
+#: Long sides of the copies on which the flash model is fitted (step 2 of the module docstring): all
+#: centres on the first, then those near the first's best on the second.
+FIT_SIZES = (48, 128)
+#: Each finer search covers this many cells of the coarser copy around its best centre.
+REFINE_CELLS = 2
+
+
+def _window(best: int, cells: int, coarse: int, fine: int) -> tuple[int, int]:
+    """Cells ``[lo, hi)`` of a copy with ``fine`` cells that lie within ``cells`` cells of cell ``best``
+    of a copy with ``coarse`` cells."""
+    f = fine / coarse
+    return max(0, math.floor((best - cells) * f)), min(fine, math.ceil((best + 1 + cells) * f))
+
+
+def _flash_model_fit(lum: torch.Tensor, lobe_sigma: float, fov_deg: float,
+                     rows: tuple[int, int] | None = None, cols: tuple[int, int] | None = None) -> tuple[int, int]:
+    """Cell ``(row, col)`` of ``lum`` ``(h, w)`` (within ``rows`` x ``cols`` when given) whose flash
+    model fits best (least squares).
+
+    The model of a flat sample under a flash at candidate centre c is
+    L(x) ≈ b + a·(1 + r²/D²)^(-1) + s·exp(−r² / 2σ²) with r = |x − c| and D the camera's distance in
+    pixels (from the field of view): the irradiance (between the cosine alone, (·)^(-1/2), and the
+    cosine with inverse-square falloff, (·)^(-3/2)) and a highlight lobe of the blur's width. The
+    whole image constrains c, so a bright patch of albedo far from the centre cannot win as it can a
+    local maximum. Fits that need a dark falloff or lobe (a < 0 or s < 0) are refused.
+    """
+    h, w = lum.shape
+    dist = 0.5 * max(h, w) / math.tan(math.radians(fov_deg) / 2)
+    yy, xx = torch.meshgrid(torch.arange(h, dtype=torch.float64), torch.arange(w, dtype=torch.float64), indexing="ij")
+    y = lum.double().flatten()
+    best, best_cell = math.inf, ((h - 1) // 2, (w - 1) // 2)
+    r0, r1 = rows or (0, h)
+    c0, c1 = cols or (0, w)
+    cells = torch.stack([yy[r0:r1, c0:c1].flatten(), xx[r0:r1, c0:c1].flatten()], dim=1)
+    for chunk in cells.split(256):
+        r2 = (yy.flatten()[None] - chunk[:, :1]) ** 2 + (xx.flatten()[None] - chunk[:, 1:]) ** 2
+        q = 1.0 + r2 / dist ** 2
+        basis = torch.stack([torch.ones_like(r2), 1.0 / q, torch.exp(-r2 / (2 * lobe_sigma ** 2))], dim=1)
+        gram = basis @ basis.transpose(1, 2) + 1e-9 * torch.eye(3, dtype=basis.dtype)
+        rhs = basis @ y
+        beta = torch.linalg.solve(gram, rhs)
+        residual = (y @ y) - (beta * rhs).sum(dim=1)
+        residual = torch.where((beta[:, 1:] >= 0).all(dim=1), residual, torch.full_like(residual, math.inf))
+        k = int(torch.argmin(residual))
+        if float(residual[k]) < best:
+            best, best_cell = float(residual[k]), (int(chunk[k, 0]), int(chunk[k, 1]))
+    return best_cell
+
+
+def find_highlight(photo: torch.Tensor, *, blur_sigma_frac: float = 0.05, analysis_size: int = 256,
+                   fov_deg: float = 66.0) -> tuple[int, int]:
+    """Pixel ``(row, col)`` of the flash highlight.
+
+    First the flash model of :func:`_flash_model_fit` is fitted on small copies (:data:`FIT_SIZES`),
+    which finds the region the flash lights from the falloff across the whole photo; then the
+    highlight is the maximum of the blurred luminance within a cell of the finer fit, with
+    sub-pixel precision. (The maximum over the whole photo, as the paper's "move the brightest
+    part to image center" reads, picks bright albedo — a light brick, a pale stone — where the
+    highlight is weak.)
 
     Args:
         photo: linear image ``(1, 3, H, W)``.
@@ -50,6 +109,7 @@ def find_highlight(photo: torch.Tensor, *, blur_sigma_frac: float = 0.05, analys
             flash lobe win over small bright texture details.
         analysis_size: long side of the downsampled copy searched (the result is mapped back to
             ``photo``'s pixels).
+        fov_deg: the camera's field of view across the long side, for the flash model's falloff.
     """
     if photo.dim() != 4 or photo.shape[:2] != (1, 3):
         raise UserError(f"photo must have shape (1, 3, H, W), got {tuple(photo.shape)}")
@@ -63,8 +123,27 @@ def find_highlight(photo: torch.Tensor, *, blur_sigma_frac: float = 0.05, analys
     kernel = 2 * math.ceil(3 * sigma) + 1
     blurred = gaussian_blur2d(small, (kernel, kernel), (sigma, sigma), border_type="replicate")
     grid = blurred[0, 0]
-    index = int(torch.argmax(grid.flatten()))
-    r_small, c_small = divmod(index, small_size[1])
+
+    # The flash model, over all centres of a coarse copy, then near the best of them on a finer one.
+    rows = cols = None
+    previous = None
+    for side in FIT_SIZES:
+        f = min(1.0, side / max(small_size))
+        size = (max(1, round(small_size[0] * f)), max(1, round(small_size[1] * f)))
+        if previous is not None:
+            (pr, pc), psize = previous
+            rows = _window(pr, REFINE_CELLS, psize[0], size[0])
+            cols = _window(pc, REFINE_CELLS, psize[1], size[1])
+        best = _flash_model_fit(_resize(small, size)[0, 0], blur_sigma_frac * max(size), fov_deg, rows, cols)
+        previous = best, size
+    # The highlight: the blurred luminance's maximum within a cell of the finest fit.
+    (fr, fc), fsize = previous
+    r0, r1 = _window(fr, 1, fsize[0], small_size[0])
+    c0, c1 = _window(fc, 1, fsize[1], small_size[1])
+    window = grid[r0:r1, c0:c1]
+    index = int(torch.argmax(window.flatten()))
+    r_small, c_small = divmod(index, window.shape[1])
+    r_small, c_small = r_small + r0, c_small + c0
     # Sub-cell position from a parabola through the peak and its neighbours: one small cell spans
     # many original pixels (about 13 for a 3264-px photo).
     up, down = max(r_small - 1, 0), min(r_small + 1, small_size[0] - 1)
