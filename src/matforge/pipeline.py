@@ -6,6 +6,8 @@ reproduced is written to its ``manifest.json``.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import shutil
 import time
 from dataclasses import asdict, dataclass, field
@@ -50,6 +52,7 @@ class CaptureOptions:
     formats: tuple[str, ...] = ("png", "gltf", "usd")
     iterations: int | None = None
     seed: int | None = None
+    relief: float | None = None
     device: str = "auto"
     resume: bool = False
     force: bool = False
@@ -78,6 +81,12 @@ class CaptureOptions:
             raise UserError(f"unknown format(s) {', '.join(bad)}; use png, exr, gltf, usd")
         if self.working_size is not None and self.working_size < 64:
             raise UserError(f"--size must be at least 64 pixels, got {self.working_size}")
+        if self.relief is not None:
+            if not (math.isfinite(self.relief) and 0.0 <= self.relief <= 4.0):
+                raise UserError(f"--relief must be between 0 (flat normals) and 4, got {self.relief}")
+            if self.method == "gan" and self.preset == "paper":
+                raise UserError("--relief sets the relief of the heuristic maps the fast preset starts from; "
+                                "the paper preset has none (use --preset fast or --method heuristic)")
 
 
 def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
@@ -125,7 +134,7 @@ def _capture_into(stage: Path, out: Path, opts: CaptureOptions, linear, prepared
         from matforge.methods.heuristic import heuristic_maps
 
         t = time.perf_counter()
-        maps = heuristic_maps(prepared, settings=settings)
+        maps = heuristic_maps(prepared, settings=settings, relief=1.0 if opts.relief is None else opts.relief)
         timings["method_s"] = time.perf_counter() - t
     else:
         maps, gan_dict, gan_timings = _run_gan(prepared, stage, opts, config)
@@ -196,7 +205,12 @@ def gan_config(opts: CaptureOptions):
         changes["iterations"] = opts.iterations
     if opts.seed is not None:
         changes["seed"] = opts.seed
-    return PRESETS[opts.preset].replace(**changes)
+    base = PRESETS[opts.preset]
+    if opts.relief is not None:
+        if base.network.base == "none":
+            raise UserError(f"--relief needs a preset that starts from the heuristic's maps; {opts.preset!r} does not")
+        changes["network"] = dataclasses.replace(base.network, base_relief=float(opts.relief))
+    return base.replace(**changes)
 
 
 def _run_gan(prepared: torch.Tensor, stage: Path, opts: CaptureOptions, config):

@@ -244,3 +244,26 @@ def test_gan_photo_too_small_for_the_tiles(example, tmp_path):
     r = invoke("capture", example / "photo.png", "-o", out, "--iterations", "1")
     assert_one_line_error(r, "needs at least")
     assert not out.exists() and not (tmp_path / "o.partial").exists()
+
+
+def test_relief_option_sets_the_normal_strength(example, tmp_path):
+    """--relief 0 gives flat normals with the heuristic method and is recorded; the paper preset (no base)
+    and out-of-range values are one-line errors."""
+    from matforge.io.images import read_image
+
+    out = tmp_path / "flat"
+    r = invoke("capture", example / "photo.png", "-o", out, "--method", "heuristic", "--scale", "1", "--relief", "0")
+    assert r.exit_code == 0, r.output
+    normal, _ = read_image(out / "normal_opengl.png")
+    assert float(abs(normal[..., 0] - 0.5).max()) < 0.01 and float(abs(normal[..., 1] - 0.5).max()) < 0.01
+    assert json.loads((out / "manifest.json").read_text())["config"]["options"]["relief"] == 0.0
+    assert_one_line_error(invoke("capture", example / "photo.png", "-o", tmp_path / "p", "--preset", "paper",
+                                 "--relief", "1"), "--relief", "paper")
+    assert_one_line_error(invoke("capture", example / "photo.png", "-o", tmp_path / "n", "--relief", "-1"), "--relief")
+
+
+def test_relief_option_reaches_the_fast_preset_base():
+    from matforge.pipeline import CaptureOptions, gan_config
+
+    assert gan_config(CaptureOptions(relief=1.0)).network.base_relief == 1.0
+    assert gan_config(CaptureOptions()).network.base_relief == 0.5

@@ -69,6 +69,8 @@ def capture(
     formats: str = typer.Option("png,gltf,usd", help="Comma-separated: png, exr, gltf, usd."),
     iterations: Optional[int] = typer.Option(None, help="Override the preset's training iterations."),
     seed: Optional[int] = typer.Option(None, help="Override the preset's random seed."),
+    relief: Optional[float] = typer.Option(None, help="Relief of the normals read from the photo, relative to the "
+                                                      "heuristic's (0 = flat; default: fast 0.5, heuristic 1)."),
     device: str = typer.Option("auto", help="cpu, cuda, cuda:N or auto."),
     resume: bool = typer.Option(False, help="Continue an interrupted capture from its checkpoint."),
     force: bool = typer.Option(False, help="Replace existing results."),
@@ -80,8 +82,8 @@ def capture(
 
     opts = CaptureOptions(method=method, preset=preset, scale=scale, fov_deg=fov, working_size=size,
                           discard_border=discard_border, curve=curve, normal_convention=normal, bits=bits,
-                          formats=_formats(formats), iterations=iterations, seed=seed, device=device,
-                          resume=resume, force=force)
+                          formats=_formats(formats), iterations=iterations, seed=seed, relief=relief,
+                          device=device, resume=resume, force=force)
     try:
         opts.validate()
         photos = _photos_in(photo)
