@@ -56,7 +56,15 @@ def refine(h: MaterialMaps, photo: torch.Tensor, lam: float, steps: int = 200) -
         return MaterialMaps(diffuse=d, specular=s, roughness=r, normal=n)
 
 
-def cross_statistic(h: MaterialMaps, normal: torch.Tensor, photo: torch.Tensor, tile: int = 64, pairs: int = 150) -> float:
+def mean_std(srgb: torch.Tensor) -> torch.Tensor:
+    """Per-channel mean and standard deviation of ``(B, 3, H, W)``, ``(B, 6)``."""
+    return torch.cat([srgb.mean((-2, -1)), srgb.std((-2, -1))], 1)
+
+
+def cross_statistic(maps: MaterialMaps, photo: torch.Tensor, tile: int = 64, pairs: int = 150,
+                    stats=mean_std) -> float:
+    """Mean over random tile pairs (A, B) of |stats(A's maps rendered at B's view) − stats(photo's B)|,
+    both clamped to [0, 1] and sRGB-encoded."""
     size = photo.shape[-1]
     pts = surface_points(*photo.shape[-2:], pixel_centers=PAPER.pixel_centers)
     g = torch.Generator().manual_seed(0)
@@ -66,10 +74,9 @@ def cross_statistic(h: MaterialMaps, normal: torch.Tensor, photo: torch.Tensor, 
             ra, ca, rb, cb = torch.randint(0, size - tile, (4,), generator=g).tolist()
             a = (Ellipsis, slice(ra, ra + tile), slice(ca, ca + tile))
             b = (Ellipsis, slice(rb, rb + tile), slice(cb, cb + tile))
-            fake = linear_to_srgb(shade(h.diffuse[a], h.specular[a], h.roughness[a], normal[a], pts[b], PAPER).clamp(0, 1))
-            real = linear_to_srgb(photo[b].clamp(0, 1))
-            total += float((fake.mean((-2, -1)) - real.mean((-2, -1))).abs().mean()
-                           + (fake.std((-2, -1)) - real.std((-2, -1))).abs().mean())
+            fake = shade(maps.diffuse[a], maps.specular[a], maps.roughness[a], maps.normal[a], pts[b], PAPER)
+            total += float((stats(linear_to_srgb(fake.clamp(0, 1))) - stats(linear_to_srgb(photo[b].clamp(0, 1))))
+                           .abs().mean())
     return total / pairs
 
 
@@ -99,7 +106,7 @@ def main() -> None:
             normal = height_to_normal(h.height, HEIGHT_RELIEF * args.size * g)
             m = MaterialMaps(diffuse=h.diffuse, specular=h.specular, roughness=h.roughness, normal=normal)
             row[f"gain_{g:g}"] = novel_rmse(m, PAPER, true, exposed)
-            crosses.append(cross_statistic(h, normal, photo))
+            crosses.append(cross_statistic(m, photo))
         row["refine_0.1"] = novel_rmse(refine(h, photo, 0.1), PAPER, true, exposed)
         row["refine_0"] = novel_rmse(refine(h, photo, 0.0), PAPER, true, exposed)
         best = GAINS[min(range(len(GAINS)), key=crosses.__getitem__)]

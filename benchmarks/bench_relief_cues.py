@@ -26,11 +26,12 @@ import argparse
 import torch
 
 from bench_fast_preset import novel_rmse
-from matforge.materials.maps import height_to_normal, linear_to_srgb, luminance
+from bench_heuristic_limits import cross_statistic
+from matforge.materials.maps import height_to_normal, luminance
 from matforge.materials.photo_sim import auto_exposure, flash_photo, to_linear
 from matforge.materials.procedural import PRESETS, preset
 from matforge.methods import heuristic as H
-from matforge.render.flash import PAPER, light_and_view, shade, surface_points
+from matforge.render.flash import PAPER, light_and_view, surface_points
 
 GAINS = (-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0)
 
@@ -80,24 +81,10 @@ def shading_cue(photo: torch.Tensor, true) -> tuple[float, float, float]:
     return reg(q), reg(albedo), energy
 
 
-def _stats(x: torch.Tensor) -> torch.Tensor:
-    y = linear_to_srgb(x.clamp(0, 1))
+def _stats(y: torch.Tensor) -> torch.Tensor:
+    """Per-channel mean, standard deviation and mean absolute x and y gradients of an sRGB image."""
     gx, gy = (y[..., :, 1:] - y[..., :, :-1]).abs(), (y[..., 1:, :] - y[..., :-1, :]).abs()
     return torch.cat([y.mean((-2, -1)), y.std((-2, -1)), gx.mean((-2, -1)), gy.mean((-2, -1))], 1)
-
-
-def cross_statistic(maps, photo: torch.Tensor, tile: int = 64, pairs: int = 150) -> float:
-    size = photo.shape[-1]
-    pts = surface_points(size, size, pixel_centers=PAPER.pixel_centers)
-    gen = torch.Generator().manual_seed(0)
-    total = 0.0
-    for _ in range(pairs):
-        ra, ca, rb, cb = torch.randint(0, size - tile, (4,), generator=gen).tolist()
-        a = (Ellipsis, slice(ra, ra + tile), slice(ca, ca + tile))
-        b = (Ellipsis, slice(rb, rb + tile), slice(cb, cb + tile))
-        fake = shade(maps.diffuse[a], maps.specular[a], maps.roughness[a], maps.normal[a], pts[b], PAPER)
-        total += float((_stats(fake) - _stats(photo[b])).abs().mean())
-    return total / pairs
 
 
 def main() -> None:
@@ -114,7 +101,7 @@ def main() -> None:
         with torch.no_grad():
             candidates = [_maps(photo, g) for g in GAINS]
             errors = [novel_rmse(m, PAPER, true, exposed) for m in candidates]
-            crosses = [cross_statistic(m, photo) for m in candidates]
+            crosses = [cross_statistic(m, photo, stats=_stats) for m in candidates]
             cue, albedo, energy = shading_cue(photo, true)
         best = GAINS[min(range(len(GAINS)), key=errors.__getitem__)]
         cross = GAINS[min(range(len(GAINS)), key=crosses.__getitem__)]

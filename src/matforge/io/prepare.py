@@ -77,8 +77,9 @@ def _flash_model_fit(lum: torch.Tensor, lobe_sigma: float, fov_deg: float,
     r0, r1 = rows or (0, h)
     c0, c1 = cols or (0, w)
     cells = torch.stack([yy[r0:r1, c0:c1].flatten(), xx[r0:r1, c0:c1].flatten()], dim=1)
+    py, px = yy.flatten()[None], xx.flatten()[None]
     for chunk in cells.split(256):
-        r2 = (yy.flatten()[None] - chunk[:, :1]) ** 2 + (xx.flatten()[None] - chunk[:, 1:]) ** 2
+        r2 = (py - chunk[:, :1]) ** 2 + (px - chunk[:, 1:]) ** 2
         q = 1.0 + r2 / dist ** 2
         basis = torch.stack([torch.ones_like(r2), 1.0 / q, torch.exp(-r2 / (2 * lobe_sigma ** 2))], dim=1)
         gram = basis @ basis.transpose(1, 2) + 1e-9 * torch.eye(3, dtype=basis.dtype)
