@@ -108,7 +108,7 @@ def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
         curve = config.photo_curve  # as the preset says (paper: x^2.2, fast: the exact sRGB curve)
     linear, info = read_photo_tensor(photo, curve=curve, min_side=64)
     prepared, prep_record = prepare_photo(linear, discard_border=opts.discard_border, working_size=opts.working_size,
-                                         allow_upscale=False, edge_highlight="centre")
+                                         allow_upscale=False, edge_highlight="centre", fov_deg=opts.fov_deg)
     settings = config.render_settings() if config is not None else PAPER.replace(fov_deg=opts.fov_deg)
     timings = {"read_prepare_s": time.perf_counter() - t0}
     record: dict = {"options": _jsonable(asdict(opts)), "photo": {"path": str(photo), **info}, "prepare": prep_record}

@@ -106,3 +106,22 @@ def test_weak_highlight_on_bricks_is_found_near_the_centre():
 def test_uniform_photo_keeps_the_centre():
     r, c = find_highlight(torch.full((1, 3, 90, 120), 0.4))
     assert (r, c) == (44, 59) or (abs(r - 44.5) <= 2 and abs(c - 59.5) <= 2)
+
+
+def test_the_kept_region_field_of_view_reaches_the_highlight_search(monkeypatch):
+    """Discarding a border narrows the field of view the flash model is fitted with."""
+    import math
+
+    from matforge.io import prepare
+
+    seen = {}
+    real = prepare.find_highlight
+
+    def spy(photo, **kw):
+        seen.update(kw)
+        return real(photo, **kw)
+
+    monkeypatch.setattr(prepare, "find_highlight", spy)
+    prepare.prepare_photo(_flash_photo(306, 408, 153, 204), discard_border=0.37, fov_deg=66.0)
+    expected = math.degrees(2 * math.atan(0.63 * math.tan(math.radians(33.0))))
+    assert seen["fov_deg"] == pytest.approx(expected)

@@ -64,13 +64,13 @@ def _flash_model_fit(lum: torch.Tensor, lobe_sigma: float, fov_deg: float,
 
     The model of a flat sample under a flash at candidate centre c is
     L(x) ≈ b + a·(1 + r²/D²)^(-1) + s·exp(−r² / 2σ²) with r = |x − c| and D the camera's distance in
-    pixels (from the field of view): the irradiance (between the cosine alone, (·)^(-1/2), and the
+    pixels (from the horizontal field of view): the irradiance (between the cosine alone, (·)^(-1/2), and the
     cosine with inverse-square falloff, (·)^(-3/2)) and a highlight lobe of the blur's width. The
     whole image constrains c, so a bright patch of albedo far from the centre cannot win as it can a
     local maximum. Fits that need a dark falloff or lobe (a < 0 or s < 0) are refused.
     """
     h, w = lum.shape
-    dist = 0.5 * max(h, w) / math.tan(math.radians(fov_deg) / 2)
+    dist = 0.5 * w / math.tan(math.radians(fov_deg) / 2)
     yy, xx = torch.meshgrid(torch.arange(h, dtype=torch.float64), torch.arange(w, dtype=torch.float64), indexing="ij")
     y = lum.double().flatten()
     best, best_cell = math.inf, ((h - 1) // 2, (w - 1) // 2)
@@ -110,7 +110,7 @@ def find_highlight(photo: torch.Tensor, *, blur_sigma_frac: float = 0.05, analys
             flash lobe win over small bright texture details.
         analysis_size: long side of the downsampled copy searched (the result is mapped back to
             ``photo``'s pixels).
-        fov_deg: the camera's field of view across the long side, for the flash model's falloff.
+        fov_deg: the camera's horizontal field of view over ``photo``, for the flash model's falloff.
     """
     if photo.dim() != 4 or photo.shape[:2] != (1, 3):
         raise UserError(f"photo must have shape (1, 3, H, W), got {tuple(photo.shape)}")
@@ -179,7 +179,7 @@ def prepare_photo(photo: torch.Tensor, *, discard_border: float = 0.0,
                   working_size: int | tuple[int, int] | None = None, center_highlight: bool = True,
                   blur_sigma_frac: float = 0.05, analysis_size: int = 256,
                   min_crop_frac: float = 0.25, allow_upscale: bool = True,
-                  edge_highlight: str = "error") -> tuple[torch.Tensor, dict]:
+                  edge_highlight: str = "error", fov_deg: float = 66.0) -> tuple[torch.Tensor, dict]:
     """Crop a flash photo around its highlight and resize it to a working size (see the module docstring).
 
     Args:
@@ -190,6 +190,8 @@ def prepare_photo(photo: torch.Tensor, *, discard_border: float = 0.0,
             the crop is kept) or ``(height, width)`` (the crop takes that aspect ratio).
         center_highlight: centre the crop on the flash highlight; otherwise on the kept region.
         blur_sigma_frac, analysis_size: see :func:`find_highlight`.
+        fov_deg: the camera's horizontal field of view over the whole photo; the kept region's
+            (narrower when a border is discarded) is what :func:`find_highlight` is given.
         edge_highlight: what to do when the highlight is so near the edge that the centred crop would be
             too small (an evenly lit photo, a highlight outside the frame): ``"error"`` raises
             :class:`UserError`; ``"centre"`` crops around the kept region's centre instead and records it.
@@ -219,7 +221,9 @@ def prepare_photo(photo: torch.Tensor, *, discard_border: float = 0.0,
     kept_w = max(1, round(w * (1.0 - discard_border)))
     kept_top, kept_left = (h - kept_h) // 2, (w - kept_w) // 2
     kept = photo[..., kept_top : kept_top + kept_h, kept_left : kept_left + kept_w]
-    hl_row, hl_col = find_highlight(kept, blur_sigma_frac=blur_sigma_frac, analysis_size=analysis_size)
+    kept_fov = math.degrees(2.0 * math.atan((1.0 - discard_border) * math.tan(math.radians(fov_deg) / 2.0)))
+    hl_row, hl_col = find_highlight(kept, blur_sigma_frac=blur_sigma_frac, analysis_size=analysis_size,
+                                    fov_deg=kept_fov)
     hl_row, hl_col = hl_row + kept_top, hl_col + kept_left
 
     if center_highlight:
