@@ -1,4 +1,9 @@
-"""The capture pipeline: photo → prepared linear image → maps (heuristic or the seed-000 GAN) → exports.
+"""The capture pipeline: photo → prepared linear image → maps → larger, square maps → exports.
+
+Methods: ``stationary`` (the default: per-photo inverse rendering under a stationarity prior,
+:mod:`matforge.methods.stationary`), ``gan`` (the EGSR 2020 per-photo GAN) and ``heuristic`` (the
+instant, learning-free preview). Sizes (:mod:`matforge.sizing`): ``upscale`` keeps the photo's layout
+with more pixels, ``synthesis`` makes new texture larger than the photo; results are square.
 
 The command line and folder batches call :func:`capture`; everything a result needs to be
 reproduced is written to its ``manifest.json``.
@@ -28,8 +33,13 @@ class Interrupted(UserError):
 
     exit_code = 130
 
-METHODS = ("gan", "heuristic")
+METHODS = ("stationary", "gan", "heuristic")
 SCALES = (1, 2, 4, 8, 16)
+#: ``auto`` picks the mode of the method: upscaling for the 1x methods (it measures better, see
+#: ``benchmarks/README.md``), for the GAN what its preset does (paper: synthesis, fast: upscale).
+ENLARGE = ("auto", "upscale", "synthesis")
+#: Output sides a user may ask for (square maps).
+MIN_OUTPUT_SIZE, MAX_OUTPUT_SIZE = 64, 16384
 #: The viewer embeds its maps in the page; larger results are subsampled for it.
 VIEWER_MAX_SIDE = 2048
 #: The preview sheet's and the report's renders are made from maps subsampled to this side.
@@ -40,9 +50,12 @@ PREVIEW_MAX_SIDE = 1024
 class CaptureOptions:
     """What ``matforge capture`` does; every field lands in the manifest."""
 
-    method: str = "gan"
+    method: str = "stationary"
     preset: str = "fast"
     scale: int = 2
+    enlarge: str = "auto"
+    output_size: int | None = None
+    tileable: bool = False
     fov_deg: float = 66.0
     working_size: int | None = 1024
     discard_border: float = 0.0
@@ -64,10 +77,18 @@ class CaptureOptions:
             raise UserError(f"unknown method {self.method!r}; use one of {', '.join(METHODS)}")
         if self.scale not in SCALES:
             raise UserError(f"--scale must be one of {', '.join(map(str, SCALES))}, got {self.scale}")
-        if self.method == "heuristic" and self.scale != 1:
-            raise UserError("the heuristic method recovers maps at the photo's size; use --scale 1 with it")
         if self.method == "gan" and self.scale == 1:
             raise UserError("the GAN synthesises at 2x per pass; use --scale 2, 4, 8 or 16")
+        if self.iterations is not None and self.iterations < 1:
+            raise UserError(f"--iterations must be at least 1, got {self.iterations}")
+        if self.enlarge not in ENLARGE:
+            raise UserError(f"--enlarge must be one of {', '.join(ENLARGE)}, got {self.enlarge!r}")
+        if self.method == "gan" and self.enlarge not in ("auto", gan_enlarge_mode(self.preset)):
+            raise UserError(f"the GAN's {self.preset!r} preset does {gan_enlarge_mode(self.preset)}, not "
+                            f"{self.enlarge}; use --enlarge auto, or --method stationary for {self.enlarge}")
+        if self.output_size is not None and not MIN_OUTPUT_SIZE <= self.output_size <= MAX_OUTPUT_SIZE:
+            raise UserError(f"--output-size must be between {MIN_OUTPUT_SIZE} and {MAX_OUTPUT_SIZE} pixels, "
+                            f"got {self.output_size}")
         if self.bits not in (8, 16):
             raise UserError(f"--bits must be 8 or 16, got {self.bits}")
         if self.normal_convention not in ("opengl", "directx"):
@@ -87,6 +108,30 @@ class CaptureOptions:
             if self.method == "gan" and self.preset == "paper":
                 raise UserError("--relief sets the relief of the heuristic maps the fast preset starts from; "
                                 "the paper preset has none (use --preset fast or --method heuristic)")
+
+
+def gan_enlarge_mode(preset: str) -> str:
+    """What a GAN preset's 2x is: the paper's adversarial expansion synthesises new texture; the fast
+    preset's residual generator follows the photo's layout (upscaling)."""
+    return "synthesis" if preset == "paper" else "upscale"
+
+
+def enlarge_mode(opts: CaptureOptions) -> str:
+    """The size mode a capture gets (:data:`ENLARGE`)."""
+    if opts.enlarge != "auto":
+        return opts.enlarge
+    return gan_enlarge_mode(opts.preset) if opts.method == "gan" else "upscale"
+
+
+def output_side(opts: CaptureOptions, short_side: int, mode: str) -> int:
+    """Side of the square result: ``--output-size``; else, when new texture is synthesised, the power of
+    two nearest to the enlarged photo's short side (the sizes engines stream and mip-map); else the
+    enlarged photo's short side (no resampling)."""
+    if opts.output_size is not None:
+        return int(opts.output_size)
+    if mode == "synthesis" and opts.method != "gan":
+        return 2 ** max(6, round(math.log2(max(1, short_side * opts.scale))))
+    return short_side * opts.scale
 
 
 def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
@@ -109,6 +154,18 @@ def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
     linear, info = read_photo_tensor(photo, curve=curve, min_side=64)
     prepared, prep_record = prepare_photo(linear, discard_border=opts.discard_border, working_size=opts.working_size,
                                          allow_upscale=False, edge_highlight="centre", fov_deg=opts.fov_deg)
+    if not prep_record.get("highlight_stands_out", True) and opts.progress:
+        import sys
+
+        print("note: no flash highlight stands out of this photo (a matte material?); the crop is centred on "
+              "the photo's centre", file=sys.stderr)
+    if config is not None and opts.preset != "paper" and min(prepared.shape[-2:]) < config.min_photo_side:
+        # a small photo trains on the largest candidate tile it holds twice (paper Sec. 3.1)
+        fit = min(prepared.shape[-2:]) // 2 // 8 * 8
+        if fit < 16:
+            raise UserError(f"the prepared photo is {prepared.shape[-2]}x{prepared.shape[-1]} px, too small for the "
+                            "GAN; use --method stationary")
+        config = config.replace(tile=fit)
     settings = config.render_settings() if config is not None else PAPER.replace(fov_deg=opts.fov_deg)
     timings = {"read_prepare_s": time.perf_counter() - t0}
     record: dict = {"options": _jsonable(asdict(opts)), "photo": {"path": str(photo), **info}, "prepare": prep_record}
@@ -130,16 +187,33 @@ def _capture_into(stage: Path, out: Path, opts: CaptureOptions, linear, prepared
     from matforge.viewer.html import write_viewer
     from matforge.viewer.report import write_report
 
-    if opts.method == "heuristic":
-        from matforge.methods.heuristic import heuristic_maps
+    from matforge import sizing
+    from matforge.eval.metrics import imprint_scores, seam_scores
 
-        t = time.perf_counter()
-        maps = heuristic_maps(prepared, settings=settings, relief=1.0 if opts.relief is None else opts.relief)
-        timings["method_s"] = time.perf_counter() - t
-    else:
+    mode = enlarge_mode(opts)
+    scores: dict = {}
+    if opts.method == "gan":
         maps, gan_dict, gan_timings = _run_gan(prepared, stage, opts, config)
         record["gan"] = gan_dict
         timings.update(gan_timings)
+    else:
+        t = time.perf_counter()
+        photo_maps = _recover(prepared, settings, opts, record)
+        timings["method_s"] = time.perf_counter() - t
+        scores["photo_size"] = imprint_scores(photo_maps)
+    side = output_side(opts, min(prepared.shape[-2:]), mode)
+    if opts.method != "gan":
+        t = time.perf_counter()
+        maps = sizing.enlarge(photo_maps, opts.scale, mode, seed=0 if opts.seed is None else opts.seed, side=side)
+        timings["enlarge_s"] = time.perf_counter() - t
+    maps = sizing.square(maps, side)
+    if opts.tileable:
+        maps = sizing.make_tileable(maps)
+    record["size"] = {"enlarge": mode, "scale": opts.scale, "output_size": side, "tileable": opts.tileable,
+                      "meaning": ("the photo's own layout with more pixels" if mode == "upscale"
+                                  else "new texture larger than the photo, maps synthesised together")}
+    scores["result"] = {**imprint_scores(maps), **seam_scores(maps)}
+    record["scores"] = scores
 
     t = time.perf_counter()
     renders = preview_renders(_at_most(maps, PREVIEW_MAX_SIDE), settings)
@@ -157,7 +231,34 @@ def _capture_into(stage: Path, out: Path, opts: CaptureOptions, linear, prepared
                  curves_png=curves if curves.is_file() else None, timings=timings, config=record)
     _write_json(stage / "timings.json", timings)
     outdir.commit(stage, out)
-    return {"out": str(out), "files": [str(f) for f in files], "timings": timings, "size": list(maps.shape[1:])}
+    return {"out": str(out), "files": [str(f) for f in files], "timings": timings, "size": list(maps.shape[1:]),
+            "scores": scores}
+
+
+def _recover(prepared: torch.Tensor, settings, opts: CaptureOptions, record: dict):
+    """Photo-sized maps of the learning-free heuristic or the stationary inverse rendering."""
+    from matforge.methods.heuristic import heuristic_maps
+
+    if opts.method == "heuristic":
+        return heuristic_maps(prepared, settings=settings, relief=1.0 if opts.relief is None else opts.relief)
+    from matforge.methods.stationary import StationaryConfig, stationary_maps
+
+    config = StationaryConfig(**({} if opts.iterations is None else {"iterations": opts.iterations}),
+                              **({} if opts.relief is None else {"relief": opts.relief}))
+    record["stationary"] = asdict(config)
+    history: list = []
+    with synthesis_progress(opts.progress) as bar:
+        task = bar.add_task("stationary fit", total=config.iterations) if bar is not None else None
+
+        def tick(i: int, n: int) -> None:
+            if bar is not None:
+                bar.update(task, completed=i)
+
+        maps = stationary_maps(prepared, settings=settings, config=config, progress=tick, history=history)
+    record["stationary_history"] = history[-1][1] if history else {}
+    record["stationary_result"] = {"relief": maps.extra["relief_gain"], "specular": float(maps.extra["fit"][0, 1]),
+                                   "roughness": float(maps.extra["fit"][0, 2])}
+    return maps
 
 
 def _at_most(maps, max_side: int):

@@ -216,18 +216,21 @@ def gan_result(tmp_path_factory) -> tuple[Path, Path]:
     r = invoke("example", "-o", base / "ex", "--size", "320", "--family", "leather")
     assert r.exit_code == 0, r.output
     out = base / "result"
-    r = invoke("capture", base / "ex" / "photo.png", "-o", out, "--iterations", "2", "--formats", "png")
+    r = invoke("capture", base / "ex" / "photo.png", "-o", out, "--method", "gan", "--iterations", "2",
+               "--formats", "png")
     assert r.exit_code == 0, r.output
     return base / "ex" / "photo.png", out
 
 
 def test_gan_capture_writes_2x_maps_and_a_reusable_model(gan_result, tmp_path):
-    """The default capture trains the GAN (fast preset), writes maps at 2x the prepared photo, the model, its
+    """The GAN capture (fast preset) writes square maps at 2x the prepared photo's short side, the model, its
     training curves and the full training configuration; `expand` reuses the model at --scale 4."""
     photo, out = gan_result
     manifest = json.loads((out / "manifest.json").read_text())
     prepared = manifest["config"]["prepare"]["output_size"]
-    assert np.asarray(Image.open(out / "roughness.png")).shape[:2] == (2 * prepared[0], 2 * prepared[1])
+    side = 2 * min(prepared)
+    assert np.asarray(Image.open(out / "roughness.png")).shape[:2] == (side, side)
+    assert manifest["config"]["size"]["enlarge"] == "upscale"
     assert manifest["config"]["gan"]["iterations"] == 2 and manifest["config"]["gan"]["guide"] == "heuristic"
     for name in ("model/model.safetensors", "model/model.json", "model/training_curves.png", "report.html"):
         assert (out / name).is_file(), name
@@ -238,10 +241,10 @@ def test_gan_capture_writes_2x_maps_and_a_reusable_model(gan_result, tmp_path):
 
 
 def test_gan_photo_too_small_for_the_tiles(example, tmp_path):
-    """A photo smaller than twice the preset's candidate tile is refused with one line naming the minimum;
-    no output or staging folder is left behind."""
+    """A photo smaller than twice the paper preset's candidate tile is refused with one line naming the minimum
+    (the paper's tiles are part of the method); no output or staging folder is left behind."""
     out = tmp_path / "o"
-    r = invoke("capture", example / "photo.png", "-o", out, "--iterations", "1")
+    r = invoke("capture", example / "photo.png", "-o", out, "--method", "gan", "--preset", "paper", "--iterations", "1")
     assert_one_line_error(r, "needs at least")
     assert not out.exists() and not (tmp_path / "o.partial").exists()
 
@@ -257,8 +260,8 @@ def test_relief_option_sets_the_normal_strength(example, tmp_path):
     normal, _ = read_image(out / "normal_opengl.png")
     assert float(abs(normal[..., 0] - 0.5).max()) < 0.01 and float(abs(normal[..., 1] - 0.5).max()) < 0.01
     assert json.loads((out / "manifest.json").read_text())["config"]["options"]["relief"] == 0.0
-    assert_one_line_error(invoke("capture", example / "photo.png", "-o", tmp_path / "p", "--preset", "paper",
-                                 "--relief", "1"), "--relief", "paper")
+    assert_one_line_error(invoke("capture", example / "photo.png", "-o", tmp_path / "p", "--method", "gan",
+                                 "--preset", "paper", "--relief", "1"), "--relief", "paper")
     assert_one_line_error(invoke("capture", example / "photo.png", "-o", tmp_path / "n", "--relief", "-1"), "--relief")
 
 
@@ -267,3 +270,63 @@ def test_relief_option_reaches_the_fast_preset_base():
 
     assert gan_config(CaptureOptions(relief=1.0)).network.base_relief == 1.0
     assert gan_config(CaptureOptions()).network.base_relief == 0.5
+
+
+# ---------------------------------------------------------------------------------------------
+# the default capture (stationary), sizes and tiling
+# ---------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def stationary_result(example, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("stationary") / "r"
+    r = invoke("capture", example / "photo.png", "-o", out, "--iterations", "5", "--formats", "png")
+    assert r.exit_code == 0, r.output
+    return out
+
+
+def test_default_capture_is_stationary_square_and_scored(stationary_result):
+    manifest = json.loads((stationary_result / "manifest.json").read_text())
+    config = manifest["config"]
+    assert config["options"]["method"] == "stationary"
+    side = 2 * min(config["prepare"]["output_size"])
+    assert np.asarray(Image.open(stationary_result / "roughness.png")).shape[:2] == (side, side)
+    assert config["size"] == {"enlarge": "upscale", "scale": 2, "output_size": side, "tileable": False,
+                              "meaning": "the photo's own layout with more pixels"}
+    scores = config["scores"]["result"]
+    assert {"imprint/diffuse/contrast", "imprint/height/mean", "seam/normal"} <= set(scores)
+    assert "imprint/max" in config["scores"]["photo_size"]
+    page = (stationary_result / "report.html").read_text()
+    assert "Flash imprint and seams" in page and "imprint_profiles" in page
+
+
+def test_tileable_output_of_the_asked_size(example, tmp_path):
+    from matforge.eval.metrics import seam_scores
+    from matforge.io.mapset import read_map_set
+
+    out = tmp_path / "t"
+    r = invoke("capture", example / "photo.png", "-o", out, "--iterations", "3", "--formats", "png", "--tileable",
+               "--output-size", "128")
+    assert r.exit_code == 0, r.output
+    maps, _ = read_map_set(out)
+    assert maps.shape == (1, 128, 128)
+    assert max(seam_scores(maps).values()) <= 1.1
+
+
+def test_every_method_works_with_the_defaults(example, tmp_path):
+    r = invoke("capture", example / "photo.png", "-o", tmp_path / "h", "--method", "heuristic", "--formats", "png")
+    assert r.exit_code == 0, r.output
+    r = invoke("capture", example / "photo.png", "-o", tmp_path / "s", "--iterations", "2", "--formats", "png",
+               "--enlarge", "synthesis")
+    assert r.exit_code == 0, r.output
+    config = json.loads((tmp_path / "s" / "manifest.json").read_text())["config"]
+    side = config["size"]["output_size"]
+    assert side & (side - 1) == 0 and config["size"]["enlarge"] == "synthesis"
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--method", "gan", "--enlarge", "synthesis"], "--enlarge"),
+    (["--enlarge", "stretch"], "--enlarge"),
+    (["--output-size", "10"], "--output-size"),
+    (["--iterations", "0"], "--iterations"),
+])
+def test_size_options_are_checked(args, fragment, example, tmp_path):
+    assert_one_line_error(invoke("capture", example / "photo.png", "-o", tmp_path / "x", *args), fragment)

@@ -235,3 +235,45 @@ def test_synthesis_metrics_of_reference_itself(lpips_weights):
     assert out["truth_consistency"] == 1.0 and out["synthesis_consistency"] == 1.0
     assert set(out) >= {"seam/diffuse", "seam/normal"}
     assert math.isnan(M.synthesis_metrics(ref, ref)["synthesis_consistency"])
+
+
+# ---------------------------------------------------------------------------------------------
+# flash imprint
+# ---------------------------------------------------------------------------------------------
+def test_flash_imprint_is_zero_for_constant_and_stationary_maps():
+    from matforge.eval.metrics import flash_imprint
+
+    mean, contrast = flash_imprint(torch.full((1, 1, 64, 64), 0.4))
+    assert abs(float(mean)) < 1e-6 and abs(float(contrast)) < 1e-6
+    noise = torch.rand(1, 1, 256, 256, generator=torch.Generator().manual_seed(0))
+    mean, contrast = flash_imprint(noise)
+    assert abs(float(mean)) < 0.02 and abs(float(contrast)) < 0.05
+
+
+def test_flash_imprint_sees_a_blob_and_a_contrast_change_at_the_highlight():
+    from matforge.eval.metrics import flash_imprint
+
+    yy, xx = torch.meshgrid(torch.arange(128.0), torch.arange(128.0), indexing="ij")
+    r = torch.sqrt((yy - 63.5) ** 2 + (xx - 63.5) ** 2) / 128
+    blob = (0.3 + 0.4 * torch.exp(-(r / 0.08) ** 2)).view(1, 1, 128, 128)
+    mean, _ = flash_imprint(blob)
+    assert float(mean) > 0.5
+    noise = torch.rand(1, 1, 128, 128, generator=torch.Generator().manual_seed(1)) - 0.5
+    loud = 0.5 + noise * torch.where(r < 0.15, 0.4, 0.1).view(1, 1, 128, 128)
+    _, contrast = flash_imprint(loud)
+    assert float(contrast) > 1.5
+    # off-centre highlight: scored around the given centre
+    mean_here, _ = flash_imprint(torch.roll(blob, 20, dims=-1), centre=(63.5, 83.5))
+    assert abs(float(mean_here) - float(mean)) < 0.05
+
+
+def test_imprint_scores_cover_four_maps():
+    from matforge.eval.metrics import imprint_scores
+    from matforge.materials.procedural import preset
+
+    scores = imprint_scores(preset("denim", 64, seed=0))
+    assert {"imprint/diffuse/mean", "imprint/height/contrast", "imprint/max"} <= set(scores)
+    assert scores["imprint/max"] < 0.15
+    with pytest.raises(UserError):
+        from matforge.eval.metrics import flash_imprint
+        flash_imprint(torch.zeros(1, 3, 64, 64))

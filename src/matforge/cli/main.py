@@ -56,9 +56,18 @@ def _photos_in(source: str) -> list[Path] | None:
 def capture(
     photo: str = typer.Argument(..., help="A flash photo, a folder of photos, or a glob (quote it)."),
     out: Path = typer.Option(..., "-o", "--out", help="Output folder (one sub-folder per photo for batches)."),
-    method: str = typer.Option("gan", help="gan (the EGSR 2020 per-photo GAN) or heuristic (instant preview)."),
+    method: str = typer.Option("stationary", help="stationary (inverse rendering whose maps do not depend on where "
+                                                   "the flash was; the default), gan (the EGSR 2020 per-photo GAN) "
+                                                   "or heuristic (instant preview, no learning)."),
     preset: str = typer.Option("fast", help="GAN preset: fast (CPU, minutes) or paper (exactly as published)."),
-    scale: int = typer.Option(2, help="Output size over the prepared photo: 2, 4, 8 or 16 (GAN); 1 (heuristic)."),
+    scale: int = typer.Option(2, help="Output size over the prepared photo: 1, 2, 4, 8 or 16 (the GAN: 2 or more)."),
+    enlarge: str = typer.Option("auto", help="How the result is made larger: upscale (the photo's own layout with "
+                                             "more pixels), synthesis (new texture larger than the photo, all maps "
+                                             "synthesised together) or auto (upscale; the GAN: what its preset does)."),
+    output_size: Optional[int] = typer.Option(None, "--output-size", help="Side of the square maps in pixels "
+                                              "(e.g. 1024, 2048, 4096; default: the power of two nearest to the "
+                                              "enlarged photo's short side)."),
+    tileable: bool = typer.Option(False, help="Make every map wrap without a seam (the same seam for all maps)."),
     fov: float = typer.Option(66.0, help="Horizontal field of view of the camera, degrees (paper: 66)."),
     size: int = typer.Option(1024, help="Working size: the prepared photo's long side in pixels."),
     discard_border: float = typer.Option(0.0, help="Fraction of the photo's border to drop first (paper: 0.37)."),
@@ -67,10 +76,11 @@ def capture(
                                               "directx (+Y down: Unreal, Substance)."),
     bits: int = typer.Option(16, help="Bit depth of the PNG maps: 16 or 8."),
     formats: str = typer.Option("png,gltf,usd", help="Comma-separated: png, exr, gltf, usd."),
-    iterations: Optional[int] = typer.Option(None, help="Override the preset's training iterations."),
+    iterations: Optional[int] = typer.Option(None, help="Override the iterations (the stationary fit's steps, or the GAN preset's)."),
     seed: Optional[int] = typer.Option(None, help="Override the preset's random seed."),
     relief: Optional[float] = typer.Option(None, help="Relief of the normals read from the photo, relative to the "
-                                                      "heuristic's (0 = flat; default: fast 0.5, heuristic 1)."),
+                                                      "heuristic's (0 = flat; default: stationary's starting "
+                                                      "relief and fast 0.5, heuristic 1)."),
     device: str = typer.Option("auto", help="cpu, cuda, cuda:N or auto."),
     resume: bool = typer.Option(False, help="Continue an interrupted capture from its checkpoint."),
     force: bool = typer.Option(False, help="Replace existing results."),
@@ -80,7 +90,8 @@ def capture(
     """Recover material maps from a flash photo (or every photo of a folder)."""
     from matforge.pipeline import CaptureOptions, capture as run_capture
 
-    opts = CaptureOptions(method=method, preset=preset, scale=scale, fov_deg=fov, working_size=size,
+    opts = CaptureOptions(method=method, preset=preset, scale=scale, enlarge=enlarge, output_size=output_size,
+                          tileable=tileable, fov_deg=fov, working_size=size,
                           discard_border=discard_border, curve=curve, normal_convention=normal, bits=bits,
                           formats=_formats(formats), iterations=iterations, seed=seed, relief=relief,
                           device=device, resume=resume, force=force)

@@ -7,6 +7,10 @@ result is scored with :mod:`matforge.eval.metrics` and the whole run is written 
 Methods
 -------
 - ``flat``, ``heuristic``: the baselines of :mod:`matforge.eval.baselines`, pixel-aligned (1x).
+- ``stationary``: the default capture's maps (:mod:`matforge.methods.stationary`), 1x;
+  ``stationary-base``: its base alone (the heuristic at the base's relief), so that what the
+  optimisation adds is in the same table; ``stationary-tileable``: ``stationary`` made seamless
+  (:func:`matforge.sizing.make_tileable`), to measure what tiling costs.
 - ``brute-force``: the heuristic at 1x, then each map quilted separately to 2x (paper Sec. 4.2,
   Fig. 12); not pixel-aligned, so it gets the synthesis metrics only.
 - ``joint-quilt``: its control, the heuristic at 1x quilted to 2x with all maps stacked (one set of
@@ -97,8 +101,8 @@ import torch.nn.functional as F
 
 from matforge.errors import UserError
 from matforge.eval import baselines
-from matforge.eval.metrics import (cross_map_consistency, gram_features, map_errors, render_errors, seam_scores,
-                                   swd_features, synthesis_renders, vgg_features)
+from matforge.eval.metrics import (cross_map_consistency, gram_features, imprint_scores, map_errors, render_errors,
+                                   seam_scores, swd_features, synthesis_renders, vgg_features)
 from matforge.eval.suites import SUITES, STK_SETS, Case, load_suite
 from matforge.eval.weights import FETCH_HINT, weight_path
 from matforge.materials.maps import MaterialMaps, luminance
@@ -143,6 +147,25 @@ def _heuristic(case: Case) -> MaterialMaps:
     return baselines.heuristic(case.photo, settings=case.settings)
 
 
+def _stationary(case: Case) -> MaterialMaps:
+    from matforge.methods.stationary import stationary_maps
+
+    return stationary_maps(case.photo, settings=case.settings)
+
+
+def _stationary_base(case: Case) -> MaterialMaps:
+    from matforge.methods.heuristic import heuristic_maps
+    from matforge.methods.stationary import BASE_RELIEF
+
+    return heuristic_maps(case.photo, settings=case.settings, relief=BASE_RELIEF)
+
+
+def _tileable(maps: MaterialMaps) -> MaterialMaps:
+    from matforge.sizing import make_tileable
+
+    return make_tileable(maps)
+
+
 def _quilt_separately(maps: MaterialMaps) -> MaterialMaps:
     return baselines.quilt_separately(maps, 2)
 
@@ -158,6 +181,11 @@ def _fast_with(**network_changes) -> TrainConfig:
 METHODS: dict[str, Method] = {m.name: m for m in (
     Method("flat", "best constant Lambertian material (baseline)", recover=_flat),
     Method("heuristic", "learning-free single-photo estimate (baseline)", recover=_heuristic),
+    Method("stationary", "inverse rendering under a stationarity prior (the default capture), 1x",
+           recover=_stationary),
+    Method("stationary-base", "the stationary method's base alone: the heuristic at half relief", recover=_stationary_base),
+    Method("stationary-tileable", "stationary, made seamless (--tileable)", recover=_stationary,
+           synthesise=_tileable, aligned=True),
     Method("brute-force", "heuristic at 1x, each map quilted separately to 2x (paper Sec. 4.2)",
            recover=_heuristic, synthesise=_quilt_separately, aligned=False),
     Method("joint-quilt", "heuristic at 1x, all maps quilted together to 2x (brute force's control)",
@@ -433,6 +461,10 @@ class Scorer:
         seams = seam_scores(result.maps)
         metrics.update(seams)
         metrics["seam"] = sum(seams.values()) / len(seams)
+        metrics["seam/max"] = max(seams.values())
+        if min(result.maps.shape[1:]) >= 32:
+            # the flash is at the photo's centre; a 2x synthesis keeps the photo's pixels in its centre
+            metrics.update(imprint_scores(result.aligned if result.aligned is not None else result.maps))
         return {k: (None if v is None or not math.isfinite(v) else float(v)) for k, v in metrics.items()}
 
 

@@ -447,6 +447,105 @@ def seam_scores(maps: MaterialMaps) -> dict[str, float]:
 
 
 # ---------------------------------------------------------------------------------------------
+# flash imprint
+# ---------------------------------------------------------------------------------------------
+#: Radii of the flash-imprint score, in short sides S of the map: the disc around the highlight and
+#: the ring it is compared with.
+IMPRINT_DISC = 0.15
+IMPRINT_RING = (0.30, 0.45)
+#: Blur of the local contrast (sigma = S / IMPRINT_BLUR) and the floor added to it, so that flat maps score 0.
+IMPRINT_BLUR = 64.0
+IMPRINT_FLOOR = 0.005
+#: The maps the score is taken on (diffuse as linear luminance, specular as its mean).
+IMPRINT_MAPS = ("diffuse", "specular", "roughness", "height")
+
+
+def _radius_px(h: int, w: int, centre: tuple[float, float] | None, device, dtype) -> torch.Tensor:
+    cy, cx = ((h - 1) / 2.0, (w - 1) / 2.0) if centre is None else centre
+    y = torch.arange(h, device=device, dtype=dtype).view(-1, 1) - cy
+    x = torch.arange(w, device=device, dtype=dtype).view(1, -1) - cx
+    return torch.sqrt(y * y + x * x)
+
+
+def flash_imprint(x: torch.Tensor, centre: tuple[float, float] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """How much a map ``(B, 1, H, W)`` depends on where the flash was; ``(mean, contrast)``, each ``(B,)``.
+
+    With S the short side: the map's mean inside r < 0.15 S of the highlight (``centre`` as (row,
+    column) pixels; the image centre by default) over its mean in the ring 0.30 S - 0.45 S, minus 1;
+    and the same for its local contrast |x - G_σ(x)| + 0.005 (σ = S / 64). 0 for a stationary material
+    (its statistics do not depend on the position); a map that carries the flash's highlight scores
+    far from 0. Maps smaller than 32 px are refused.
+    """
+    if x.dim() != 4 or x.shape[1] != 1:
+        raise UserError(f"flash_imprint expects one-channel maps (B, 1, H, W), got {tuple(x.shape)}")
+    h, w = x.shape[-2:]
+    s = min(h, w)
+    if s < 32:
+        raise UserError(f"the flash imprint needs maps of at least 32 px, got {h}x{w}")
+    x = x.float()
+    sigma = s / IMPRINT_BLUR
+    k = 2 * math.ceil(3.0 * sigma) + 1
+    detail = (x - kornia.filters.gaussian_blur2d(x, (k, k), (sigma, sigma), border_type="reflect")).abs() + IMPRINT_FLOOR
+    r = _radius_px(h, w, centre, x.device, x.dtype)
+    disc = (r < IMPRINT_DISC * s).to(x.dtype)
+    ring = ((r >= IMPRINT_RING[0] * s) & (r < IMPRINT_RING[1] * s)).to(x.dtype)
+
+    def ratio(v: torch.Tensor) -> torch.Tensor:
+        inner = (v * disc).sum(dim=(-3, -2, -1)) / disc.sum().clamp_min(1.0)
+        outer = (v * ring).sum(dim=(-3, -2, -1)) / ring.sum().clamp_min(1.0)
+        return inner / outer.clamp_min(1e-12) - 1.0
+
+    return ratio(x), ratio(detail)
+
+
+def _imprint_stack(maps: MaterialMaps) -> dict[str, torch.Tensor]:
+    from matforge.materials.maps import luminance
+
+    stack = {"diffuse": luminance(maps.diffuse), "specular": maps.specular.mean(dim=1, keepdim=True),
+             "roughness": maps.roughness, "height": maps.height}
+    return {k: v for k, v in stack.items() if v is not None}
+
+
+def radial_profiles(maps: MaterialMaps, bins: int = 24, centre: tuple[float, float] | None = None
+                    ) -> dict[str, dict[str, list[float]]]:
+    """Each map's mean and local contrast (as :func:`flash_imprint` defines them) in rings around the
+    highlight, for a plot: ``{"radius": [r / S ...], map: {"mean": [...], "contrast": [...]}}`` (first item
+    of the batch; ``radius`` holds the rings' centres in short sides S)."""
+    b, h, w = maps.shape
+    s = min(h, w)
+    sigma = s / IMPRINT_BLUR
+    k = 2 * math.ceil(3.0 * sigma) + 1
+    r = _radius_px(h, w, centre, maps.diffuse.device, torch.float32) / s
+    edges = torch.linspace(0.0, 0.5, bins + 1)
+    out: dict = {"radius": [float(0.5 * (a + c)) for a, c in zip(edges[:-1], edges[1:])]}
+    for name, x in _imprint_stack(maps).items():
+        x = x[:1].float()
+        detail = (x - kornia.filters.gaussian_blur2d(x, (k, k), (sigma, sigma), border_type="reflect")).abs()
+        means, contrasts = [], []
+        for a, c in zip(edges[:-1], edges[1:]):
+            m = (r >= a) & (r < c)
+            means.append(float(x[0, 0][m].mean()))
+            contrasts.append(float(detail[0, 0][m].mean()))
+        out[name] = {"mean": means, "contrast": contrasts}
+    return out
+
+
+def imprint_scores(maps: MaterialMaps, centre: tuple[float, float] | None = None) -> dict[str, float]:
+    """:func:`flash_imprint` of the maps of :data:`IMPRINT_MAPS`, averaged over the batch:
+    ``imprint/{map}/mean`` and ``imprint/{map}/contrast``, plus ``imprint/max`` (largest magnitude)."""
+    stack = _imprint_stack(maps)
+    out: dict[str, float] = {}
+    for name in IMPRINT_MAPS:
+        if name not in stack:  # maps given by their normals alone have no height
+            continue
+        mean, contrast = flash_imprint(stack[name], centre)
+        out[f"imprint/{name}/mean"] = float(mean.mean())
+        out[f"imprint/{name}/contrast"] = float(contrast.mean())
+    out["imprint/max"] = max(abs(v) for v in out.values())
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
 # synthesis summary
 # ---------------------------------------------------------------------------------------------
 def _direction(elevation_deg: float, azimuth_deg: float) -> tuple[float, float, float]:

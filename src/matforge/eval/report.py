@@ -50,6 +50,12 @@ COLUMNS: tuple[tuple[str, str, int], ...] = (
     ("truth_consistency", "consistency vs truth", 3),
     ("synthesis_consistency", "synthesis consistency", 3),
     ("seam", "seam", 3),
+    ("seam/max", "worst seam", 3),
+    ("imprint/max", "worst imprint", 2),
+    ("imprint/diffuse/contrast", "imprint diffuse", 2),
+    ("imprint/specular/contrast", "imprint specular", 2),
+    ("imprint/roughness/contrast", "imprint roughness", 2),
+    ("imprint/height/contrast", "imprint height", 2),
 )
 
 #: Metrics drawn against the budget, and whether lower is better.

@@ -58,7 +58,8 @@ def _window(best: int, cells: int, coarse: int, fine: int) -> tuple[int, int]:
 
 
 def _flash_model_fit(lum: torch.Tensor, lobe_sigma: float, fov_deg: float,
-                     rows: tuple[int, int] | None = None, cols: tuple[int, int] | None = None) -> tuple[int, int]:
+                     rows: tuple[int, int] | None = None, cols: tuple[int, int] | None = None,
+                     with_strength: bool = False):
     """Cell ``(row, col)`` of ``lum`` ``(h, w)`` (within ``rows`` x ``cols`` when given) whose flash
     model fits best (least squares).
 
@@ -68,12 +69,15 @@ def _flash_model_fit(lum: torch.Tensor, lobe_sigma: float, fov_deg: float,
     cosine with inverse-square falloff, (·)^(-3/2)) and a highlight lobe of the blur's width. The
     whole image constrains c, so a bright patch of albedo far from the centre cannot win as it can a
     local maximum. Fits that need a dark falloff or lobe (a < 0 or s < 0) are refused.
+
+    With ``with_strength``, returns ``(cell, strength)``: the best fit's lobe peak s over its
+    level b + a at the centre, how much the highlight stands out of the lit surface.
     """
     h, w = lum.shape
     dist = 0.5 * w / math.tan(math.radians(fov_deg) / 2)
     yy, xx = torch.meshgrid(torch.arange(h, dtype=torch.float64), torch.arange(w, dtype=torch.float64), indexing="ij")
     y = lum.double().flatten()
-    best, best_cell = math.inf, ((h - 1) // 2, (w - 1) // 2)
+    best, best_cell, strength = math.inf, ((h - 1) // 2, (w - 1) // 2), 0.0
     r0, r1 = rows or (0, h)
     c0, c1 = cols or (0, w)
     cells = torch.stack([yy[r0:r1, c0:c1].flatten(), xx[r0:r1, c0:c1].flatten()], dim=1)
@@ -90,12 +94,31 @@ def _flash_model_fit(lum: torch.Tensor, lobe_sigma: float, fov_deg: float,
         k = int(torch.argmin(residual))
         if float(residual[k]) < best:
             best, best_cell = float(residual[k]), (int(chunk[k, 0]), int(chunk[k, 1]))
-    return best_cell
+            b, a, s = (float(v) for v in beta[k])
+            strength = s / max(b + a, 1e-12)
+    return (best_cell, strength) if with_strength else best_cell
+
+
+#: A highlight lobe weaker than this fraction of the lit surface's level does not stand out (a matte
+#: material: the fitted lobe then follows albedo, not the flash); the photo's centre is used instead.
+MIN_HIGHLIGHT_STRENGTH = 0.02
 
 
 def find_highlight(photo: torch.Tensor, *, blur_sigma_frac: float = 0.05, analysis_size: int = 256,
                    fov_deg: float = 66.0) -> tuple[int, int]:
-    """Pixel ``(row, col)`` of the flash highlight.
+    """Pixel ``(row, col)`` of the flash highlight (:func:`locate_highlight` without its strength)."""
+    row, col, _ = locate_highlight(photo, blur_sigma_frac=blur_sigma_frac, analysis_size=analysis_size,
+                                   fov_deg=fov_deg)
+    return row, col
+
+
+def locate_highlight(photo: torch.Tensor, *, blur_sigma_frac: float = 0.05, analysis_size: int = 256,
+                     fov_deg: float = 66.0) -> tuple[int, int, float]:
+    """Pixel ``(row, col)`` of the flash highlight and how much it stands out (the fitted lobe's peak
+    over the lit surface's level).
+
+    When the lobe is weaker than :data:`MIN_HIGHLIGHT_STRENGTH` no highlight stands out (a matte
+    material) and the photo's centre is returned: the flash was held over it.
 
     First the flash model of :func:`_flash_model_fit` is fitted on small copies (:data:`FIT_SIZES`),
     which finds the region the flash lights from the falloff across the whole photo; then the
@@ -135,8 +158,11 @@ def find_highlight(photo: torch.Tensor, *, blur_sigma_frac: float = 0.05, analys
             (pr, pc), psize = previous
             rows = _window(pr, REFINE_CELLS, psize[0], size[0])
             cols = _window(pc, REFINE_CELLS, psize[1], size[1])
-        best = _flash_model_fit(_resize(small, size)[0, 0], blur_sigma_frac * max(size), fov_deg, rows, cols)
+        best, strength = _flash_model_fit(_resize(small, size)[0, 0], blur_sigma_frac * max(size), fov_deg, rows, cols,
+                                          with_strength=True)
         previous = best, size
+    if strength < MIN_HIGHLIGHT_STRENGTH:
+        return (h - 1) // 2, (w - 1) // 2, strength
     # The highlight: the blurred luminance's maximum within a cell of the finest fit.
     (fr, fc), fsize = previous
     r0, r1 = _window(fr, 1, fsize[0], small_size[0])
@@ -154,7 +180,7 @@ def find_highlight(photo: torch.Tensor, *, blur_sigma_frac: float = 0.05, analys
     dc = _parabola_peak(grid[r_small, left], peak, grid[r_small, right])
     row = min(h - 1, max(0, math.floor((r_small + dr + 0.5) * h / small_size[0])))
     col = min(w - 1, max(0, math.floor((c_small + dc + 0.5) * w / small_size[1])))
-    return row, col
+    return row, col, strength
 
 
 def _centred_window(center2: int, lo: int, hi: int, size: int | None = None) -> tuple[int, int]:
@@ -222,8 +248,8 @@ def prepare_photo(photo: torch.Tensor, *, discard_border: float = 0.0,
     kept_top, kept_left = (h - kept_h) // 2, (w - kept_w) // 2
     kept = photo[..., kept_top : kept_top + kept_h, kept_left : kept_left + kept_w]
     kept_fov = math.degrees(2.0 * math.atan((1.0 - discard_border) * math.tan(math.radians(fov_deg) / 2.0)))
-    hl_row, hl_col = find_highlight(kept, blur_sigma_frac=blur_sigma_frac, analysis_size=analysis_size,
-                                    fov_deg=kept_fov)
+    hl_row, hl_col, strength = locate_highlight(kept, blur_sigma_frac=blur_sigma_frac, analysis_size=analysis_size,
+                                                fov_deg=kept_fov)
     hl_row, hl_col = hl_row + kept_top, hl_col + kept_left
 
     if center_highlight:
@@ -279,6 +305,8 @@ def prepare_photo(photo: torch.Tensor, *, discard_border: float = 0.0,
         "highlight": {"row": int(hl_row), "col": int(hl_col)},
         "center_highlight": bool(center_highlight and fallback is None),
         "highlight_fallback": fallback,
+        "highlight_strength": float(strength),
+        "highlight_stands_out": bool(strength >= MIN_HIGHLIGHT_STRENGTH),
         "crop_box": _box(top, left, crop_h, crop_w),
         "output_size": [int(out_size[0]), int(out_size[1])],
         "scale": [out_size[0] / crop_h, out_size[1] / crop_w],

@@ -131,6 +131,44 @@ def _table(rows: list[tuple[str, str]], head: tuple[str, str]) -> str:
     return f"<table><thead><tr><th>{head[0]}</th><th>{head[1]}</th></tr></thead><tbody>{body}</tbody></table>"
 
 
+def imprint_plot(path: Path, maps: MaterialMaps) -> Path:
+    """The radial profile of every map around the highlight (mean and local contrast, each over its
+    ring 0.30 S - 0.45 S), with the disc and ring of the flash-imprint score shaded: a map of the
+    material is flat here, a map that carries the flash bends near r = 0."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from matforge.eval.metrics import IMPRINT_DISC, IMPRINT_FLOOR, IMPRINT_RING, radial_profiles
+
+    prof = radial_profiles(maps)
+    r = np.asarray(prof["radius"])
+    ring = (r >= IMPRINT_RING[0]) & (r < IMPRINT_RING[1])
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.2), dpi=100)
+    for name, p in prof.items():
+        if name == "radius":
+            continue
+        for ax, key, floor in ((axes[0], "mean", 0.0), (axes[1], "contrast", IMPRINT_FLOOR)):
+            v = np.asarray(p[key]) + floor
+            ref = v[ring].mean() if ring.any() and abs(v[ring].mean()) > 1e-12 else 1.0
+            ax.plot(r, v / ref, label=name)
+    for ax, title in zip(axes, ("mean / ring mean", "local contrast / ring contrast")):
+        ax.axvspan(0, IMPRINT_DISC, color="#f4c7c3", alpha=0.5, lw=0)
+        ax.axvspan(*IMPRINT_RING, color="#c8e6c9", alpha=0.5, lw=0)
+        ax.axhspan(0.85, 1.15, color="#eeeeee", lw=0)
+        ax.set_xlabel("distance from the highlight (short sides)")
+        ax.set_title(title, fontsize=10)
+    axes[1].legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.stem + ".tmp.png")
+    fig.savefig(tmp)
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
 def write_report(out_dir: str | os.PathLike, *,
                  photo: torch.Tensor | str | os.PathLike | None,
                  prepared: torch.Tensor | str | os.PathLike | None,
@@ -178,6 +216,17 @@ def write_report(out_dir: str | os.PathLike, *,
             figures.append(_figure(assets.image(f"map_{name}", encode(tensor)), f"{name} ({meaning})"))
         _, h, w = maps.shape
         sections.append(f"<h2>Maps</h2><p>{w}×{h} pixels</p><div class=\"grid\">" + "".join(figures) + "</div>")
+
+    if maps is not None and min(maps.shape[1:]) >= 32:
+        plot = imprint_plot(assets._target("imprint_profiles"), maps)
+        scores = (config.get("scores") or {}).get("result", {}) if isinstance(config, dict) else {}
+        rows = [(k.removeprefix("imprint/"), _number(v)) for k, v in scores.items() if k.startswith("imprint/")]
+        rows += [(k, _number(v)) for k, v in scores.items() if k.startswith("seam/")]
+        sections.append("<h2>Flash imprint and seams</h2><p>Each map's mean and local contrast around the flash "
+                        "highlight, over the same in a ring 0.30–0.45 short sides away: a map of the material "
+                        "stays within ±0.15 (grey band); a seam score near 1 tiles without a visible seam.</p>"
+                        + _figure(assets.href(plot), "radial profiles around the highlight", wide=True)
+                        + (_table(rows, ("score", "value")) if rows else ""))
 
     if renders:
         figures = [_figure(assets.image(f"render_{name}", linear_to_srgb(img)), str(name))

@@ -1,0 +1,257 @@
+"""Per-photo inverse rendering under a stationarity prior: maps of the material, not of the flash.
+
+In one flash photo every pixel is seen under one light and view direction, so the maps are not
+determined by the photo alone; the heuristic method (:mod:`matforge.methods.heuristic`) fills the
+gap with rules that hold far from the highlight and fail inside it, where the specular lobe turns
+small tilts of the surface into strong brightness changes: its maps carry the flash (a high-contrast
+blob in the diffuse and height where the highlight was, a ring in the roughness).
+
+The material is stationary, so the statistics of its maps cannot depend on where the flash was.
+This method optimises the maps of the photo (Adam, from the heuristic's maps at half its relief,
+their own base) under three terms:
+
+- **L_render**: the maps rendered under the photo's flash against the photo (L1 in sRGB); clipped
+  photo pixels only bound the render from below.
+- **L_stationary**: for the diffuse luminance and the height, the log of the local contrast
+  |m − G_σ(m)| (σ = S/64, S the short side) and, for the diffuse, the log of the local mean, averaged
+  in soft rings around the highlight; the ring means must agree (their variance is penalised). Only
+  the dependence on the distance to the flash is penalised: a material's own large-scale layout (a
+  board, a brick row) is not flattened.
+- **L_base**: the diffuse, in logit space, stays near its base (weight :data:`LAMBDA_BASE`): away from
+  the highlight the photo already gives the diffuse; inside it the other two terms decide.
+
+The specular and roughness maps are stationary by construction: a global value each and a global
+coefficient on one stationary feature of the diffuse (its brightness against its surroundings), all
+fitted by L_render where the highlight shows them. The height is a global gain on the heuristic's
+height (dark = deep) plus a free per-pixel correction: the highlight shows the relief (a wrong gain
+misplaces the highlight's sparkle), L_stationary carries that relief to the rest of the photo.
+
+The result is pixel-aligned with the photo (1x); :mod:`matforge.methods.sizing` makes it larger.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+from matforge.errors import UserError
+from matforge.materials.maps import MaterialMaps, height_to_normal, linear_to_srgb, luminance
+from matforge.methods.heuristic import CLIP_LEVEL, HEIGHT_RELIEF, heuristic_maps
+from matforge.render.flash import PAPER, RenderSettings, shade, surface_points
+
+#: Relief of the base (the heuristic's normals at half their strength, see ``benchmarks/README.md``).
+BASE_RELIEF = 0.5
+#: Soft rings around the highlight in which the statistics are compared.
+RINGS = 8
+#: Grid the local statistics are pooled to before the ring means (keeps the cost independent of size).
+GRID = 32
+LAMBDA_STATIONARY = 1.0
+LAMBDA_BASE = 1.0
+LAMBDA_HEIGHT = 100.0
+
+
+@dataclass(frozen=True)
+class StationaryConfig:
+    """Options of :func:`stationary_maps`.
+
+    Attributes:
+        iterations: Adam steps.
+        lr: learning rate of the per-pixel maps (logits and height corrections, in pixel units).
+        lambda_stationary, lambda_base, lambda_height: weights of L_stationary, L_base and an L2
+            penalty on the per-pixel height correction (in the normal map's pixel units).
+        relief: the base's relief (1 = the heuristic's).
+        seed: seeds nothing random today; kept in the record so results can be compared.
+    """
+
+    iterations: int = 200
+    lr: float = 0.02
+    lambda_stationary: float = LAMBDA_STATIONARY
+    lambda_base: float = LAMBDA_BASE
+    lambda_height: float = LAMBDA_HEIGHT
+    relief: float = BASE_RELIEF
+    modulate: bool = False
+    free_highlight: bool = True
+
+    def __post_init__(self) -> None:
+        if self.iterations < 0:
+            raise UserError(f"iterations must be non-negative, got {self.iterations}")
+        if not self.lr > 0:
+            raise UserError(f"lr must be positive, got {self.lr}")
+        if min(self.lambda_stationary, self.lambda_base, self.lambda_height) < 0:
+            raise UserError("the loss weights must be non-negative")
+        if not (math.isfinite(self.relief) and 0.0 <= self.relief <= 4.0):
+            raise UserError(f"relief must be between 0 and 4, got {self.relief}")
+
+
+def _gauss(x: torch.Tensor, sigma: float) -> torch.Tensor:
+    """Gaussian blur of ``(B, C, H, W)`` with reflected borders, as a product in the Fourier domain.
+
+    The losses blur every step, and a direct convolution's gradient costs as much as the rest of the
+    step together; the transform's does not depend on the kernel's width.
+    """
+    r = min(math.ceil(3.0 * sigma), x.shape[-2] - 1, x.shape[-1] - 1)
+    xp = F.pad(x, (r, r, r, r), mode="reflect")
+    h, w = xp.shape[-2:]
+    fy = torch.fft.fftfreq(h, device=x.device, dtype=x.dtype).view(-1, 1)
+    fx = torch.fft.rfftfreq(w, device=x.device, dtype=x.dtype).view(1, -1)
+    transfer = torch.exp(-2.0 * (math.pi * sigma) ** 2 * (fy * fy + fx * fx))
+    out = torch.fft.irfft2(torch.fft.rfft2(xp) * transfer, s=(h, w))
+    return out[..., r:h - r, r:w - r]
+
+
+def ring_weights(h: int, w: int, centre: tuple[float, float] | None, rings: int = RINGS,
+                 grid: int = GRID, device=None, dtype=torch.float32) -> torch.Tensor:
+    """Soft ring memberships ``(rings, gh, gw)`` of the cells of a pooled grid, each ring summing to 1.
+
+    Rings are centred on the highlight (``centre`` in photo pixels, (row, column); the photo centre
+    by default) and spaced evenly up to the farthest cell.
+    """
+    gh, gw = max(4, round(grid * h / min(h, w))), max(4, round(grid * w / min(h, w)))
+    cy, cx = ((h - 1) / 2.0, (w - 1) / 2.0) if centre is None else centre
+    ys = (torch.arange(gh, device=device, dtype=dtype) + 0.5) * h / gh - 0.5 - cy
+    xs = (torch.arange(gw, device=device, dtype=dtype) + 0.5) * w / gw - 0.5 - cx
+    r = torch.sqrt(ys.view(-1, 1) ** 2 + xs.view(1, -1) ** 2)
+    edges = torch.linspace(0.0, float(r.max()), rings, device=device, dtype=dtype)
+    width = float(edges[1] - edges[0]) if rings > 1 else 1.0
+    m = torch.exp(-0.5 * ((r.unsqueeze(0) - edges.view(-1, 1, 1)) / (0.6 * width)) ** 2)
+    return m / m.sum(dim=(-2, -1), keepdim=True)
+
+
+def ring_spread(field: torch.Tensor, rings: torch.Tensor) -> torch.Tensor:
+    """Variance over the rings of the ring means of ``field`` ``(1, 1, gh, gw)`` (pooled to the rings' grid)."""
+    f = F.adaptive_avg_pool2d(field, rings.shape[-2:])[0, 0]
+    means = (rings * f).sum(dim=(-2, -1))
+    return ((means - means.mean()) ** 2).mean()
+
+
+def stationarity_loss(m: torch.Tensor, rings: torch.Tensor, sigma: float, with_mean: bool) -> torch.Tensor:
+    """L_stationary of a map ``(1, C, H, W)``: spread over the rings of each channel's log local
+    contrast (and, ``with_mean``, of its log local mean), summed over the channels."""
+    detail = (m - _gauss(m, sigma)).abs()
+    cells = rings.shape[-2:]
+    loss = m.new_zeros(())
+    for c in range(m.shape[1]):
+        contrast = F.adaptive_avg_pool2d(detail[:, c:c + 1], cells)
+        loss = loss + ring_spread(torch.log(contrast + 1e-4), rings)
+        if with_mean:
+            loss = loss + ring_spread(torch.log(F.adaptive_avg_pool2d(m[:, c:c + 1], cells) + 1e-4), rings)
+    return loss
+
+
+def _logit(x: torch.Tensor, eps: float = 1e-3) -> torch.Tensor:
+    return torch.logit(x.clamp(eps, 1.0 - eps))
+
+
+def _brightness_feature(lum: torch.Tensor, sigma: float) -> torch.Tensor:
+    """A stationary feature of the diffuse: its log brightness against its surroundings, squashed."""
+    return torch.tanh(torch.log(lum.clamp_min(1e-6) / _gauss(lum, sigma).clamp_min(1e-6)))
+
+
+def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PAPER,
+                    config: StationaryConfig = StationaryConfig(), centre: tuple[float, float] | None = None,
+                    base: MaterialMaps | None = None, progress=None, history: list | None = None,
+                    snapshots: dict[int, MaterialMaps] | None = None) -> MaterialMaps:
+    """Maps of one linear flash photo ``(1, 3, H, W)`` taken under ``settings`` (module docstring).
+
+    ``centre`` is the highlight in pixels (row, column; the photo centre by default, where
+    :func:`matforge.io.prepare.prepare_photo` puts it). ``base`` is the heuristic's maps at
+    ``config.relief`` (computed when ``None``). ``progress(i, n)`` is called after each step;
+    ``history`` (a list) receives ``(step, loss terms)`` every 10 steps. ``snapshots``, a dict whose
+    keys are step counts, receives the maps after that many steps (for curves of error against
+    iterations from one run); the keys beyond ``config.iterations`` are left alone.
+    """
+    if linear_photo.dim() != 4 or linear_photo.shape[0] != 1:
+        raise UserError(f"stationary_maps takes one photo (1, 3, H, W), got {tuple(linear_photo.shape)}")
+    photo = linear_photo.detach().clamp_min(0.0)
+    _, _, h, w = photo.shape
+    if base is None:
+        base = heuristic_maps(photo, settings=settings, relief=config.relief)
+    fit = base.extra.get("fit")
+    s_g, r_g = (float(fit[0, 1]), float(fit[0, 2])) if fit is not None else (0.04, 0.5)
+    dev, dt = photo.device, photo.dtype
+    points = surface_points(h, w, pixel_centers=settings.pixel_centers, device=dev, dtype=dt)
+    short = min(h, w)
+    sigma = short / 64.0
+    rings = ring_weights(h, w, centre, device=dev, dtype=dt)
+    clipped = (photo.amax(dim=1, keepdim=True) >= CLIP_LEVEL).to(dt)
+    target = linear_to_srgb(photo.clamp(0.0, 1.0))
+
+    # The base's height in the normal map's pixel units (its normal is height_to_normal(z0, 1)).
+    z0 = base.height * float(base.extra.get("height_scale", HEIGHT_RELIEF * config.relief * w))
+    d_base = _logit(base.diffuse)
+    # How much of each pixel the base's fit calls highlight: there the diffuse is left to the other terms.
+    from matforge.methods.heuristic import _flat_terms
+    irr, lobe = _flat_terms(h, w, torch.tensor([r_g]), settings, photo)
+    share = (s_g * lobe / (s_g * lobe + max(float(fit[0, 0]) if fit is not None else 0.1, 1e-3) * irr)).clamp(0, 1)
+    base_weight = (1.0 - share) ** 2 if config.free_highlight else torch.ones_like(share)
+    params = {
+        "diffuse": d_base.clone().requires_grad_(True),
+        "dz": torch.zeros_like(z0, requires_grad=True),
+        "log_gain": torch.zeros((), device=dev, dtype=dt, requires_grad=True),
+        "spec": torch.tensor(math.log(s_g / (1 - s_g)), device=dev, dtype=dt, requires_grad=True),
+        "rough": torch.tensor(math.log(r_g / (1 - r_g)), device=dev, dtype=dt, requires_grad=True),
+        "k_spec": torch.zeros((), device=dev, dtype=dt, requires_grad=True),
+        "k_rough": torch.zeros((), device=dev, dtype=dt, requires_grad=True),
+    }
+    if not config.modulate:
+        params["k_spec"].requires_grad_(False)
+        params["k_rough"].requires_grad_(False)
+    opt = torch.optim.Adam([p for p in params.values() if p.requires_grad], lr=config.lr)
+
+    def current() -> dict[str, torch.Tensor]:
+        diffuse = torch.sigmoid(params["diffuse"])
+        z = params["log_gain"].exp() * z0 + params["dz"]
+        if config.modulate:
+            feature = _brightness_feature(luminance(diffuse), sigma)
+            specular = torch.sigmoid(params["spec"] + params["k_spec"] * feature)
+            roughness = torch.sigmoid(params["rough"] + params["k_rough"] * feature).clamp(0.05, 1.0)
+        else:
+            specular = torch.sigmoid(params["spec"]).expand_as(z)
+            roughness = torch.sigmoid(params["rough"]).clamp(0.05, 1.0).expand_as(z)
+        return dict(diffuse=diffuse, z=z, specular=specular, roughness=roughness,
+                    normal=height_to_normal(z, scale=1.0))
+
+    def result() -> MaterialMaps:
+        with torch.no_grad():
+            m = current()
+            z = m["z"]
+            lo, hi = torch.quantile(z.flatten(), torch.tensor([0.001, 0.999], dtype=dt, device=dev))
+            span = float((hi - lo).clamp_min(1e-6))
+            height = ((z - lo) / span).clamp(0.0, 1.0)
+            a_fit = float(fit[0, 0]) if fit is not None else 0.0
+            return MaterialMaps(diffuse=m["diffuse"].clone(), specular=m["specular"].contiguous().clone(),
+                                roughness=m["roughness"].contiguous().clone(), normal=m["normal"], height=height,
+                                extra={"method": "stationary", "settings": settings.to_dict(), "height_scale": span,
+                                       "relief_gain": float(params["log_gain"].exp()) * config.relief,
+                                       "fit": torch.tensor([[a_fit, float(torch.sigmoid(params["spec"])),
+                                                             float(torch.sigmoid(params["rough"]))]])})
+
+    if snapshots is not None and 0 in snapshots:
+        snapshots[0] = result()
+    for step in range(config.iterations):
+        m = current()
+        img = shade(m["diffuse"], m["specular"], m["roughness"], m["normal"], points, settings)
+        rendered = linear_to_srgb(img.clamp(0.0, 1.0))
+        diff = rendered - target
+        # clipped pixels only bound the render from below
+        l_render = torch.where(clipped > 0, (-diff).clamp_min(0.0), diff.abs()).mean()
+        l_stat = (stationarity_loss(m["diffuse"], rings, sigma, with_mean=True)
+                  + stationarity_loss(m["z"], rings, sigma, with_mean=False))
+        l_base = (base_weight * (params["diffuse"] - d_base) ** 2).mean()
+        l_height = (params["dz"] ** 2).mean()
+        loss = (l_render + config.lambda_stationary * l_stat + config.lambda_base * l_base
+                + config.lambda_height * l_height)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        if history is not None and step % 10 == 0:
+            history.append((step, {"render": float(l_render.detach()), "stationary": float(l_stat.detach()),
+                                   "base": float(l_base.detach()), "gain": float(params["log_gain"].detach().exp())}))
+        if snapshots is not None and step + 1 in snapshots:
+            snapshots[step + 1] = result()
+        if progress is not None:
+            progress(step + 1, config.iterations)
+    return result()

@@ -1,0 +1,85 @@
+"""The stationary inverse rendering: its maps do not carry the flash, and it improves on its own base."""
+
+import pytest
+import torch
+
+from matforge.errors import UserError
+from matforge.eval.metrics import imprint_scores
+from matforge.materials.photo_sim import flash_photo, to_linear
+from matforge.materials.procedural import preset
+from matforge.methods.heuristic import heuristic_maps
+from matforge.methods.stationary import (BASE_RELIEF, StationaryConfig, _gauss, ring_spread, ring_weights,
+                                         stationary_maps)
+from matforge.render.flash import PAPER, render
+
+
+@pytest.fixture(scope="module")
+def leather():
+    """A glossy, bumpy leather at 128 px: the heuristic's maps carry its flash."""
+    maps = preset("brown_leather", 128, seed=0)
+    encoded, _ = flash_photo(maps, PAPER, seed=0)
+    return maps, to_linear(encoded)
+
+
+def test_fourier_blur_matches_a_direct_gaussian():
+    import kornia.filters
+
+    x = torch.rand(1, 2, 60, 50, generator=torch.Generator().manual_seed(0))
+    direct = kornia.filters.gaussian_blur2d(x, (19, 19), (3.0, 3.0), border_type="reflect")
+    assert float((_gauss(x, 3.0) - direct).abs().max()) < 2e-3
+
+
+def test_rings_cover_the_photo_and_spread_sees_radial_trends():
+    rings = ring_weights(64, 64, None)
+    assert torch.allclose(rings.sum(dim=(-2, -1)), torch.ones(rings.shape[0]))
+    yy, xx = torch.meshgrid(torch.arange(64.0), torch.arange(64.0), indexing="ij")
+    radial = torch.sqrt((yy - 31.5) ** 2 + (xx - 31.5) ** 2).view(1, 1, 64, 64)
+    flat = torch.ones(1, 1, 64, 64)
+    assert float(ring_spread(flat, rings)) < 1e-10
+    assert float(ring_spread(radial, rings)) > 1.0
+    # a trend across the photo (not around the flash) is not penalised as much as a radial one
+    ramp = (xx - 31.5).view(1, 1, 64, 64)
+    assert float(ring_spread(ramp, rings)) < 0.01 * float(ring_spread(radial, rings))
+
+
+def test_maps_lose_the_flash_imprint(leather):
+    truth, photo = leather
+    base = heuristic_maps(photo, settings=PAPER, relief=BASE_RELIEF)
+    result = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=60), base=base)
+    before, after = imprint_scores(base), imprint_scores(result)
+    assert before["imprint/max"] > 0.3
+    assert after["imprint/max"] < 0.5 * before["imprint/max"]
+    assert result.shape == base.shape and result.height is not None
+    # the fit still re-renders the photo
+    err = (render(result, PAPER).clamp(0, 1) - photo.clamp(0, 1)).abs().mean()
+    assert float(err) < 0.03
+
+
+def test_snapshots_history_and_progress(leather):
+    _, photo = leather
+    snaps = {0: None, 5: None, 10: None, 99: None}
+    history, ticks = [], []
+    out = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=10), snapshots=snaps,
+                          history=history, progress=lambda i, n: ticks.append((i, n)))
+    assert snaps[0] is not None and snaps[5] is not None and snaps[99] is None
+    assert torch.equal(snaps[10].diffuse, out.diffuse)
+    assert ticks[-1] == (10, 10) and history[0][0] == 0 and "render" in history[0][1]
+
+
+def test_zero_iterations_is_the_base(leather):
+    _, photo = leather
+    base = heuristic_maps(photo, settings=PAPER, relief=BASE_RELIEF)
+    out = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=0), base=base)
+    assert float((out.diffuse - base.diffuse).abs().max()) < 2e-3
+    assert float((out.normal - base.normal).abs().max()) < 1e-4
+
+
+@pytest.mark.parametrize("kwargs", [{"iterations": -1}, {"lr": 0}, {"relief": 5.0}, {"lambda_base": -1.0}])
+def test_bad_config(kwargs):
+    with pytest.raises(UserError):
+        StationaryConfig(**kwargs)
+
+
+def test_bad_photo_shape():
+    with pytest.raises(UserError, match="one photo"):
+        stationary_maps(torch.rand(2, 3, 64, 64))
