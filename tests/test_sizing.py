@@ -56,8 +56,9 @@ def test_tileable_wraps_every_map_with_one_seam(name):
     tiled = sizing.make_tileable(maps)
     after = seam_scores(tiled)
     assert max(after.values()) <= 1.1, after
-    # away from the borders the result is the input, shifted
+    # pixel-aligned: the layout stays, only a slow correction near the borders
     assert tiled.shape == maps.shape
+    assert float((tiled.diffuse - maps.diffuse)[..., 32:96, 32:96].abs().mean()) < 0.02
 
 
 def test_tileable_bricks_lose_their_seam(maps):
@@ -74,6 +75,14 @@ def test_tileable_on_a_height_derived_normal():
     assert max(seam_scores(sizing.make_tileable(m)).values()) <= 1.1
 
 
-def test_bad_blend(maps):
+def test_periodic_component_removes_the_wrap_jump_of_a_ramp():
+    yy, xx = torch.meshgrid(torch.arange(32.0), torch.arange(48.0), indexing="ij")
+    ramp = (xx / 48).view(1, 1, 32, 48)   # a ramp has a jump at the wrap; its periodic part has none
+    p = sizing.periodic_component(ramp)
+    assert float((p[..., 0] - p[..., -1]).abs().mean()) < 0.2 * float((ramp[..., 0] - ramp[..., -1]).abs().mean())
+    assert abs(float(p.mean() - ramp.mean())) < 1e-6   # the mean is kept
+
+
+def test_too_small_to_tile():
     with pytest.raises(UserError):
-        sizing.make_tileable(maps, blend=0.0)
+        sizing.make_tileable(preset("denim", 64, seed=0).crop(0, 0, 2, 64))

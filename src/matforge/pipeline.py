@@ -174,6 +174,13 @@ def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
         return _capture_into(stage, out, opts, linear, prepared, settings, config, record, timings, t0)
     except Interrupted:
         raise  # the checkpoint in the staging folder is what --resume continues from
+    except KeyboardInterrupt:
+        if opts.method == "gan":
+            raise Interrupted(f"capture interrupted; the training checkpoint in {stage / 'model'} is what "
+                              "--resume continues from") from None
+        # a stationary fit takes a minute or two and keeps no checkpoint: nothing half-done is left
+        shutil.rmtree(stage, ignore_errors=True)
+        raise Interrupted(f"capture interrupted; nothing was written to {out}") from None
     except Exception:
         if not opts.resume:
             shutil.rmtree(stage, ignore_errors=True)
@@ -223,7 +230,7 @@ def _capture_into(stage: Path, out: Path, opts: CaptureOptions, linear, prepared
     files = [p for paths in written.values() for p in paths]
     timings["export_s"] = time.perf_counter() - t
     small = _at_most(maps, VIEWER_MAX_SIDE)
-    write_viewer(stage, small, settings, photo=prepared, normal_convention="opengl")
+    write_viewer(stage, small, settings, photo=prepared, normal_convention="opengl", tiling=2 if opts.tileable else 1)
     files.append(stage / "viewer.html")
     timings["total_s"] = time.perf_counter() - t0
     curves = stage / "model" / CURVES_NAME

@@ -7,8 +7,8 @@
   another. The result has the photo's texel density and covers more of the material.
 
 :func:`square` crops a result to its centred square and resamples it to a requested side (the
-power-of-two sizes engines stream); :func:`make_tileable` makes all maps wrap with one and the
-same seam-free boundary.
+power-of-two sizes engines stream); :func:`make_tileable` makes all maps wrap without a seam, by the
+same operation for every map.
 """
 
 from __future__ import annotations
@@ -22,8 +22,6 @@ from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps, normalize
 
 ENLARGE_MODES = ("upscale", "synthesis")
-#: Width of the cross-fade of :func:`make_tileable`, as a fraction of the side.
-TILE_BLEND = 0.125
 
 
 def _resample(t: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
@@ -106,52 +104,44 @@ def square(maps: MaterialMaps, side: int | None) -> MaterialMaps:
     return sq if side is None or side == s else resample(sq, (side, side))
 
 
-def _ramp(n: int, band: int, device, dtype) -> torch.Tensor:
-    """1 inside, falling smoothly to 0 over ``band`` pixels at both ends (length ``n``)."""
-    i = torch.arange(n, device=device, dtype=dtype)
-    d = torch.minimum(i + 0.5, n - 0.5 - i) / max(band, 1)
-    t = d.clamp(0.0, 1.0)
-    return t * t * (3.0 - 2.0 * t)
+def periodic_component(x: torch.Tensor) -> torch.Tensor:
+    """The periodic component of ``(B, C, H, W)`` in Moisan's periodic-plus-smooth decomposition.
 
-
-def make_tileable(maps: MaterialMaps, blend: float = TILE_BLEND) -> MaterialMaps:
-    """All maps made to wrap without a seam, with one and the same blend (so they still agree).
-
-    Each map is cross-faded with its copy rolled by about half a period, first along the rows, then
-    along the columns: near the borders the rolled copy, whose pixels there are neighbours across
-    the middle of the original, takes over, so the last column continues into the first; the rolled
-    copy's own seam falls in the middle, where the original is kept. One pass per axis, each with a
-    mask that depends on that axis alone, so the second pass keeps the wrap the first one made.
-    The shift and the masks are the same for every map. The shift puts the wrap between two
-    columns (rows) of the middle half whose differences, over all maps, are most like the maps'
-    own neighbour differences: a wrap across a mortar line or a board joint would show.
+    An image is the sum of a periodic image p and a smooth one s whose Laplacian is zero inside and
+    which carries the jumps across the wrap-around boundary (L. Moisan, "Periodic plus smooth image
+    decomposition", J. Math. Imaging Vis. 2011). p tiles without a seam and differs from the image by
+    s alone, a slow correction that is largest at the borders: the layout stays where it was.
     """
-    if not 0.0 < blend <= 0.5:
-        raise UserError(f"the tiling blend must be in (0, 0.5], got {blend}")
+    h, w = x.shape[-2:]
+    xd = x.double()
+    v = torch.zeros_like(xd)
+    v[..., :, 0] += xd[..., :, -1] - xd[..., :, 0]
+    v[..., :, -1] += xd[..., :, 0] - xd[..., :, -1]
+    v[..., 0, :] += xd[..., -1, :] - xd[..., 0, :]
+    v[..., -1, :] += xd[..., 0, :] - xd[..., -1, :]
+    q = torch.arange(h, dtype=torch.float64, device=x.device).view(-1, 1)
+    r = torch.arange(w, dtype=torch.float64, device=x.device).view(1, -1)
+    denom = 2.0 * torch.cos(2.0 * math.pi * q / h) + 2.0 * torch.cos(2.0 * math.pi * r / w) - 4.0
+    denom[0, 0] = 1.0  # the mean belongs to p
+    s_hat = torch.fft.fft2(v) / denom
+    s_hat[..., 0, 0] = 0.0
+    smooth = torch.fft.ifft2(s_hat).real
+    return (xd - smooth).to(x.dtype)
+
+
+def make_tileable(maps: MaterialMaps) -> MaterialMaps:
+    """All maps made to wrap without a seam by the same linear operation (:func:`periodic_component`),
+    so they still agree with one another; pixel-aligned with the input. Bounded maps are clamped to
+    [0, 1], normals renormalised."""
     _, h, w = maps.shape
-    dev, dt = maps.diffuse.device, maps.diffuse.dtype
-    tensors = dict(maps.items())
-    for dim, n in ((-1, w), (-2, h)):
-        cut = _typical_cut(list(tensors.values()), dim)
-        ramp = _ramp(n, round(blend * n), dev, dt)
-        weight = ramp.view(1, 1, 1, -1) if dim == -1 else ramp.view(1, 1, -1, 1)
-        tensors = {k: weight * t + (1.0 - weight) * torch.roll(t, shifts=n - cut, dims=dim) for k, t in tensors.items()}
-    tensors["normal"] = normalize(tensors["normal"])
-    return MaterialMaps(**tensors, extra={**maps.extra, "tileable": {"blend": blend}})
-
-
-def _typical_cut(tensors: list[torch.Tensor], dim: int) -> int:
-    """Index c in the middle half of axis ``dim`` whose step from c - 1 is most like the map's typical step
-    between neighbours along either axis (log ratio of mean squared differences, summed over the maps)."""
-    n = tensors[0].shape[dim]
-    lo, hi = max(1, n // 4), max(2, 3 * n // 4)
-    cost = torch.zeros(n, dtype=torch.float64)
-    for t in tensors:
-        d = torch.diff(t.double(), dim=dim) ** 2   # d[i] is the step from i to i + 1
-        other = [a for a in range(d.dim()) if a != d.dim() + dim]
-        per = d.mean(dim=other)
-        typical = 0.5 * (per.mean() + (torch.diff(t.double(), dim=-1 if dim == -2 else -2) ** 2).mean())
-        if float(typical) < 1e-18:
-            continue
-        cost[1:] += torch.log((per + 1e-12) / (typical + 1e-12)).abs()
-    return lo + int(torch.argmin(cost[lo:hi]))
+    if min(h, w) < 4:
+        raise UserError(f"maps of {h}x{w} px are too small to tile; use at least 4x4")
+    kw = {}
+    for name, t in maps.items():
+        p = periodic_component(t)
+        if name == "normal":
+            p = normalize(torch.cat([p[:, :2], p[:, 2:].clamp_min(1e-3)], dim=1))
+        else:
+            p = p.clamp(0.0, 1.0)
+        kw[name] = p
+    return MaterialMaps(**kw, extra={**maps.extra, "tileable": "periodic component (Moisan 2011)"})

@@ -38,7 +38,7 @@ def test_rings_cover_the_photo_and_spread_sees_radial_trends():
     assert float(ring_spread(flat, rings)) < 1e-10
     assert float(ring_spread(radial, rings)) > 1.0
     # a trend across the photo (not around the flash) is not penalised as much as a radial one
-    ramp = (xx - 31.5).view(1, 1, 64, 64)
+    ramp = (xx + 1.0).view(1, 1, 64, 64)
     assert float(ring_spread(ramp, rings)) < 0.01 * float(ring_spread(radial, rings))
 
 
@@ -83,3 +83,21 @@ def test_bad_config(kwargs):
 def test_bad_photo_shape():
     with pytest.raises(UserError, match="one photo"):
         stationary_maps(torch.rand(2, 3, 64, 64))
+
+
+def test_demo_photo_scores_are_pinned():
+    """The bundled example photo, prepared as `matforge capture` prepares it (at a 256 px working size to
+    keep the suite fast): the heuristic's maps carry the flash, the default capture's do not (every map's
+    mean and local-contrast imprint within ±0.15)."""
+    from pathlib import Path
+
+    from matforge.io.images import read_photo_tensor
+    from matforge.io.prepare import prepare_photo
+
+    photo = Path(__file__).resolve().parents[2] / "examples" / "leather_flash.png"
+    linear, _ = read_photo_tensor(photo, curve="srgb", min_side=64)
+    prepared, _ = prepare_photo(linear, working_size=256, allow_upscale=False, edge_highlight="centre")
+    heuristic = imprint_scores(heuristic_maps(prepared, settings=PAPER))
+    result = imprint_scores(stationary_maps(prepared, settings=PAPER))
+    assert heuristic["imprint/max"] > 0.4
+    assert result["imprint/max"] <= 0.15, result

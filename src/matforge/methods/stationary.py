@@ -6,31 +6,34 @@ gap with rules that hold far from the highlight and fail inside it, where the sp
 small tilts of the surface into strong brightness changes: its maps carry the flash (a high-contrast
 blob in the diffuse and height where the highlight was, a ring in the roughness).
 
-The material is stationary, so the statistics of its maps cannot depend on where the flash was.
-This method optimises the maps of the photo (Adam, from the heuristic's maps at half its relief,
-their own base) under three terms:
+The material is stationary, so the statistics of its maps cannot depend on where the flash was
+(the premise of the EGSR 2020 paper's render-and-discriminate loop, here as an explicit loss).
+This method optimises the maps of the photo with Adam, starting from its base, the heuristic's maps
+at half their relief, under four terms:
 
 - **L_render**: the maps rendered under the photo's flash against the photo (L1 in sRGB); clipped
   photo pixels only bound the render from below.
-- **L_stationary**: for the diffuse luminance and the height, the log of the local contrast
-  |m − G_σ(m)| (σ = S/64, S the short side) and, for the diffuse, the log of the local mean, averaged
-  in soft rings around the highlight; the ring means must agree (their variance is penalised). Only
-  the dependence on the distance to the flash is penalised: a material's own large-scale layout (a
-  board, a brick row) is not flattened.
-- **L_base**: the diffuse, in logit space, stays near its base (weight :data:`LAMBDA_BASE`): away from
-  the highlight the photo already gives the diffuse; inside it the other two terms decide.
+- **L_stationary**: for each colour channel of the diffuse, its luminance and the height, the local
+  contrast |m − G_σ(m)| (σ = S/64, S the short side) and, for the diffuse, the map itself, averaged
+  in soft rings around the highlight; the logs of the ring means must agree (their variance is
+  penalised). Only the dependence on the distance to the flash is penalised: a material's own
+  large-scale layout (a board, a row of bricks) is not flattened.
+- **L_base**: the diffuse, in logit space, stays near its base where the base's fit sees no
+  highlight (weight (1 − share)²): there the photo already gives the diffuse; inside the highlight
+  the other terms decide.
+- an L2 penalty on the per-pixel height correction, which keeps it a correction.
 
-The specular and roughness maps are stationary by construction: a global value each and a global
-coefficient on one stationary feature of the diffuse (its brightness against its surroundings), all
-fitted by L_render where the highlight shows them. The height is a global gain on the heuristic's
-height (dark = deep) plus a free per-pixel correction: the highlight shows the relief (a wrong gain
-misplaces the highlight's sparkle), L_stationary carries that relief to the rest of the photo.
+The specular and roughness maps are stationary by construction: one global value each, fitted by
+L_render where the highlight shows them. The height is a global gain on the heuristic's height
+(dark = deep) plus the per-pixel correction: the highlight's sparkle constrains the relief, and
+L_stationary keeps its contrast the same everywhere.
 
-The result is pixel-aligned with the photo (1x); :mod:`matforge.methods.sizing` makes it larger.
+The result is pixel-aligned with the photo (1x); :mod:`matforge.sizing` makes it larger.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -63,7 +66,10 @@ class StationaryConfig:
         lambda_stationary, lambda_base, lambda_height: weights of L_stationary, L_base and an L2
             penalty on the per-pixel height correction (in the normal map's pixel units).
         relief: the base's relief (1 = the heuristic's).
-        seed: seeds nothing random today; kept in the record so results can be compared.
+        free_highlight: L_base holds the diffuse only where the base's fit sees no highlight (weight
+            (1 - share)², share = the fitted lobe's part of the pixel); everywhere alike when False.
+        coarse_side, coarse_share: photos larger than ``coarse_side`` take the first ``coarse_share``
+            of the steps on a copy of that size (None: all steps at full size).
     """
 
     iterations: int = 200
@@ -72,8 +78,9 @@ class StationaryConfig:
     lambda_base: float = LAMBDA_BASE
     lambda_height: float = LAMBDA_HEIGHT
     relief: float = BASE_RELIEF
-    modulate: bool = False
     free_highlight: bool = True
+    coarse_side: int | None = 512
+    coarse_share: float = 0.75
 
     def __post_init__(self) -> None:
         if self.iterations < 0:
@@ -84,6 +91,10 @@ class StationaryConfig:
             raise UserError("the loss weights must be non-negative")
         if not (math.isfinite(self.relief) and 0.0 <= self.relief <= 4.0):
             raise UserError(f"relief must be between 0 and 4, got {self.relief}")
+        if self.coarse_side is not None and self.coarse_side < 64:
+            raise UserError(f"coarse_side must be at least 64 pixels or None, got {self.coarse_side}")
+        if not 0.0 <= self.coarse_share < 1.0:
+            raise UserError(f"coarse_share must be in [0, 1), got {self.coarse_share}")
 
 
 def _gauss(x: torch.Tensor, sigma: float) -> torch.Tensor:
@@ -121,23 +132,23 @@ def ring_weights(h: int, w: int, centre: tuple[float, float] | None, rings: int 
 
 
 def ring_spread(field: torch.Tensor, rings: torch.Tensor) -> torch.Tensor:
-    """Variance over the rings of the ring means of ``field`` ``(1, 1, gh, gw)`` (pooled to the rings' grid)."""
+    """Variance over the rings of the log of the ring means of a positive ``field`` ``(1, 1, h, w)``
+    (pooled to the rings' grid). Means first, then the log: a log before averaging would let a few
+    strong cells hide among weak ones (a geometric mean stays level while the mean rises)."""
     f = F.adaptive_avg_pool2d(field, rings.shape[-2:])[0, 0]
-    means = (rings * f).sum(dim=(-2, -1))
+    means = torch.log((rings * f).sum(dim=(-2, -1)) + 1e-6)
     return ((means - means.mean()) ** 2).mean()
 
 
 def stationarity_loss(m: torch.Tensor, rings: torch.Tensor, sigma: float, with_mean: bool) -> torch.Tensor:
-    """L_stationary of a map ``(1, C, H, W)``: spread over the rings of each channel's log local
-    contrast (and, ``with_mean``, of its log local mean), summed over the channels."""
+    """L_stationary of a map ``(1, C, H, W)``: spread over the rings of each channel's local contrast
+    (and, ``with_mean``, of its local mean), summed over the channels (:func:`ring_spread`)."""
     detail = (m - _gauss(m, sigma)).abs()
-    cells = rings.shape[-2:]
     loss = m.new_zeros(())
     for c in range(m.shape[1]):
-        contrast = F.adaptive_avg_pool2d(detail[:, c:c + 1], cells)
-        loss = loss + ring_spread(torch.log(contrast + 1e-4), rings)
+        loss = loss + ring_spread(detail[:, c:c + 1], rings)
         if with_mean:
-            loss = loss + ring_spread(torch.log(F.adaptive_avg_pool2d(m[:, c:c + 1], cells) + 1e-4), rings)
+            loss = loss + ring_spread(m[:, c:c + 1], rings)
     return loss
 
 
@@ -145,15 +156,10 @@ def _logit(x: torch.Tensor, eps: float = 1e-3) -> torch.Tensor:
     return torch.logit(x.clamp(eps, 1.0 - eps))
 
 
-def _brightness_feature(lum: torch.Tensor, sigma: float) -> torch.Tensor:
-    """A stationary feature of the diffuse: its log brightness against its surroundings, squashed."""
-    return torch.tanh(torch.log(lum.clamp_min(1e-6) / _gauss(lum, sigma).clamp_min(1e-6)))
-
-
 def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PAPER,
                     config: StationaryConfig = StationaryConfig(), centre: tuple[float, float] | None = None,
                     base: MaterialMaps | None = None, progress=None, history: list | None = None,
-                    snapshots: dict[int, MaterialMaps] | None = None) -> MaterialMaps:
+                    snapshots: dict[int, MaterialMaps] | None = None, state: dict | None = None) -> MaterialMaps:
     """Maps of one linear flash photo ``(1, 3, H, W)`` taken under ``settings`` (module docstring).
 
     ``centre`` is the highlight in pixels (row, column; the photo centre by default, where
@@ -162,11 +168,19 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
     ``history`` (a list) receives ``(step, loss terms)`` every 10 steps. ``snapshots``, a dict whose
     keys are step counts, receives the maps after that many steps (for curves of error against
     iterations from one run); the keys beyond ``config.iterations`` are left alone.
+
+    Photos larger than ``config.coarse_side`` take the first ``coarse_share`` of the steps on a copy
+    of that size (the global values and the per-pixel corrections carry over, enlarged), the rest
+    at full size; ``state`` (a dict) receives the optimised variables, and, when it holds them on
+    entry, starts from them.
     """
     if linear_photo.dim() != 4 or linear_photo.shape[0] != 1:
         raise UserError(f"stationary_maps takes one photo (1, 3, H, W), got {tuple(linear_photo.shape)}")
     photo = linear_photo.detach().clamp_min(0.0)
     _, _, h, w = photo.shape
+    if (config.coarse_side is not None and max(h, w) > config.coarse_side and config.iterations > 1
+            and config.coarse_share > 0 and snapshots is None):
+        return _coarse_to_fine(photo, settings, config, centre, base, progress, history, state)
     if base is None:
         base = heuristic_maps(photo, settings=settings, relief=config.relief)
     fit = base.extra.get("fit")
@@ -193,24 +207,21 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         "log_gain": torch.zeros((), device=dev, dtype=dt, requires_grad=True),
         "spec": torch.tensor(math.log(s_g / (1 - s_g)), device=dev, dtype=dt, requires_grad=True),
         "rough": torch.tensor(math.log(r_g / (1 - r_g)), device=dev, dtype=dt, requires_grad=True),
-        "k_spec": torch.zeros((), device=dev, dtype=dt, requires_grad=True),
-        "k_rough": torch.zeros((), device=dev, dtype=dt, requires_grad=True),
     }
-    if not config.modulate:
-        params["k_spec"].requires_grad_(False)
-        params["k_rough"].requires_grad_(False)
-    opt = torch.optim.Adam([p for p in params.values() if p.requires_grad], lr=config.lr)
+    if state is not None and "dz" in state:
+        with torch.no_grad():
+            params["diffuse"].copy_(d_base + state["diffuse_offset"])
+            params["dz"].copy_(state["dz"])
+            for k in ("log_gain", "spec", "rough"):
+                params[k].copy_(state[k])
+    opt = torch.optim.Adam(params.values(), lr=config.lr)
 
     def current() -> dict[str, torch.Tensor]:
         diffuse = torch.sigmoid(params["diffuse"])
         z = params["log_gain"].exp() * z0 + params["dz"]
-        if config.modulate:
-            feature = _brightness_feature(luminance(diffuse), sigma)
-            specular = torch.sigmoid(params["spec"] + params["k_spec"] * feature)
-            roughness = torch.sigmoid(params["rough"] + params["k_rough"] * feature).clamp(0.05, 1.0)
-        else:
-            specular = torch.sigmoid(params["spec"]).expand_as(z)
-            roughness = torch.sigmoid(params["rough"]).clamp(0.05, 1.0).expand_as(z)
+        # specular and roughness are global: stationary by construction, fitted where the highlight shows them
+        specular = torch.sigmoid(params["spec"]).expand_as(z)
+        roughness = torch.sigmoid(params["rough"]).clamp(0.05, 1.0).expand_as(z)
         return dict(diffuse=diffuse, z=z, specular=specular, roughness=roughness,
                     normal=height_to_normal(z, scale=1.0))
 
@@ -238,7 +249,9 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         diff = rendered - target
         # clipped pixels only bound the render from below
         l_render = torch.where(clipped > 0, (-diff).clamp_min(0.0), diff.abs()).mean()
-        l_stat = (stationarity_loss(m["diffuse"], rings, sigma, with_mean=True)
+        # each colour channel and the luminance: channels can keep their contrast while their sum does not
+        l_stat = (stationarity_loss(torch.cat([m["diffuse"], luminance(m["diffuse"])], dim=1), rings, sigma,
+                                    with_mean=True)
                   + stationarity_loss(m["z"], rings, sigma, with_mean=False))
         l_base = (base_weight * (params["diffuse"] - d_base) ** 2).mean()
         l_height = (params["dz"] ** 2).mean()
@@ -254,4 +267,35 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
             snapshots[step + 1] = result()
         if progress is not None:
             progress(step + 1, config.iterations)
+    if state is not None:
+        state.update({k: v.detach().clone() for k, v in params.items() if k != "diffuse"})
+        state["diffuse_offset"] = (params["diffuse"] - d_base).detach().clone()
     return result()
+
+
+def _coarse_to_fine(photo, settings, config, centre, base, progress, history, state) -> MaterialMaps:
+    """:func:`stationary_maps` on a copy of ``config.coarse_side``, then the remaining steps at full size."""
+    _, _, h, w = photo.shape
+    f = config.coarse_side / max(h, w)
+    size = (max(16, round(h * f)), max(16, round(w * f)))
+    small = F.interpolate(photo, size=size, mode="area")
+    n_coarse = max(1, round(config.iterations * config.coarse_share))
+    carried: dict = {}
+    small_centre = None if centre is None else ((centre[0] + 0.5) * size[0] / h - 0.5,
+                                                (centre[1] + 0.5) * size[1] / w - 0.5)
+    total = config.iterations
+    stationary_maps(small, settings=settings, config=dataclasses.replace(config, iterations=n_coarse, coarse_side=None),
+                    centre=small_centre, progress=None if progress is None else (lambda i, n: progress(i, total)),
+                    history=history, state=carried)
+    # per-pixel corrections enlarged; heights are in pixel units, so they grow with the pixel count
+    grow = max(h / size[0], w / size[1])
+    carried["diffuse_offset"] = F.interpolate(carried["diffuse_offset"], size=(h, w), mode="bilinear",
+                                              align_corners=False)
+    carried["dz"] = grow * F.interpolate(carried["dz"], size=(h, w), mode="bilinear", align_corners=False)
+    fine = dataclasses.replace(config, iterations=total - n_coarse, coarse_side=None)
+    out = stationary_maps(photo, settings=settings, config=fine, centre=centre, base=base,
+                          progress=None if progress is None else (lambda i, n: progress(n_coarse + i, total)),
+                          history=history, state=carried)
+    if state is not None:
+        state.update(carried)
+    return out

@@ -112,8 +112,10 @@ def describe(settings: RenderSettings) -> str:
 
 def viewer_html(maps: MaterialMaps, settings: RenderSettings,
                 photo: torch.Tensor | str | os.PathLike | None = None, *,
-                normal_convention: str = "opengl", title: str = "matforge material") -> str:
+                normal_convention: str = "opengl", title: str = "matforge material", tiling: int = 1) -> str:
     """The text of ``viewer.html`` for ``maps`` rendered with ``settings`` (see :func:`write_viewer`)."""
+    if tiling not in (1, 2, 3):
+        raise UserError(f"the viewer's tiling must be 1, 2 or 3, got {tiling!r}")
     arrays = encode_maps(maps, normal_convention)
     _, h, w = maps.shape
     views = ["render"] + list(arrays)
@@ -127,6 +129,7 @@ def viewer_html(maps: MaterialMaps, settings: RenderSettings,
         "light_modes": list(shader.LIGHT_MODES),
         "initial": shader.initial_uniforms(settings),
         "normal_convention": normal_convention,
+        "tiling": tiling,
         "photo": None if photo is None else data_uri(_photo_png(photo)),
         "shaders": {
             "vertex": shader.VERTEX_SHADER,
@@ -144,7 +147,7 @@ def viewer_html(maps: MaterialMaps, settings: RenderSettings,
 
 def write_viewer(out_dir: str | os.PathLike, maps: MaterialMaps, settings: RenderSettings,
                  photo: torch.Tensor | str | os.PathLike | None = None, *,
-                 normal_convention: str = "opengl", title: str = "matforge material") -> Path:
+                 normal_convention: str = "opengl", title: str = "matforge material", tiling: int = 1) -> Path:
     """Write ``out_dir/viewer.html``, a relighting viewer that needs no network and no server.
 
     Args:
@@ -154,9 +157,10 @@ def write_viewer(out_dir: str | os.PathLike, maps: MaterialMaps, settings: Rende
             the viewer can show it beside the re-render at the input light.
         normal_convention: how the embedded normal map is stored and read at first (the viewer can switch).
         title: the page's heading.
+        tiling: repeats of the map the viewer opens with (1, 2 or 3; a seamless result opens tiled).
 
     Returns:
         The path of ``viewer.html`` (replaced atomically if it exists).
     """
-    text = viewer_html(maps, settings, photo, normal_convention=normal_convention, title=title)
+    text = viewer_html(maps, settings, photo, normal_convention=normal_convention, title=title, tiling=tiling)
     return atomic_write_text(Path(out_dir) / VIEWER_NAME, text, overwrite=True)

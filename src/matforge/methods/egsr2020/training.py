@@ -277,10 +277,13 @@ class Trainer:
             fake, (diffuse, specular, roughness, normal) = self._render(hr, ds, points, base)
             seen = fake
             if area:
-                # The photo's pixels are 2x2 blocks of the maps' (ALIGNS); the discriminator still sees
-                # the 2x render beside the candidate tile.
+                # The photo's pixels are 2x2 blocks of the maps' (ALIGNS). The discriminator sees the
+                # render at the photo's texel density too, beside the generator's input region: a 2x
+                # render judged against 1x photo tiles would compare textures at two scales.
                 fake, diffuse, specular, roughness, normal = (F.avg_pool2d(t, 2) for t in
                                                               (fake, diffuse, specular, roughness, normal))
+                if self.judge_at_1x:
+                    seen = fake
             loss, adv, second = generator_loss(cfg.loss, cfg.lambda_adv, self._logits(seen), diffuse=diffuse,
                                                guessed=guess[:, :3], render=fake, photo=x, clip_level=cfg.clip_level)
             if cfg.lambda_render:
@@ -294,6 +297,14 @@ class Trainer:
             last = (loss.detach(), adv.detach(), None if second is None else second.detach(), seen.detach())
         self.discriminator.requires_grad_(True)
         return last
+
+    @property
+    def judge_at_1x(self) -> bool:
+        """Whether the discriminator sees the render averaged to the photo's pixels beside the generator's
+        input region (area alignment), rather than the 2x render beside the candidate tile. Its four
+        stride-2 layers need at least 32 px, so smaller inputs keep the 2x comparison."""
+        cfg = self.config
+        return cfg.align == "area" and not cfg.network.pixel_aligned and cfg.input_size >= 32
 
     def _fake_now(self, x_c: torch.Tensor, points: torch.Tensor, base: torch.Tensor | None) -> torch.Tensor:
         """A render with the current weights (only when no generator step ran this iteration)."""
@@ -328,10 +339,13 @@ class Trainer:
             logged.append(result[0] if result is not None else nan)
             last = result or last
         fake = last[3] if last is not None else self._fake_now(x_c, points, base)
+        if last is None and self.judge_at_1x:
+            fake = F.avg_pool2d(fake, 2)
 
         loss_d = nan
+        real = x_c if self.judge_at_1x else x  # at the fake's texel density
         for _ in range(cfg.steps_d):
-            logits = self._logits(torch.cat([x, fake], dim=0))
+            logits = self._logits(torch.cat([real, fake], dim=0))
             loss_d = discriminator_loss(logits[:1], logits[1:])
             opt = self.state.optimizers["d"]
             loss_d.backward()

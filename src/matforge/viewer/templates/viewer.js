@@ -32,7 +32,7 @@
     intensity: init.intensity,
     exposure: init.exposure,
     view: "render",
-    tiling: 1,
+    tiling: config.tiling || 1,
     normal: config.normal_convention,
     compare: false,
   };

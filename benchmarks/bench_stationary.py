@@ -1,0 +1,117 @@
+"""Benchmark: the default capture (stationary inverse rendering) against its base and the heuristic.
+
+For every case of a suite (simulated flash photos with ground truth, :mod:`matforge.eval.suites`):
+
+- ``heuristic``: the learning-free method as it is (relief 1), the README's instant preview;
+- ``base``: the stationary method's starting point, the heuristic at half relief (iteration 0);
+- ``stationary`` after 50, 100, 200 (the default), 400 and 800 steps (one run, snapshots): the curve
+  of error against iterations, to 4x the default budget;
+- ``tileable``: the 200-step maps made seamless (``--tileable``).
+
+Scores: novel-light render RMSE (sRGB; the four point lights and the novel view of
+``photo_sim.novel_lights``), the worst flash imprint over the diffuse, specular, roughness and height
+(mean and local contrast; ``eval.metrics.flash_imprint``) and, for the tileable maps, the worst seam
+score. Prints a table per suite and writes ``benchmarks/results/stationary_{suite}[_seed{N}].json``.
+
+    .venv/bin/python benchmarks/bench_stationary.py --suite procedural             # about 15 min, 1 thread
+    .venv/bin/python benchmarks/bench_stationary.py --suite procedural --seed 1    # materials not tuned on
+    .venv/bin/python benchmarks/bench_stationary.py --suite supertuxkart
+    .venv/bin/python benchmarks/bench_stationary.py --suite glmark2
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+from pathlib import Path
+
+import torch
+
+from matforge.eval.bench import machine_info
+from matforge.eval.metrics import imprint_scores, render_errors, seam_scores
+from matforge.eval.suites import load_suite
+from matforge.methods.heuristic import heuristic_maps
+from matforge.methods.stationary import StationaryConfig, stationary_maps
+from matforge.sizing import make_tileable
+
+HERE = Path(__file__).resolve().parent
+STEPS = (0, 50, 100, 200, 400, 800)
+DEFAULT_STEPS = StationaryConfig().iterations
+
+
+def rmse(maps, case) -> float:
+    return render_errors(maps, case.maps, case.settings, lpips_net=None)["mean/rmse_srgb"]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--suite", default="procedural", choices=["procedural", "supertuxkart", "glmark2"])
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--size", type=int, default=256)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    cases = load_suite(args.suite, size=args.size, seed=args.seed)
+    rows = []
+    print(f"{'case':18s} {'heuristic':>9s} " + " ".join(f"{('st' + str(k)) if k else 'base':>8s}" for k in STEPS)
+          + f" {'tileable':>8s} | imprint heur/base/st{DEFAULT_STEPS} | seam tileable | s")
+    for case in cases:
+        t = time.perf_counter()
+        snaps = {k: None for k in STEPS}
+        stationary_maps(case.photo, settings=case.settings, config=StationaryConfig(iterations=max(STEPS)),
+                        snapshots=snaps)
+        seconds = time.perf_counter() - t
+        heur = heuristic_maps(case.photo, settings=case.settings)
+        tiled = make_tileable(snaps[DEFAULT_STEPS])
+        row = {"case": case.name, "heuristic": rmse(heur, case),
+               "steps": {str(k): rmse(m, case) for k, m in snaps.items()},
+               "tileable": rmse(tiled, case),
+               "imprint": {"heuristic": imprint_scores(heur), "base": imprint_scores(snaps[0]),
+                           "stationary": imprint_scores(snaps[DEFAULT_STEPS])},
+               "seam_tileable": seam_scores(tiled), "seam_stationary": seam_scores(snaps[DEFAULT_STEPS]),
+               "truth_imprint": imprint_scores(case.maps), "seconds_800_steps": seconds,
+               "relief": snaps[DEFAULT_STEPS].extra["relief_gain"]}
+        rows.append(row)
+        imp = row["imprint"]
+        print(f"{case.name:18s} {row['heuristic']:9.4f} " + " ".join(f"{row['steps'][str(k)]:8.4f}" for k in STEPS)
+              + f" {row['tileable']:8.4f} | {imp['heuristic']['imprint/max']:.2f}/{imp['base']['imprint/max']:.2f}/"
+              f"{imp['stationary']['imprint/max']:.2f} | {max(row['seam_tileable'].values()):.2f} | {seconds:.0f}",
+              flush=True)
+
+    def mean(f) -> float:
+        return statistics.mean(f(r) for r in rows)
+
+    h = mean(lambda r: r["heuristic"])
+    summary = {"heuristic": h, "steps": {}, "cases": len(rows)}
+    print(f"{'mean':18s} {h:9.4f} " + " ".join(f"{mean(lambda r, k=k: r['steps'][str(k)]):8.4f}" for k in STEPS)
+          + f" {mean(lambda r: r['tileable']):8.4f}")
+    for k in STEPS:
+        m = mean(lambda r, k=k: r["steps"][str(k)])
+        wins = sum(r["steps"][str(k)] < r["heuristic"] for r in rows)
+        ok = sum(r["imprint"]["stationary" if k == DEFAULT_STEPS else "base"]["imprint/max"] <= 0.15 for r in rows) \
+            if k in (0, DEFAULT_STEPS) else None
+        summary["steps"][str(k)] = {"rmse": m, "vs_heuristic": m / h - 1, "better_than_heuristic": wins,
+                                    "imprint_within_0.15": ok}
+        print(f"  {k:4d} steps: {m:.4f} ({(m / h - 1) * 100:+.1f}% vs heuristic), lower on {wins}/{len(rows)}"
+              + (f", imprint within ±0.15 on {ok}/{len(rows)}" if ok is not None else ""))
+    tl = mean(lambda r: r["tileable"])
+    d = mean(lambda r: r["steps"][str(DEFAULT_STEPS)])
+    seams = [max(r["seam_tileable"].values()) for r in rows]
+    summary["tileable"] = {"rmse": tl, "vs_stationary": tl / d - 1, "worst_seam": max(seams),
+                           "seam_within_1.1": sum(s <= 1.1 for s in seams)}
+    print(f"  tileable: {tl:.4f} ({(tl / d - 1) * 100:+.1f}% vs non-tileable), worst seam {max(seams):.2f}, "
+          f"seam <= 1.1 on {summary['tileable']['seam_within_1.1']}/{len(rows)}")
+    name = f"stationary_{args.suite}" + (f"_seed{args.seed}" if args.seed else "") + ".json"
+    out = args.out or HERE / "results" / name
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"command": "benchmarks/bench_stationary.py " + " ".join(
+        f"--{k} {v}" for k, v in vars(args).items() if v is not None and k != "out"),
+        "machine": machine_info(), "summary": summary, "cases": rows}, indent=1))
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
