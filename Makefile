@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
-# The main job on the bundled example: the EGSR 2020 GAN (fast CPU preset) on a 512x512 flash photo.
+# The main job on the bundled example: the default capture (stationary maps, 2x, square) of a 512 px flash photo.
 demo: setup
 	$(BIN)/matforge capture examples/leather_flash.png -o demo-out --size 512 --force
 	@echo "maps, glTF, USD and a preview sheet are in demo-out/"

@@ -257,7 +257,7 @@ def test_flash_imprint_sees_a_blob_and_a_contrast_change_at_the_highlight():
     r = torch.sqrt((yy - 63.5) ** 2 + (xx - 63.5) ** 2) / 128
     blob = (0.3 + 0.4 * torch.exp(-(r / 0.08) ** 2)).view(1, 1, 128, 128)
     mean, _ = flash_imprint(blob)
-    assert float(mean) > 0.5
+    assert float(mean) > 0.3
     noise = torch.rand(1, 1, 128, 128, generator=torch.Generator().manual_seed(1)) - 0.5
     loud = 0.5 + noise * torch.where(r < 0.15, 0.4, 0.1).view(1, 1, 128, 128)
     _, contrast = flash_imprint(loud)

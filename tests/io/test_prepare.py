@@ -115,13 +115,13 @@ def test_the_kept_region_field_of_view_reaches_the_highlight_search(monkeypatch)
     from matforge.io import prepare
 
     seen = {}
-    real = prepare.find_highlight
+    real = prepare.locate_highlight
 
     def spy(photo, **kw):
         seen.update(kw)
         return real(photo, **kw)
 
-    monkeypatch.setattr(prepare, "find_highlight", spy)
+    monkeypatch.setattr(prepare, "locate_highlight", spy)
     prepare.prepare_photo(_flash_photo(306, 408, 153, 204), discard_border=0.37, fov_deg=66.0)
     expected = math.degrees(2 * math.atan(0.63 * math.tan(math.radians(33.0))))
     assert seen["fov_deg"] == pytest.approx(expected)

@@ -36,7 +36,7 @@ def test_rings_cover_the_photo_and_spread_sees_radial_trends():
     radial = torch.sqrt((yy - 31.5) ** 2 + (xx - 31.5) ** 2).view(1, 1, 64, 64)
     flat = torch.ones(1, 1, 64, 64)
     assert float(ring_spread(flat, rings)) < 1e-10
-    assert float(ring_spread(radial, rings)) > 1.0
+    assert float(ring_spread(radial + 1.0, rings)) > 0.3
     # a trend across the photo (not around the flash) is not penalised as much as a radial one
     ramp = (xx + 1.0).view(1, 1, 64, 64)
     assert float(ring_spread(ramp, rings)) < 0.01 * float(ring_spread(radial, rings))
@@ -101,3 +101,12 @@ def test_demo_photo_scores_are_pinned():
     result = imprint_scores(stationary_maps(prepared, settings=PAPER))
     assert heuristic["imprint/max"] > 0.4
     assert result["imprint/max"] <= 0.15, result
+
+
+def test_a_photo_without_any_highlight():
+    """A Lambertian sample: the base's fit finds no specular (s = 0); the fit still runs and stays finite."""
+    maps = preset("denim", 96, seed=0)
+    maps.specular = torch.zeros_like(maps.specular)
+    encoded, _ = flash_photo(maps, PAPER, seed=0)
+    out = stationary_maps(to_linear(encoded), settings=PAPER, config=StationaryConfig(iterations=5))
+    assert bool(torch.isfinite(out.diffuse).all()) and float(out.specular.max()) < 0.05

@@ -66,8 +66,9 @@ def test_report_references_files_that_exist(tmp_path, capture):
         target = (out / unquote(ref)).resolve()
         assert target.is_file() and target.is_relative_to(out.resolve()), ref
     captions = [alt for _, alt in page.images]
-    assert len(captions) == 2 + 5 + 2 + 1  # photo, prepared, 5 maps, 2 renders, curves
-    assert {"input photo", "training curves", "flash", "point light (0.5, 0.5, 1)"} <= set(captions)
+    assert len(captions) == 2 + 5 + 1 + 2 + 1  # photo, prepared, 5 maps, imprint profiles, 2 renders, curves
+    assert {"input photo", "training curves", "flash", "point light (0.5, 0.5, 1)",
+            "radial profiles around the highlight"} <= set(captions)
     assert {c.split()[0] for c in captions if c.split()[0] in capture["maps"].names()} == set(capture["maps"].names())
 
 

@@ -185,6 +185,8 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         base = heuristic_maps(photo, settings=settings, relief=config.relief)
     fit = base.extra.get("fit")
     s_g, r_g = (float(fit[0, 1]), float(fit[0, 2])) if fit is not None else (0.04, 0.5)
+    # a fit without any highlight gives s = 0; the logits below need an open interval
+    s_g, r_g = min(max(s_g, 0.005), 0.995), min(max(r_g, 0.05), 0.995)
     dev, dt = photo.device, photo.dtype
     points = surface_points(h, w, pixel_centers=settings.pixel_centers, device=dev, dtype=dt)
     short = min(h, w)
