@@ -69,9 +69,13 @@ def test_snapshots_history_and_progress(leather):
 def test_zero_iterations_is_the_base(leather):
     _, photo = leather
     base = heuristic_maps(photo, settings=PAPER, relief=BASE_RELIEF)
-    out = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=0), base=base)
+    out = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=0, equalise_base=False), base=base)
     assert float((out.diffuse - base.diffuse).abs().max()) < 2e-3
     assert float((out.normal - base.normal).abs().max()) < 1e-4
+    # the equalised base keeps the diffuse and changes only the height's contrast
+    eq = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=0), base=base)
+    assert float((eq.diffuse - base.diffuse).abs().max()) < 2e-3
+    assert imprint_scores(eq)["imprint/height/contrast"] < imprint_scores(base)["imprint/height/contrast"]
 
 
 @pytest.mark.parametrize("kwargs", [{"iterations": -1}, {"lr": 0}, {"relief": 5.0}, {"lambda_base": -1.0}])
@@ -110,3 +114,36 @@ def test_a_photo_without_any_highlight():
     encoded, _ = flash_photo(maps, PAPER, seed=0)
     out = stationary_maps(to_linear(encoded), settings=PAPER, config=StationaryConfig(iterations=5))
     assert bool(torch.isfinite(out.diffuse).all()) and float(out.specular.max()) < 0.05
+
+
+def test_equalise_contrast_flattens_a_radial_contrast_and_keeps_the_pattern():
+    from matforge.methods.stationary import equalise_contrast
+
+    gen = torch.Generator().manual_seed(0)
+    noise = torch.rand(1, 1, 128, 128, generator=gen) - 0.5
+    yy, xx = torch.meshgrid(torch.arange(128.0), torch.arange(128.0), indexing="ij")
+    r = torch.sqrt((yy - 63.5) ** 2 + (xx - 63.5) ** 2) / 128
+    loud = 0.5 + noise * (0.1 + 0.3 * torch.exp(-(r / 0.12) ** 2)).view(1, 1, 128, 128)
+    before = imprint_scores_of(loud)
+    out = equalise_contrast(loud, ring_weights(128, 128, None), 2.0)
+    assert before > 0.8 and abs(imprint_scores_of(out)) < 0.3 * before   # soft rings: not a perfect flattening
+    assert float(torch.corrcoef(torch.stack([out.flatten(), loud.flatten()]))[0, 1]) > 0.8
+
+
+def imprint_scores_of(x):
+    from matforge.eval.metrics import flash_imprint
+
+    return float(flash_imprint(x)[1])
+
+
+def test_joint_term_sees_a_change_of_shape_at_equal_contrast():
+    from matforge.methods.stationary import joint_stationarity_loss
+
+    gen = torch.Generator().manual_seed(1)
+    z = torch.rand(1, 1, 96, 96, generator=gen)
+    yy, xx = torch.meshgrid(torch.arange(96.0), torch.arange(96.0), indexing="ij")
+    inside = (((yy - 47.5) ** 2 + (xx - 47.5) ** 2).sqrt() < 20).view(1, 1, 96, 96)
+    rings = ring_weights(96, 96, None)
+    same = 0.5 + 0.2 * z
+    flipped = torch.where(inside, 0.5 - 0.2 * z, 0.5 + 0.2 * z)   # same contrast, opposite relation to z
+    assert float(joint_stationarity_loss(flipped, z, rings, 1.5)) > 10 * float(joint_stationarity_loss(same, z, rings, 1.5))

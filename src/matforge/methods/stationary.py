@@ -21,11 +21,15 @@ at half their relief, under four terms:
 - **L_base**: the diffuse, in logit space, stays near its base where the base's fit sees no
   highlight (weight (1 − share)²): there the photo already gives the diffuse; inside the highlight
   the other terms decide.
+- the joint term: per ring, the correlation of the diffuse's detail with the height's and the
+  skewness of the diffuse's detail must agree too (dark outlines and bright rims have the same
+  contrast but not the same shape);
 - an L2 penalty on the per-pixel height correction, which keeps it a correction.
 
 The specular and roughness maps are stationary by construction: one global value each, fitted by
 L_render where the highlight shows them. The height is a global gain on the heuristic's height
-(dark = deep) plus the per-pixel correction: the highlight's sparkle constrains the relief, and
+(dark = deep; its contrast first equalised over the rings, since the heuristic reads the highlight's
+sparkle as relief) plus the per-pixel correction: the highlight constrains the relief, and
 L_stationary keeps its contrast the same everywhere.
 
 The result is pixel-aligned with the photo (1x); :mod:`matforge.sizing` makes it larger.
@@ -54,6 +58,7 @@ GRID = 32
 LAMBDA_STATIONARY = 1.0
 LAMBDA_BASE = 1.0
 LAMBDA_HEIGHT = 100.0
+LAMBDA_JOINT = 1.0
 
 
 @dataclass(frozen=True)
@@ -66,6 +71,9 @@ class StationaryConfig:
         lambda_stationary, lambda_base, lambda_height: weights of L_stationary, L_base and an L2
             penalty on the per-pixel height correction (in the normal map's pixel units).
         relief: the base's relief (1 = the heuristic's).
+        equalise_base: start from the base's height with its contrast equalised over the rings
+            (:func:`equalise_contrast`): the heuristic's height is most contrasted under the highlight.
+        lambda_joint: weight of :func:`joint_stationarity_loss` (the shape of the detail, not only its size).
         free_highlight: L_base holds the diffuse only where the base's fit sees no highlight (weight
             (1 - share)², share = the fitted lobe's part of the pixel); everywhere alike when False.
         coarse_side, coarse_share: photos larger than ``coarse_side`` take the first ``coarse_share``
@@ -79,6 +87,8 @@ class StationaryConfig:
     lambda_height: float = LAMBDA_HEIGHT
     relief: float = BASE_RELIEF
     free_highlight: bool = True
+    equalise_base: bool = True
+    lambda_joint: float = LAMBDA_JOINT
     coarse_side: int | None = 512
     coarse_share: float = 0.75
 
@@ -87,7 +97,7 @@ class StationaryConfig:
             raise UserError(f"iterations must be non-negative, got {self.iterations}")
         if not self.lr > 0:
             raise UserError(f"lr must be positive, got {self.lr}")
-        if min(self.lambda_stationary, self.lambda_base, self.lambda_height) < 0:
+        if min(self.lambda_stationary, self.lambda_base, self.lambda_height, self.lambda_joint) < 0:
             raise UserError("the loss weights must be non-negative")
         if not (math.isfinite(self.relief) and 0.0 <= self.relief <= 4.0):
             raise UserError(f"relief must be between 0 and 4, got {self.relief}")
@@ -131,6 +141,20 @@ def ring_weights(h: int, w: int, centre: tuple[float, float] | None, rings: int 
     return m / m.sum(dim=(-2, -1), keepdim=True)
 
 
+def equalise_contrast(x: torch.Tensor, rings: torch.Tensor, sigma: float) -> torch.Tensor:
+    """``x`` ``(1, 1, H, W)`` with its detail x − G_σ(x) rescaled, ring by ring, to the mean contrast of
+    all rings: a map whose contrast depends on the distance to the flash made stationary in that
+    respect (the gain varies smoothly, the pattern is kept)."""
+    smooth = _gauss(x, sigma)
+    detail = x - smooth
+    cells = F.adaptive_avg_pool2d(detail.abs(), rings.shape[-2:])[0, 0]
+    ring_contrast = (rings * cells).sum(dim=(-2, -1)).clamp_min(1e-12)
+    membership = rings / rings.amax(dim=(-2, -1), keepdim=True)      # each ring's own shape, peak 1
+    gain = (membership * (ring_contrast.mean() / ring_contrast).view(-1, 1, 1)).sum(0) / membership.sum(0)
+    gain = F.interpolate(gain.view(1, 1, *gain.shape), size=x.shape[-2:], mode="bilinear", align_corners=False)
+    return smooth + detail * gain
+
+
 def ring_spread(field: torch.Tensor, rings: torch.Tensor) -> torch.Tensor:
     """Variance over the rings of the log of the ring means of a positive ``field`` ``(1, 1, h, w)``
     (pooled to the rings' grid). Means first, then the log: a log before averaging would let a few
@@ -140,16 +164,35 @@ def ring_spread(field: torch.Tensor, rings: torch.Tensor) -> torch.Tensor:
     return ((means - means.mean()) ** 2).mean()
 
 
-def stationarity_loss(m: torch.Tensor, rings: torch.Tensor, sigma: float, with_mean: bool) -> torch.Tensor:
+def stationarity_loss(m: torch.Tensor, rings: torch.Tensor, sigmas: tuple[float, ...], with_mean: bool) -> torch.Tensor:
     """L_stationary of a map ``(1, C, H, W)``: spread over the rings of each channel's local contrast
-    (and, ``with_mean``, of its local mean), summed over the channels (:func:`ring_spread`)."""
-    detail = (m - _gauss(m, sigma)).abs()
+    |m − G_σ(m)| at each blur of ``sigmas`` (and, ``with_mean``, of the map itself), summed over the
+    channels and scales (:func:`ring_spread`)."""
     loss = m.new_zeros(())
-    for c in range(m.shape[1]):
-        loss = loss + ring_spread(detail[:, c:c + 1], rings)
-        if with_mean:
+    for sigma in sigmas:
+        detail = (m - _gauss(m, sigma)).abs()
+        for c in range(m.shape[1]):
+            loss = loss + ring_spread(detail[:, c:c + 1], rings)
+    if with_mean:
+        for c in range(m.shape[1]):
             loss = loss + ring_spread(m[:, c:c + 1], rings)
     return loss
+
+
+def _ring_means(field: torch.Tensor, rings: torch.Tensor) -> torch.Tensor:
+    return (rings * F.adaptive_avg_pool2d(field, rings.shape[-2:])[0, 0]).sum(dim=(-2, -1))
+
+
+def joint_stationarity_loss(d: torch.Tensor, z: torch.Tensor, rings: torch.Tensor, sigma: float) -> torch.Tensor:
+    """The shape of the detail must not depend on the distance to the flash either: per ring, the
+    correlation of the diffuse luminance's detail with the height's, and the skewness of the diffuse
+    detail (dark outlines and bright rims have the same contrast, not the same skew); their variance
+    over the rings."""
+    dd, dz = d - _gauss(d, sigma), z - _gauss(z, sigma)
+    v_d, v_z = _ring_means(dd * dd, rings), _ring_means(dz * dz, rings)
+    corr = _ring_means(dd * dz, rings) / torch.sqrt(v_d * v_z + 1e-12)
+    skew = _ring_means(dd ** 3, rings) / (v_d + 1e-12) ** 1.5
+    return ((corr - corr.mean()) ** 2).mean() + 0.1 * ((skew - skew.mean()) ** 2).mean()
 
 
 def _logit(x: torch.Tensor, eps: float = 1e-3) -> torch.Tensor:
@@ -190,13 +233,16 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
     dev, dt = photo.device, photo.dtype
     points = surface_points(h, w, pixel_centers=settings.pixel_centers, device=dev, dtype=dt)
     short = min(h, w)
-    sigma = short / 64.0
+    sigmas = (short / 64.0,)   # the blur of the flash-imprint score
     rings = ring_weights(h, w, centre, device=dev, dtype=dt)
     clipped = (photo.amax(dim=1, keepdim=True) >= CLIP_LEVEL).to(dt)
     target = linear_to_srgb(photo.clamp(0.0, 1.0))
 
     # The base's height in the normal map's pixel units (its normal is height_to_normal(z0, 1)).
     z0 = base.height * float(base.extra.get("height_scale", HEIGHT_RELIEF * config.relief * w))
+    if config.equalise_base:
+        # the heuristic's height carries the flash (its contrast is highest under the highlight)
+        z0 = equalise_contrast(z0, rings, sigmas[0])
     d_base = _logit(base.diffuse)
     # How much of each pixel the base's fit calls highlight: there the diffuse is left to the other terms.
     from matforge.methods.heuristic import _flat_terms
@@ -252,9 +298,10 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         # clipped pixels only bound the render from below
         l_render = torch.where(clipped > 0, (-diff).clamp_min(0.0), diff.abs()).mean()
         # each colour channel and the luminance: channels can keep their contrast while their sum does not
-        l_stat = (stationarity_loss(torch.cat([m["diffuse"], luminance(m["diffuse"])], dim=1), rings, sigma,
+        l_stat = (stationarity_loss(torch.cat([m["diffuse"], luminance(m["diffuse"])], dim=1), rings, sigmas,
                                     with_mean=True)
-                  + stationarity_loss(m["z"], rings, sigma, with_mean=False))
+                  + stationarity_loss(m["z"], rings, sigmas, with_mean=False)
+                  + config.lambda_joint * joint_stationarity_loss(luminance(m["diffuse"]), m["z"], rings, sigmas[0]))
         l_base = (base_weight * (params["diffuse"] - d_base) ** 2).mean()
         l_height = (params["dz"] ** 2).mean()
         loss = (l_render + config.lambda_stationary * l_stat + config.lambda_base * l_base
