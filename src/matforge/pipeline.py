@@ -62,7 +62,7 @@ class CaptureOptions:
     curve: str = "auto"
     normal_convention: str = "opengl"
     bits: int = 16
-    formats: tuple[str, ...] = ("png", "gltf", "usd")
+    formats: tuple[str, ...] = field(default_factory=lambda: default_formats())
     iterations: int | None = None
     seed: int | None = None
     relief: float | None = None
@@ -100,6 +100,11 @@ class CaptureOptions:
         bad = [f for f in self.formats if f not in ("png", "exr", "gltf", "usd")]
         if bad:
             raise UserError(f"unknown format(s) {', '.join(bad)}; use png, exr, gltf, usd")
+        if "usd" in self.formats:
+            from matforge.export.usd import USD_HINT, usd_available
+
+            if not usd_available():
+                raise UserError(USD_HINT)
         if self.working_size is not None and self.working_size < 64:
             raise UserError(f"--size must be at least 64 pixels, got {self.working_size}")
         if self.relief is not None:
@@ -108,6 +113,13 @@ class CaptureOptions:
             if self.method == "gan" and self.preset == "paper":
                 raise UserError("--relief sets the relief of the heuristic maps the fast preset starts from; "
                                 "the paper preset has none (use --preset fast or --method heuristic)")
+
+
+def default_formats() -> tuple[str, ...]:
+    """PNG, glTF and, when usd-core is installed (``matforge[usd]``), USD."""
+    from matforge.export.usd import usd_available
+
+    return ("png", "gltf", "usd") if usd_available() else ("png", "gltf")
 
 
 def gan_enlarge_mode(preset: str) -> str:

@@ -330,3 +330,22 @@ def test_every_method_works_with_the_defaults(example, tmp_path):
 ])
 def test_size_options_are_checked(args, fragment, example, tmp_path):
     assert_one_line_error(invoke("capture", example / "photo.png", "-o", tmp_path / "x", *args), fragment)
+
+
+def test_without_usd_core_the_defaults_leave_usd_out_and_asking_for_it_is_one_line(example, tmp_path, monkeypatch):
+    import matforge.export.usd as usd
+
+    monkeypatch.setattr(usd, "usd_available", lambda: False)
+    r = invoke("capture", example / "photo.png", "-o", tmp_path / "a", "--method", "heuristic")
+    assert r.exit_code == 0, r.output
+    assert not (tmp_path / "a" / "usd").exists() and (tmp_path / "a" / "gltf" / "material.gltf").is_file()
+    assert_one_line_error(invoke("capture", example / "photo.png", "-o", tmp_path / "b", "--formats", "usd"),
+                          "matforge[usd]")
+    assert not (tmp_path / "b").exists()
+
+
+def test_doctor_and_module_entry_point():
+    r = invoke("doctor")
+    assert r.exit_code == 0 and "torch" in r.output and "usd-core" in r.output and "devices: cpu" in r.output
+    out = subprocess.run([sys.executable, "-m", "matforge", "--help"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and "capture" in out.stdout

@@ -6,6 +6,7 @@ User errors print one line (``error: ...``) on stderr and exit with code 2, with
 from __future__ import annotations
 
 import glob
+import os
 import sys
 from pathlib import Path
 from typing import Optional
@@ -42,6 +43,19 @@ def _formats(text: str) -> tuple[str, ...]:
     return tuple(f.strip().lower() for f in text.split(",") if f.strip())
 
 
+def _capture_formats(text: str | None) -> tuple[str, ...]:
+    """``--formats`` as given, or the defaults (USD only when usd-core is installed, said once)."""
+    from matforge.pipeline import default_formats
+
+    if text is not None:
+        return _formats(text)
+    found = default_formats()
+    if "usd" not in found:
+        typer.echo("note: usd-core is not installed, so no USD file is written (pip install 'matforge[usd]')",
+                   err=True)
+    return found
+
+
 def _photos_in(source: str) -> list[Path] | None:
     """The photos of a folder or glob, or None when ``source`` names one file."""
     p = Path(source)
@@ -75,7 +89,8 @@ def capture(
     normal: str = typer.Option("opengl", help="Normal map convention: opengl (+Y up: glTF, Blender, Unity) or "
                                               "directx (+Y down: Unreal, Substance)."),
     bits: int = typer.Option(16, help="Bit depth of the PNG maps: 16 or 8."),
-    formats: str = typer.Option("png,gltf,usd", help="Comma-separated: png, exr, gltf, usd."),
+    formats: Optional[str] = typer.Option(None, help="Comma-separated: png, exr, gltf, usd (default: png,gltf,usd; "
+                                                     "usd only when usd-core is installed, matforge[usd])."),
     iterations: Optional[int] = typer.Option(None, help="Override the iterations (the stationary fit's steps, or the GAN preset's)."),
     seed: Optional[int] = typer.Option(None, help="Override the preset's random seed."),
     relief: Optional[float] = typer.Option(None, help="Relief of the normals read from the photo, relative to the "
@@ -93,7 +108,7 @@ def capture(
     opts = CaptureOptions(method=method, preset=preset, scale=scale, enlarge=enlarge, output_size=output_size,
                           tileable=tileable, fov_deg=fov, working_size=size,
                           discard_border=discard_border, curve=curve, normal_convention=normal, bits=bits,
-                          formats=_formats(formats), iterations=iterations, seed=seed, relief=relief,
+                          formats=_capture_formats(formats), iterations=iterations, seed=seed, relief=relief,
                           device=device, resume=resume, force=force)
     try:
         opts.validate()
@@ -364,7 +379,7 @@ def scan(
     device: str = typer.Option("auto", help="cpu, cuda or auto."),
     force: bool = typer.Option(False, help="Replace existing results."),
 ) -> None:
-    """Flatbed scan → albedo, normal, specular, roughness, opacity and transmittance (seed 001)."""
+    """Flatbed scan → albedo, normal, specular, roughness, opacity and transmittance (flatbed 2025)."""
     try:
         from matforge.methods.flatbed.infer import scan_command
 
@@ -430,6 +445,47 @@ def bench(
     except UserError as e:
         _fail(str(e))
     typer.echo(f"wrote {path}")
+
+
+#: Optional parts `matforge doctor` reports: (import name, distribution, what it is for, the extra).
+OPTIONAL_PARTS = (
+    ("pxr", "usd-core", "USD export", "matforge[usd]"),
+    ("skimage", "scikit-image", "the photos bench suite", "matforge[eval]"),
+    ("mitsuba", "mitsuba", "renderer checks against Mitsuba 3 (tests)", "matforge[test]"),
+    ("selenium", "selenium", "the viewer's browser test (tests)", "matforge[test]"),
+    ("pytest", "pytest", "the test suite", "matforge[test]"),
+)
+
+
+@app.command()
+def doctor() -> None:
+    """What this installation has: versions, optional parts, threads and devices (paste it into a bug report)."""
+    import importlib.metadata
+    import importlib.util
+    import platform
+
+    import torch
+
+    def version(dist: str) -> str:
+        try:
+            return importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            return "not installed"
+
+    typer.echo(f"matforge {__version__}, Python {platform.python_version()} on {platform.platform()}")
+    for dist in ("torch", "numpy", "kornia", "opencv-python-headless", "OpenEXR", "tifffile", "Pillow",
+                 "typer", "rich", "pygltflib", "safetensors", "matplotlib"):
+        typer.echo(f"  {dist:24s} {version(dist)}")
+    typer.echo("optional parts:")
+    for module, dist, purpose, extra in OPTIONAL_PARTS:
+        found = importlib.util.find_spec(module) is not None
+        state = version(dist) if found else f"missing (pip install '{extra}')"
+        typer.echo(f"  {dist:24s} {state:28s} {purpose}")
+    typer.echo(f"torch threads: {torch.get_num_threads()} intra-op, {torch.get_num_interop_threads()} inter-op; "
+               f"CPUs: {os.cpu_count()}")
+    cuda = torch.cuda.is_available()
+    devices = [torch.cuda.get_device_name(i) for i in range(torch.cuda.device_count())] if cuda else []
+    typer.echo("devices: cpu" + "".join(f", cuda:{i} ({n})" for i, n in enumerate(devices)))
 
 
 weights_app = typer.Typer(no_args_is_help=True, help="Pretrained feature weights for the metrics (LPIPS, VGG16).")

@@ -23,7 +23,7 @@ from matforge.export.gltf import gltf_targets, write_gltf
 from matforge.export.manifest import MANIFEST_NAME, write_manifest
 from matforge.export.pngset import check_options, check_single_material, png_set_targets, write_png_set
 from matforge.export.preview import write_preview_sheet
-from matforge.export.usd import usd_targets, write_usd
+from matforge.export.usd import USD_HINT, usd_available, usd_targets, write_usd
 from matforge.io.atomic import ensure_absent
 from matforge.materials.maps import MaterialMaps
 
@@ -63,6 +63,8 @@ def export_all(maps: MaterialMaps, out_dir: str | os.PathLike, formats=("png",),
     unknown = [f for f in formats if f not in EXPORT_FORMATS]
     if unknown:
         raise UserError(f"unknown export format {unknown[0]!r}; use {', '.join(EXPORT_FORMATS)}")
+    if "usd" in formats and not usd_available():
+        raise UserError(USD_HINT)  # before anything is written
     check_single_material(maps)
     check_options(bits, normal_convention)
     out_dir = Path(out_dir)

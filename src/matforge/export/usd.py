@@ -21,8 +21,6 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
-
 import matforge
 from matforge.errors import UserError
 from matforge.export.pngset import check_single_material
@@ -61,7 +59,27 @@ def _texture_image(maps: MaterialMaps, role: str):
     return getattr(maps, role)[0]
 
 
-def _stage(maps: MaterialMaps, names: dict[str, str]) -> Usd.Stage:
+#: What to install when the USD library is missing.
+USD_HINT = "USD export needs usd-core: pip install 'matforge[usd]' (or leave usd out of --formats)"
+
+
+def usd_available() -> bool:
+    """Whether the USD library (usd-core's ``pxr``) can be imported."""
+    import importlib.util
+
+    return importlib.util.find_spec("pxr") is not None
+
+
+def _pxr():
+    try:
+        from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
+    except ImportError:
+        raise UserError(USD_HINT) from None
+    return Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
+
+
+def _stage(maps: MaterialMaps, names: dict[str, str]) -> "Usd.Stage":
+    Gf, Sdf, Usd, UsdGeom, UsdShade, Vt = _pxr()
     _, h, w = maps.shape
     sx, sy = (0.5, 0.5 * h / w) if w >= h else (0.5 * w / h, 0.5)
     stage = Usd.Stage.CreateInMemory()
@@ -129,6 +147,7 @@ def write_usd(maps: MaterialMaps, path: str | os.PathLike, *, bits: int = 16, ov
     check_single_material(maps)
     if bits not in (8, 16):
         raise UserError(f"bit depth must be 8 or 16, got {bits}")
+    _pxr()  # before any texture is written
     path = Path(path)
     ensure_absent(usd_targets(maps, path), overwrite)
     names = {role: f"{path.stem}_{role}.png" for role in _roles(maps)}
