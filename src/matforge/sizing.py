@@ -58,23 +58,12 @@ def synthesise(maps: MaterialMaps, size: tuple[int, int], seed: int = 0) -> Mate
     """New texture of ``size`` pixels at the texel density of ``maps``, all maps quilted together
     (module docstring). The height is quilted with the others, so the normal still agrees with it.
     """
-    from matforge.eval.quilting import quilt
+    from matforge.eval.quilting import quilt_together
 
-    b, h, w = maps.shape
+    _, h, w = maps.shape
     names = [n for n in ("diffuse", "specular", "roughness", "normal", "height") if getattr(maps, n) is not None]
-    parts = [getattr(maps, n).double() for n in names]
-    weights = []
-    for x in parts:
-        var = float(x.var(dim=(0, 2, 3)).sum()) if x[0, 0].numel() > 1 else 0.0
-        weights.append(1.0 / math.sqrt(var) if var > 1e-12 else 1.0)
-    stack = torch.cat([x * wt for x, wt in zip(parts, weights)], dim=1)
     block = max(16, min(h, w) // 8)
-    quilted = torch.cat([quilt(stack[i:i + 1], tuple(size), block=block, seed=seed + 1000 * i)
-                         for i in range(b)])
-    out, c0 = {}, 0
-    for name, x, wt in zip(names, parts, weights):
-        out[name] = (quilted[:, c0:c0 + x.shape[1]] / wt).to(getattr(maps, name).dtype)
-        c0 += x.shape[1]
+    out = quilt_together({n: getattr(maps, n) for n in names}, size, block=block, seed=seed)
     out["normal"] = normalize(out["normal"])
     for name in ("diffuse", "specular", "roughness", "height"):
         if name in out:

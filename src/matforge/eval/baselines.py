@@ -16,13 +16,12 @@
 
 from __future__ import annotations
 
-import math
 from typing import Callable
 
 import torch
 
 from matforge.errors import UserError
-from matforge.eval.quilting import quilt
+from matforge.eval.quilting import quilt, quilt_together
 from matforge.materials.maps import MaterialMaps, normalize
 from matforge.methods.heuristic import flat_baseline, heuristic_maps
 from matforge.render.flash import PAPER, RenderSettings
@@ -73,19 +72,9 @@ def quilt_jointly(maps: MaterialMaps, scale: int = 2, *, block: int = 32, seed: 
     """
     if not isinstance(scale, int) or scale < 1:
         raise UserError(f"scale must be a positive integer, got {scale!r}")
-    b, h, w = maps.shape
-    parts = [getattr(maps, name).double() for name in SYNTHESISED_MAPS]
-    weights = []
-    for x in parts:
-        var = float(x.var(dim=(0, 2, 3)).sum()) if x.shape[0] * x.shape[2] * x.shape[3] > 1 else 0.0
-        weights.append(1.0 / math.sqrt(var) if var > 1e-12 else 1.0)
-    stack = torch.cat([x * wt for x, wt in zip(parts, weights)], dim=1)
-    quilted = torch.cat([quilt(stack[i:i + 1], (scale * h, scale * w), block=block, seed=seed + 1000 * i)
-                         for i in range(b)])
-    out, c0 = {}, 0
-    for name, x, wt in zip(SYNTHESISED_MAPS, parts, weights):
-        out[name] = (quilted[:, c0:c0 + x.shape[1]] / wt).to(getattr(maps, name).dtype)
-        c0 += x.shape[1]
+    _, h, w = maps.shape
+    out = quilt_together({name: getattr(maps, name) for name in SYNTHESISED_MAPS}, (scale * h, scale * w),
+                         block=block, seed=seed)
     out["normal"] = normalize(out["normal"])
     extra = {**maps.extra, "baseline": "joint_quilt", "scale": scale, "block": block, "seed": seed}
     return MaterialMaps(**out, extra=extra)

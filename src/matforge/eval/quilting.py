@@ -132,3 +132,28 @@ def quilt(texture: torch.Tensor, size: int | tuple[int, int], *, block: int = 32
 
     out = torch.from_numpy(canvas[:, :out_h, :out_w].copy()).to(dtype=texture.dtype, device=texture.device)
     return out.unsqueeze(0) if batched else out
+
+
+def quilt_together(maps: dict[str, torch.Tensor], size: tuple[int, int], *, block: int = 32,
+                   seed: int = 0) -> dict[str, torch.Tensor]:
+    """Quilt several maps ``{name: (B, C, H, W)}`` as one stack, so that every output pixel takes all its
+    maps from one input pixel (batch item b with seed ``seed + 1000 b``).
+
+    For the block matching each map is scaled so that its channels' variances sum to 1 (constant maps
+    are left as they are): every map weighs alike in the overlap error, whatever its channel count and
+    value range; the scale is undone after, so the output holds the input's values.
+    """
+    names = list(maps)
+    parts = [maps[n].double() for n in names]
+    weights = []
+    for x in parts:
+        var = float(x.var(dim=(0, 2, 3)).sum()) if x.shape[0] * x.shape[2] * x.shape[3] > 1 else 0.0
+        weights.append(1.0 / math.sqrt(var) if var > 1e-12 else 1.0)
+    stack = torch.cat([x * wt for x, wt in zip(parts, weights)], dim=1)
+    quilted = torch.cat([quilt(stack[i:i + 1], tuple(size), block=block, seed=seed + 1000 * i)
+                         for i in range(stack.shape[0])])
+    out, c0 = {}, 0
+    for name, x, wt in zip(names, parts, weights):
+        out[name] = (quilted[:, c0:c0 + x.shape[1]] / wt).to(maps[name].dtype)
+        c0 += x.shape[1]
+    return out

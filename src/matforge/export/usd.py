@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matforge
 from matforge.errors import UserError
@@ -27,6 +28,9 @@ from matforge.export.pngset import check_single_material
 from matforge.io.atomic import atomic_write_text, ensure_absent
 from matforge.io.images import write_png
 from matforge.materials.maps import MaterialMaps, encode_normal, linear_to_srgb
+
+if TYPE_CHECKING:  # usd-core is optional (matforge[usd]); imported where it is used
+    from pxr import Usd
 
 #: Textures: role -> (map, color space, the UsdUVTexture output used, the UsdPreviewSurface input).
 TEXTURES = {
@@ -78,7 +82,7 @@ def _pxr():
     return Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
 
 
-def _stage(maps: MaterialMaps, names: dict[str, str]) -> "Usd.Stage":
+def _stage(maps: MaterialMaps, names: dict[str, str]) -> Usd.Stage:
     Gf, Sdf, Usd, UsdGeom, UsdShade, Vt = _pxr()
     _, h, w = maps.shape
     sx, sy = (0.5, 0.5 * h / w) if w >= h else (0.5 * w / h, 0.5)
