@@ -424,8 +424,10 @@ app.command("train-flatbed", hidden=True)(train_scan)
 @app.command()
 def bench(
     suite: str = typer.Option(..., help="procedural, supertuxkart, glmark2 or photos."),
-    methods: str = typer.Option("flat,heuristic,fast", help="Comma-separated: flat, heuristic, fast, paper, "
-                                                             "pixel-aligned, brute-force, joint-quilt, ablation-*."),
+    methods: str = typer.Option("flat,heuristic,stationary-base,stationary,fast",
+                                help="Comma-separated: flat, heuristic, stationary (the default capture), "
+                                     "stationary-base (its base alone), stationary-tileable, fast, paper, "
+                                     "pixel-aligned, brute-force, joint-quilt, ablation-*."),
     budget: str = typer.Option("120", help="Wall-clock seconds per learned capture; several: 60,120."),
     out: Path = typer.Option(..., "-o", "--out", help="Output folder (results.json, report.md, figures)."),
     size: Optional[int] = typer.Option(None, help="Side of the suite's photos."),
