@@ -125,3 +125,24 @@ def test_the_kept_region_field_of_view_reaches_the_highlight_search(monkeypatch)
     prepare.prepare_photo(_flash_photo(306, 408, 153, 204), discard_border=0.37, fov_deg=66.0)
     expected = math.degrees(2 * math.atan(0.63 * math.tan(math.radians(33.0))))
     assert seen["fov_deg"] == pytest.approx(expected)
+
+
+def test_highlight_search_keeps_off_centre_highlights_and_stays_centred_on_matte_materials():
+    """A glossy photo cropped so that its highlight is off the centre is found there; a rough stone, whose
+    bright albedo fits a lobe almost as well anywhere, and a matte cloth give the centre (the flash is held
+    over the sample), and the cloth is reported as showing no highlight."""
+    from matforge.io.prepare import locate_highlight
+    from matforge.materials.photo_sim import flash_photo, to_linear
+    from matforge.materials.procedural import generate
+    from matforge.render.flash import PAPER
+
+    encoded, _ = flash_photo(generate("leather", 512, seed=1), PAPER, seed=1)
+    off = to_linear(encoded)[..., 0:384, 0:384]           # the highlight at (256, 256) of 384 x 384
+    row, col, strength = locate_highlight(off)
+    assert abs(row - 256) <= 8 and abs(col - 256) <= 8 and strength > 0.5
+    encoded, _ = flash_photo(generate("stone", 512, seed=7), PAPER, seed=7)
+    row, col, _ = locate_highlight(to_linear(encoded))
+    assert abs(row - 255.5) <= 12 and abs(col - 255.5) <= 12
+    encoded, _ = flash_photo(generate("fabric", 256, seed=7), PAPER, seed=7)
+    row, col, strength = locate_highlight(to_linear(encoded))
+    assert (row, col) == (127, 127) and strength < 0.02

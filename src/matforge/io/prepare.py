@@ -78,6 +78,8 @@ def _flash_model_fit(lum: torch.Tensor, lobe_sigma: float, fov_deg: float,
     yy, xx = torch.meshgrid(torch.arange(h, dtype=torch.float64), torch.arange(w, dtype=torch.float64), indexing="ij")
     y = lum.double().flatten()
     best, best_cell, strength = math.inf, ((h - 1) // 2, (w - 1) // 2), 0.0
+    centre_cell = ((h - 1) // 2, (w - 1) // 2)
+    centre_residual = math.inf
     r0, r1 = rows or (0, h)
     c0, c1 = cols or (0, w)
     cells = torch.stack([yy[r0:r1, c0:c1].flatten(), xx[r0:r1, c0:c1].flatten()], dim=1)
@@ -90,18 +92,29 @@ def _flash_model_fit(lum: torch.Tensor, lobe_sigma: float, fov_deg: float,
         rhs = basis @ y
         beta = torch.linalg.solve(gram, rhs)
         residual = (y @ y) - (beta * rhs).sum(dim=1)
+        at_centre = ((chunk[:, 0] == centre_cell[0]) & (chunk[:, 1] == centre_cell[1])).nonzero()
+        if len(at_centre):   # without the sign constraints: how well a flash at the centre explains it at all
+            centre_residual = float(residual[int(at_centre[0])])
         residual = torch.where((beta[:, 1:] >= 0).all(dim=1), residual, torch.full_like(residual, math.inf))
         k = int(torch.argmin(residual))
         if float(residual[k]) < best:
             best, best_cell = float(residual[k]), (int(chunk[k, 0]), int(chunk[k, 1]))
             b, a, s = (float(v) for v in beta[k])
             strength = s / max(b + a, 1e-12)
-    return (best_cell, strength) if with_strength else best_cell
+    if with_strength:
+        gain = 0.0 if not math.isfinite(centre_residual) else (centre_residual - best) / max(centre_residual, 1e-30)
+        return best_cell, strength, gain
+    return best_cell
 
 
 #: A highlight lobe weaker than this fraction of the lit surface's level does not stand out (a matte
 #: material: the fitted lobe then follows albedo, not the flash); the photo's centre is used instead.
 MIN_HIGHLIGHT_STRENGTH = 0.02
+#: The flash model placed anywhere must fit the photo this much better (relative residual) than the
+#: model at the photo's centre for the crop to leave the centre: the flash is held over the sample,
+#: and on rough or matte materials bright albedo fits a lobe almost as well anywhere
+#: (``benchmarks/bench_highlight.py``: off-centre highlights gain 0.5-0.7, wandering fits 0.1-0.3).
+MIN_OFF_CENTRE_GAIN = 0.35
 
 
 def find_highlight(photo: torch.Tensor, *, blur_sigma_frac: float = 0.05, analysis_size: int = 256,
@@ -158,13 +171,17 @@ def locate_highlight(photo: torch.Tensor, *, blur_sigma_frac: float = 0.05, anal
             (pr, pc), psize = previous
             rows = _window(pr, REFINE_CELLS, psize[0], size[0])
             cols = _window(pc, REFINE_CELLS, psize[1], size[1])
-        best, strength = _flash_model_fit(_resize(small, size)[0, 0], blur_sigma_frac * max(size), fov_deg, rows, cols,
-                                          with_strength=True)
+        best, strength, gain = _flash_model_fit(_resize(small, size)[0, 0], blur_sigma_frac * max(size), fov_deg,
+                                                rows, cols, with_strength=True)
+        if previous is None:
+            first_gain = gain   # the whole photo searched: how much better than a flash at the centre
         previous = best, size
     if strength < MIN_HIGHLIGHT_STRENGTH:
         return (h - 1) // 2, (w - 1) // 2, strength
     # The highlight: the blurred luminance's maximum within a cell of the finest fit.
     (fr, fc), fsize = previous
+    if first_gain < MIN_OFF_CENTRE_GAIN:
+        fr, fc = (fsize[0] - 1) // 2, (fsize[1] - 1) // 2   # the maximum is then looked for at the centre
     r0, r1 = _window(fr, 1, fsize[0], small_size[0])
     c0, c1 = _window(fc, 1, fsize[1], small_size[1])
     window = grid[r0:r1, c0:c1]
