@@ -37,7 +37,8 @@ set -e
 
 "$bin/pip" install -q "$wheel[all]"
 "$bin/python" -m matforge --help >/dev/null
-"$bin/matforge" doctor | grep -q "usd-core  *[0-9]" || fail "doctor does not see usd-core after [all]"
+"$bin/matforge" doctor > doctor.txt
+grep -q "usd-core  *[0-9]" doctor.txt || { cat doctor.txt >&2; fail "doctor does not see usd-core after [all]"; }
 "$bin/matforge" capture "$src/examples/leather_flash.png" -o full --size 128 --iterations 5
 [ -f full/usd/material.usda ] || fail "capture with [all] did not write USD"
 echo "wheel check: ok (no extras and [all])"
