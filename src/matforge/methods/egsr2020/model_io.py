@@ -76,6 +76,9 @@ def load_generator(path: str | Path, device: str | torch.device = "cpu") -> tupl
     if path.is_dir():
         path = path / WEIGHTS_NAME
     if not path.is_file():
+        if (path.parent / "manifest.json").is_file() or (path.parent.parent / "manifest.json").is_file():
+            raise UserError(f"no trained model at {path}: only `--method gan` captures keep one; capture again "
+                            "with --scale or --output-size for larger maps, or with --method gan for a model")
         raise UserError(f"no model at {path}; give a model.safetensors file or the folder of a capture")
     try:
         json_path = path.with_name(META_NAME)
