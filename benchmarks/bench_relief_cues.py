@@ -59,7 +59,7 @@ def shading_cue(photo: torch.Tensor, true) -> tuple[float, float, float]:
     pts = surface_points(w, w, pixel_centers=PAPER.pixel_centers)
     l, _, _ = light_and_view(pts, PAPER)
     a, s_g, r_g = H.fit_highlight(photo, PAPER)
-    irr, lobe = H._flat_terms(w, w, torch.tensor([r_g]), PAPER, photo)
+    irr, lobe = H.flat_terms(w, w, torch.tensor([r_g]), PAPER, photo)
     valid = (photo.amax(1, keepdim=True) < H.CLIP_LEVEL).float() * ((s_g * lobe / max(a, 1e-6) / irr) < 0.05).float()
     a_c = ((valid * irr * (photo - s_g * lobe)).sum((-2, -1), keepdim=True)
            / (valid * irr * irr).sum((-2, -1), keepdim=True)).clamp_min(1e-4)

@@ -81,7 +81,7 @@ def _check_photo(photo: torch.Tensor) -> None:
         raise UserError("the photo has NaN or infinite values")
 
 
-def _flat_terms(h: int, w: int, roughness: torch.Tensor, settings: RenderSettings, like: torch.Tensor
+def flat_terms(h: int, w: int, roughness: torch.Tensor, settings: RenderSettings, like: torch.Tensor
                 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Irradiance E ``(1, 1, H, W)`` and specular lobes E·L_r ``(K, 1, H, W)`` of a flat sample.
 
@@ -146,7 +146,7 @@ def fit_highlight(photo: torch.Tensor, settings: RenderSettings = PAPER) -> tupl
     lum = F.interpolate(luminance(photo) * unclipped, size=(hf, wf), mode="area") / coverage.clamp_min(1e-6)
     weight = (coverage > 0.5).to(photo.dtype) * coverage
     clipped = (coverage <= 0.5).to(photo.dtype)
-    irr, lobes = _flat_terms(hf, wf, ROUGHNESS_GRID, settings, photo)
+    irr, lobes = flat_terms(hf, wf, ROUGHNESS_GRID, settings, photo)
     s_max = SPEC_RANGE[1]
 
     def model(a: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
@@ -187,7 +187,7 @@ def _one(photo: torch.Tensor, settings: RenderSettings, relief: float) -> dict[s
     if float((photo.amax(dim=1) < CLIP_LEVEL).float().mean()) < 0.05:
         raise UserError("the photo is almost entirely clipped (over-exposed); take it with a shorter exposure")
     a, s_g, r_g = fit_highlight(photo, settings)
-    irr, lobe = _flat_terms(h, w, torch.tensor([r_g]), settings, photo)
+    irr, lobe = flat_terms(h, w, torch.tensor([r_g]), settings, photo)
     irr = irr.clamp_min(1e-6)
     unclipped = photo.amax(dim=1, keepdim=True) < CLIP_LEVEL
 
@@ -264,7 +264,7 @@ def flat_baseline(linear_photo: torch.Tensor, *, settings: RenderSettings = PAPE
     per image and channel (least squares), specular 0, roughness 1, flat normal, height 0.5."""
     _check_photo(linear_photo)
     b, _, h, w = linear_photo.shape
-    irr, _ = _flat_terms(h, w, torch.tensor([1.0]), settings, linear_photo)
+    irr, _ = flat_terms(h, w, torch.tensor([1.0]), settings, linear_photo)
     albedo = (irr * linear_photo).sum(dim=(-2, -1), keepdim=True) / (irr * irr).sum(dim=(-2, -1), keepdim=True)
     ones = torch.ones(b, 1, h, w, dtype=linear_photo.dtype, device=linear_photo.device)
     return MaterialMaps(diffuse=albedo.clamp(0.0, 1.0).expand(-1, -1, h, w).contiguous(), specular=0.0 * ones,

@@ -46,7 +46,7 @@ import torch.nn.functional as F
 
 from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps, height_to_normal, linear_to_srgb, luminance
-from matforge.methods.heuristic import CLIP_LEVEL, HEIGHT_RELIEF, heuristic_maps
+from matforge.methods.heuristic import CLIP_LEVEL, HEIGHT_RELIEF, flat_terms, heuristic_maps
 from matforge.render.flash import PAPER, RenderSettings, shade, surface_points
 
 #: Relief of the base (the heuristic's normals at half their strength, see ``benchmarks/README.md``).
@@ -110,8 +110,8 @@ class StationaryConfig:
 def _gauss(x: torch.Tensor, sigma: float) -> torch.Tensor:
     """Gaussian blur of ``(B, C, H, W)`` with reflected borders, as a product in the Fourier domain.
 
-    The losses blur every step, and a direct convolution's gradient costs as much as the rest of the
-    step together; the transform's does not depend on the kernel's width.
+    The losses blur every step with kernels of up to S/64 sigma; in the Fourier domain the cost (and
+    that of the gradient) does not depend on the kernel's width.
     """
     r = min(math.ceil(3.0 * sigma), x.shape[-2] - 1, x.shape[-1] - 1)
     xp = F.pad(x, (r, r, r, r), mode="reflect")
@@ -245,8 +245,7 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         z0 = equalise_contrast(z0, rings, sigmas[0])
     d_base = _logit(base.diffuse)
     # How much of each pixel the base's fit calls highlight: there the diffuse is left to the other terms.
-    from matforge.methods.heuristic import _flat_terms
-    irr, lobe = _flat_terms(h, w, torch.tensor([r_g]), settings, photo)
+    irr, lobe = flat_terms(h, w, torch.tensor([r_g]), settings, photo)
     share = (s_g * lobe / (s_g * lobe + max(float(fit[0, 0]) if fit is not None else 0.1, 1e-3) * irr)).clamp(0, 1)
     base_weight = (1.0 - share) ** 2 if config.free_highlight else torch.ones_like(share)
     params = {
