@@ -202,12 +202,11 @@ def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
 def _capture_into(stage: Path, out: Path, opts: CaptureOptions, linear, prepared, settings, config, record: dict,
                   timings: dict, t0: float) -> dict:
     """The method, the exports, the viewer and the report, written into ``stage``, then moved to ``out``."""
+    from matforge import sizing
+    from matforge.eval.metrics import imprint_scores, seam_scores
     from matforge.export import export_all
     from matforge.viewer.html import write_viewer
     from matforge.viewer.report import write_report
-
-    from matforge import sizing
-    from matforge.eval.metrics import imprint_scores, seam_scores
 
     mode = enlarge_mode(opts)
     scores: dict = {}
