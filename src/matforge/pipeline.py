@@ -220,11 +220,12 @@ def _capture_into(stage: Path, out: Path, opts: CaptureOptions, linear, prepared
         timings["method_s"] = time.perf_counter() - t
         scores["photo_size"] = imprint_scores(photo_maps)
     side = output_side(opts, min(prepared.shape[-2:]), mode)
-    if opts.method != "gan":
+    if opts.method == "gan":
+        maps = sizing.square(maps, side)
+    else:
         t = time.perf_counter()
         maps = sizing.enlarge(photo_maps, opts.scale, mode, seed=0 if opts.seed is None else opts.seed, side=side)
         timings["enlarge_s"] = time.perf_counter() - t
-    maps = sizing.square(maps, side)
     if opts.tileable:
         maps = sizing.make_tileable(maps)
     record["size"] = {"enlarge": mode, "scale": opts.scale, "output_size": side, "tileable": opts.tileable,

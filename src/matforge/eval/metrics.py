@@ -467,6 +467,13 @@ def _radius_px(h: int, w: int, centre: tuple[float, float] | None, device, dtype
     return torch.sqrt(y * y + x * x)
 
 
+def local_contrast(x: torch.Tensor) -> torch.Tensor:
+    """|x − G_σ(x)| of ``(B, C, H, W)`` with σ = S / :data:`IMPRINT_BLUR` (S the short side), reflected borders."""
+    sigma = min(x.shape[-2:]) / IMPRINT_BLUR
+    k = 2 * math.ceil(3.0 * sigma) + 1
+    return (x - kornia.filters.gaussian_blur2d(x, (k, k), (sigma, sigma), border_type="reflect")).abs()
+
+
 def flash_imprint(x: torch.Tensor, centre: tuple[float, float] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """How much a map ``(B, 1, H, W)`` depends on where the flash was; ``(mean, contrast)``, each ``(B,)``.
 
@@ -483,9 +490,7 @@ def flash_imprint(x: torch.Tensor, centre: tuple[float, float] | None = None) ->
     if s < 32:
         raise UserError(f"the flash imprint needs maps of at least 32 px, got {h}x{w}")
     x = x.float()
-    sigma = s / IMPRINT_BLUR
-    k = 2 * math.ceil(3.0 * sigma) + 1
-    detail = (x - kornia.filters.gaussian_blur2d(x, (k, k), (sigma, sigma), border_type="reflect")).abs() + IMPRINT_FLOOR
+    detail = local_contrast(x) + IMPRINT_FLOOR
     r = _radius_px(h, w, centre, x.device, x.dtype)
     disc = (r < IMPRINT_DISC * s).to(x.dtype)
     ring = ((r >= IMPRINT_RING[0] * s) & (r < IMPRINT_RING[1] * s)).to(x.dtype)
@@ -511,16 +516,14 @@ def radial_profiles(maps: MaterialMaps, bins: int = 24, centre: tuple[float, flo
     """Each map's mean and local contrast (as :func:`flash_imprint` defines them) in rings around the
     highlight, for a plot: ``{"radius": [r / S ...], map: {"mean": [...], "contrast": [...]}}`` (first item
     of the batch; ``radius`` holds the rings' centres in short sides S)."""
-    b, h, w = maps.shape
+    _, h, w = maps.shape
     s = min(h, w)
-    sigma = s / IMPRINT_BLUR
-    k = 2 * math.ceil(3.0 * sigma) + 1
     r = _radius_px(h, w, centre, maps.diffuse.device, torch.float32) / s
     edges = torch.linspace(0.0, 0.5, bins + 1)
     out: dict = {"radius": [float(0.5 * (a + c)) for a, c in zip(edges[:-1], edges[1:])]}
     for name, x in _imprint_stack(maps).items():
         x = x[:1].float()
-        detail = (x - kornia.filters.gaussian_blur2d(x, (k, k), (sigma, sigma), border_type="reflect")).abs()
+        detail = local_contrast(x)
         means, contrasts = [], []
         for a, c in zip(edges[:-1], edges[1:]):
             m = (r >= a) & (r < c)

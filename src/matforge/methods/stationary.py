@@ -147,40 +147,32 @@ def equalise_contrast(x: torch.Tensor, rings: torch.Tensor, sigma: float) -> tor
     respect (the gain varies smoothly, the pattern is kept)."""
     smooth = _gauss(x, sigma)
     detail = x - smooth
-    cells = F.adaptive_avg_pool2d(detail.abs(), rings.shape[-2:])[0, 0]
-    ring_contrast = (rings * cells).sum(dim=(-2, -1)).clamp_min(1e-12)
+    ring_contrast = _ring_means(detail.abs(), rings)[0].clamp_min(1e-12)
     membership = rings / rings.amax(dim=(-2, -1), keepdim=True)      # each ring's own shape, peak 1
     gain = (membership * (ring_contrast.mean() / ring_contrast).view(-1, 1, 1)).sum(0) / membership.sum(0)
     gain = F.interpolate(gain.view(1, 1, *gain.shape), size=x.shape[-2:], mode="bilinear", align_corners=False)
     return smooth + detail * gain
 
 
-def ring_spread(field: torch.Tensor, rings: torch.Tensor) -> torch.Tensor:
-    """Variance over the rings of the log of the ring means of a positive ``field`` ``(1, 1, h, w)``
-    (pooled to the rings' grid). Means first, then the log: a log before averaging would let a few
-    strong cells hide among weak ones (a geometric mean stays level while the mean rises)."""
-    f = F.adaptive_avg_pool2d(field, rings.shape[-2:])[0, 0]
-    means = torch.log((rings * f).sum(dim=(-2, -1)) + 1e-6)
-    return ((means - means.mean()) ** 2).mean()
-
-
-def stationarity_loss(m: torch.Tensor, rings: torch.Tensor, sigmas: tuple[float, ...], with_mean: bool) -> torch.Tensor:
-    """L_stationary of a map ``(1, C, H, W)``: spread over the rings of each channel's local contrast
-    |m − G_σ(m)| at each blur of ``sigmas`` (and, ``with_mean``, of the map itself), summed over the
-    channels and scales (:func:`ring_spread`)."""
-    loss = m.new_zeros(())
-    for sigma in sigmas:
-        detail = (m - _gauss(m, sigma)).abs()
-        for c in range(m.shape[1]):
-            loss = loss + ring_spread(detail[:, c:c + 1], rings)
-    if with_mean:
-        for c in range(m.shape[1]):
-            loss = loss + ring_spread(m[:, c:c + 1], rings)
-    return loss
-
-
 def _ring_means(field: torch.Tensor, rings: torch.Tensor) -> torch.Tensor:
-    return (rings * F.adaptive_avg_pool2d(field, rings.shape[-2:])[0, 0]).sum(dim=(-2, -1))
+    """Means of each channel of ``field`` ``(1, C, h, w)`` (pooled to the rings' grid) over each ring, ``(C, rings)``."""
+    pooled = F.adaptive_avg_pool2d(field, rings.shape[-2:])[0]
+    return torch.einsum("chw,rhw->cr", pooled, rings)
+
+
+def ring_spread(field: torch.Tensor, rings: torch.Tensor) -> torch.Tensor:
+    """Variance over the rings of the log of the ring means of a positive ``field`` ``(1, C, h, w)``,
+    summed over the channels. Means first, then the log: a log before averaging would let a few strong
+    cells hide among weak ones (a geometric mean stays level while the mean rises)."""
+    means = torch.log(_ring_means(field, rings) + 1e-6)
+    return ((means - means.mean(dim=1, keepdim=True)) ** 2).mean(dim=1).sum()
+
+
+def stationarity_loss(m: torch.Tensor, rings: torch.Tensor, sigma: float, with_mean: bool) -> torch.Tensor:
+    """L_stationary of a map ``(1, C, H, W)``: spread over the rings of each channel's local contrast
+    |m − G_σ(m)| (and, ``with_mean``, of the map itself), summed over the channels (:func:`ring_spread`)."""
+    loss = ring_spread((m - _gauss(m, sigma)).abs(), rings)
+    return loss + ring_spread(m, rings) if with_mean else loss
 
 
 def joint_stationarity_loss(d: torch.Tensor, z: torch.Tensor, rings: torch.Tensor, sigma: float) -> torch.Tensor:
@@ -189,9 +181,9 @@ def joint_stationarity_loss(d: torch.Tensor, z: torch.Tensor, rings: torch.Tenso
     detail (dark outlines and bright rims have the same contrast, not the same skew); their variance
     over the rings."""
     dd, dz = d - _gauss(d, sigma), z - _gauss(z, sigma)
-    v_d, v_z = _ring_means(dd * dd, rings), _ring_means(dz * dz, rings)
-    corr = _ring_means(dd * dz, rings) / torch.sqrt(v_d * v_z + 1e-12)
-    skew = _ring_means(dd ** 3, rings) / (v_d + 1e-12) ** 1.5
+    v_d, v_z = _ring_means(dd * dd, rings)[0], _ring_means(dz * dz, rings)[0]
+    corr = _ring_means(dd * dz, rings)[0] / torch.sqrt(v_d * v_z + 1e-12)
+    skew = _ring_means(dd ** 3, rings)[0] / (v_d + 1e-12) ** 1.5
     return ((corr - corr.mean()) ** 2).mean() + 0.1 * ((skew - skew.mean()) ** 2).mean()
 
 
@@ -233,7 +225,7 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
     dev, dt = photo.device, photo.dtype
     points = surface_points(h, w, pixel_centers=settings.pixel_centers, device=dev, dtype=dt)
     short = min(h, w)
-    sigmas = (short / 64.0,)   # the blur of the flash-imprint score
+    sigma = short / 64.0   # the blur of the flash-imprint score
     rings = ring_weights(h, w, centre, device=dev, dtype=dt)
     clipped = (photo.amax(dim=1, keepdim=True) >= CLIP_LEVEL).to(dt)
     target = linear_to_srgb(photo.clamp(0.0, 1.0))
@@ -242,7 +234,7 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
     z0 = base.height * float(base.extra.get("height_scale", HEIGHT_RELIEF * config.relief * w))
     if config.equalise_base:
         # the heuristic's height carries the flash (its contrast is highest under the highlight)
-        z0 = equalise_contrast(z0, rings, sigmas[0])
+        z0 = equalise_contrast(z0, rings, sigma)
     d_base = _logit(base.diffuse)
     # How much of each pixel the base's fit calls highlight: there the diffuse is left to the other terms.
     irr, lobe = flat_terms(h, w, torch.tensor([r_g]), settings, photo)
@@ -297,10 +289,10 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         # clipped pixels only bound the render from below
         l_render = torch.where(clipped > 0, (-diff).clamp_min(0.0), diff.abs()).mean()
         # each colour channel and the luminance: channels can keep their contrast while their sum does not
-        l_stat = (stationarity_loss(torch.cat([m["diffuse"], luminance(m["diffuse"])], dim=1), rings, sigmas,
+        l_stat = (stationarity_loss(torch.cat([m["diffuse"], luminance(m["diffuse"])], dim=1), rings, sigma,
                                     with_mean=True)
-                  + stationarity_loss(m["z"], rings, sigmas, with_mean=False)
-                  + config.lambda_joint * joint_stationarity_loss(luminance(m["diffuse"]), m["z"], rings, sigmas[0]))
+                  + stationarity_loss(m["z"], rings, sigma, with_mean=False)
+                  + config.lambda_joint * joint_stationarity_loss(luminance(m["diffuse"]), m["z"], rings, sigma))
         l_base = (base_weight * (params["diffuse"] - d_base) ** 2).mean()
         l_height = (params["dz"] ** 2).mean()
         loss = (l_render + config.lambda_stationary * l_stat + config.lambda_base * l_base
