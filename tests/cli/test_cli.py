@@ -349,3 +349,27 @@ def test_doctor_and_module_entry_point():
     assert r.exit_code == 0 and "torch" in r.output and "usd-core" in r.output and "devices: cpu" in r.output
     out = subprocess.run([sys.executable, "-m", "matforge", "--help"], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and "capture" in out.stdout
+
+
+def test_a_matte_photo_is_centred_and_the_capture_says_so(tmp_path):
+    r = invoke("example", "-o", tmp_path / "ex", "--size", "128", "--family", "fabric", "--seed", "7")
+    assert r.exit_code == 0, r.output
+    r = invoke("capture", tmp_path / "ex" / "photo.png", "-o", tmp_path / "o", "--method", "heuristic",
+               "--formats", "png")
+    assert r.exit_code == 0, r.output
+    assert "no flash highlight stands out" in r.output
+    prepare = json.loads((tmp_path / "o" / "manifest.json").read_text())["config"]["prepare"]
+    assert prepare["highlight_stands_out"] is False and prepare["highlight"] == {"row": 63, "col": 63}
+
+
+def test_an_interrupted_stationary_capture_leaves_nothing(example, tmp_path, monkeypatch):
+    import matforge.methods.stationary as stationary
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(stationary, "stationary_maps", interrupted)
+    out = tmp_path / "o"
+    r = invoke("capture", example / "photo.png", "-o", out)
+    assert r.exit_code == 130 and "interrupted" in r.output and "Traceback" not in r.output
+    assert not out.exists() and not (tmp_path / "o.partial").exists()

@@ -147,3 +147,18 @@ def test_joint_term_sees_a_change_of_shape_at_equal_contrast():
     same = 0.5 + 0.2 * z
     flipped = torch.where(inside, 0.5 - 0.2 * z, 0.5 + 0.2 * z)   # same contrast, opposite relation to z
     assert float(joint_stationarity_loss(flipped, z, rings, 1.5)) > 10 * float(joint_stationarity_loss(same, z, rings, 1.5))
+
+
+def test_large_photos_go_coarse_to_fine(leather):
+    """Above ``coarse_side`` most steps run on a smaller copy; the variables carry over (the gain and the
+    global values found on the copy are where the full-size steps start) and the progress counts all steps."""
+    _, photo = leather
+    ticks, state = [], {}
+    cfg = StationaryConfig(iterations=12, coarse_side=64, coarse_share=0.75)
+    out = stationary_maps(photo, settings=PAPER, config=cfg, progress=lambda i, n: ticks.append((i, n)),
+                          state=state)
+    assert out.shape == (1, 128, 128)
+    assert [i for i, _ in ticks] == list(range(1, 13)) and {n for _, n in ticks} == {12}
+    assert state["dz"].shape[-2:] == (128, 128) and float(state["log_gain"]) != 0.0
+    fine_only = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=3, coarse_side=None))
+    assert not torch.equal(out.diffuse, fine_only.diffuse)

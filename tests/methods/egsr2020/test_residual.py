@@ -200,3 +200,21 @@ def test_training_returns_its_base_and_expansion_reuses_it():
     reused = expand(run.generator, photo, 2, cfg.render_settings(), base=run.base)
     for name in ("diffuse", "specular", "roughness", "normal", "height"):
         assert torch.allclose(getattr(again, name), getattr(reused, name), atol=1e-6), name
+
+
+@pytest.mark.parametrize("tile, at_1x", [(64, True), (32, False)])
+def test_discriminator_judges_renders_at_the_photos_texel_density(tile, at_1x):
+    """With area alignment the discriminator sees the 2x render averaged to the photo's pixels beside the
+    generator's input region (both tile/2 px), not the 2x render beside the 1x candidate tile; inputs too
+    small for its four stride-2 layers keep the 2x comparison."""
+    true = preset("red_bricks", 128, seed=0)
+    photo = to_linear(flash_photo(true, PAPER, curve="srgb", bits=8, seed=0)[0], "srgb")
+    cfg = FAST.replace(network=NetworkConfig(width=0.125, base="heuristic"), tile=tile, iterations=1)
+    trainer = Trainer(photo, cfg, torch.device("cpu"))
+    seen = []
+    real_logits = trainer._logits
+    trainer._logits = lambda image: (seen.append(tuple(image.shape[-2:])), real_logits(image))[1]
+    trainer.iteration()
+    side = tile // 2 if at_1x else tile
+    assert trainer.judge_at_1x is at_1x
+    assert set(seen) == {(side, side)}
