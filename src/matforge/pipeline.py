@@ -63,6 +63,9 @@ class CaptureOptions:
     normal_convention: str = "opengl"
     bits: int = 16
     formats: tuple[str, ...] = field(default_factory=lambda: default_formats())
+    name: str | None = None
+    presets: tuple[str, ...] = ()
+    displacement: float | None = None
     iterations: int | None = None
     seed: int | None = None
     relief: float | None = None
@@ -97,9 +100,9 @@ class CaptureOptions:
             raise UserError(f"--discard-border must be in [0, 0.9), got {self.discard_border}")
         if not 1.0 < self.fov_deg < 179.0:
             raise UserError(f"--fov must be between 1 and 179 degrees, got {self.fov_deg}")
-        bad = [f for f in self.formats if f not in ("png", "exr", "gltf", "usd")]
-        if bad:
-            raise UserError(f"unknown format(s) {', '.join(bad)}; use png, exr, gltf, usd")
+        from matforge.export import check_request
+
+        check_request(self.formats, self.name, self.presets, self.displacement)
         if "usd" in self.formats:
             from matforge.export.usd import USD_HINT, usd_available
 
@@ -238,7 +241,8 @@ def _capture_into(stage: Path, out: Path, opts: CaptureOptions, linear, prepared
     renders = preview_renders(_at_most(maps, PREVIEW_MAX_SIDE), settings)
     written = export_all(maps, stage, formats=[*opts.formats, "preview"], bits=opts.bits,
                          normal_convention=opts.normal_convention, config=record,
-                         renderer_settings=settings, renders=renders, overwrite=True)
+                         renderer_settings=settings, renders=renders, name=opts.name, presets=opts.presets,
+                         displacement=opts.displacement, periodic=opts.tileable, overwrite=True)
     files = [p for paths in written.values() for p in paths]
     timings["export_s"] = time.perf_counter() - t
     small = _at_most(maps, VIEWER_MAX_SIDE)

@@ -148,6 +148,10 @@ def test_bad_photos_get_one_line(case, tmp_path):
     (["--formats", "png,fbx"], "fbx"),
     (["--method", "magic"], "magic"),
     (["--preset", "turbo", "--method", "gan"], "turbo"),
+    (["--preset-export", "unreal,cryengine"], "cryengine"),
+    (["--name", "../escape"], "--name"),
+    (["--displacement", "0.01", "--formats", "png,gltf"], "add usd"),
+    (["--displacement", "3", "--formats", "png,usd"], "(0, 1]"),
 ])
 def test_wrong_arguments(args, fragment, example, tmp_path):
     """Wrong option values are refused with one line that names the option."""
@@ -373,3 +377,39 @@ def test_an_interrupted_stationary_capture_leaves_nothing(example, tmp_path, mon
     r = invoke("capture", example / "photo.png", "-o", out)
     assert r.exit_code == 130 and "interrupted" in r.output and "Traceback" not in r.output
     assert not out.exists() and not (tmp_path / "o.partial").exists()
+
+
+def test_output_size_names_and_presets_reach_every_format(example, tmp_path):
+    """--output-size 2048 gives 2048x2048 maps in the map set (PNG, TIFF, JPEG, EXR), the glTF, the GLB, the USD and
+    the presets (two here: every preset's layout is checked in tests/export/test_presets.py); --name prefixes them all."""
+    import pygltflib
+
+    from matforge.io.images import read_image
+
+    out = tmp_path / "big"
+    r = invoke("capture", example / "photo.png", "-o", out, "--method", "heuristic", "--output-size", "2048",
+               "--name", "stone_01", "--formats", "png,exr,tiff,jpeg,gltf,glb,usd",
+               "--preset-export", "unreal,unity-hdrp")
+    assert r.exit_code == 0, r.output
+    manifest = json.loads((out / "manifest.json").read_text())
+    images = [e for e in manifest["files"] if e["format"] in ("png", "exr", "tiff", "jpeg") and e["map"] != "preview"]
+    assert len(images) > 35
+    for e in images:
+        assert Path(e["file"]).name.startswith("stone_01_"), e["file"]
+        assert read_image(out / e["file"])[0].shape[:2] == (2048, 2048), e["file"]
+    glb = pygltflib.GLTF2().load(str(out / "stone_01.glb"))
+    assert len(glb.images) == 4 and glb.binary_blob() is not None
+    assert {p.name for p in (out / "usd").iterdir()} >= {"stone_01.usda", "stone_01_diffuse.png"}
+
+
+def test_export_command_squares_and_presets_an_existing_result(heuristic_result, tmp_path):
+    """matforge export --output-size crops the largest centred square, resamples it and says so in the manifest."""
+    from matforge.io.images import read_image
+
+    out = tmp_path / "engine"
+    r = invoke("export", heuristic_result, "-o", out, "--format", "png", "--output-size", "256",
+               "--preset-export", "unreal", "--name", "rock")
+    assert r.exit_code == 0, r.output
+    assert read_image(out / "unreal" / "rock_ORM.png")[0].shape[:2] == (256, 256)
+    config = json.loads((out / "manifest.json").read_text())["config"]
+    assert config["output_size"]["size"] == 256 and "square" in config["output_size"]["how"]

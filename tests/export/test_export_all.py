@@ -48,7 +48,7 @@ def test_existing_output_refused_before_anything_is_written(tmp_path):
 
 def test_bad_options(tmp_path):
     """Unknown formats and bit depths, and an output path that is a file, raise UserError."""
-    with pytest.raises(UserError, match="unknown export format 'fbx'"):
+    with pytest.raises(UserError, match=r"unknown format\(s\) fbx"):
         export_all(_maps(), tmp_path, ["png", "fbx"])
     with pytest.raises(UserError, match="8 or 16"):
         export_all(_maps(), tmp_path, ["png"], bits=32)

@@ -26,7 +26,8 @@ def test_png_set_reads_back_in_declared_conventions(tmp_path):
     files = write_png_set(maps, tmp_path)
     by_map = {f["map"]: f for f in files}
     assert {f["file"] for f in files} == {"diffuse.png", "specular.png", "roughness.png", "normal_opengl.png",
-                                           "height.png", "opacity.png", "transmittance.png"}
+                                           "height.png", "basecolor.png", "metallic.png", "ao.png", "opacity.png",
+                                           "transmittance.png"}
     assert by_map["diffuse"]["color_space"] == "srgb" and by_map["specular"]["color_space"] == "srgb"
     assert all(by_map[m]["color_space"] == "linear" for m in ("roughness", "normal", "height", "opacity"))
     assert all(f["bit_depth"] == 16 for f in files)
@@ -76,3 +77,20 @@ def test_existing_files_refused_before_writing_and_batch_refused(tmp_path):
         write_png_set(_maps(batch=2), tmp_path / "b")
     with pytest.raises(UserError, match="opengl or directx"):
         write_png_set(_maps(), tmp_path / "c", normal_convention="y-up")
+
+
+def test_name_prefixes_every_file_and_tiff_jpeg_read_back(tmp_path):
+    """name='leather_01' prefixes every file; TIFF is 16-bit with the PNG's values; JPEG is 8-bit and close."""
+    maps = _maps()
+    files = write_png_set(maps, tmp_path, name="leather_01", formats=("png", "tiff", "jpeg"))
+    assert all(f["file"].startswith("leather_01_") for f in files)
+    assert {f["file"] for f in files if f["format"] == "tiff"} >= {"leather_01_diffuse.tif", "leather_01_height.tif"}
+    png, tif = _tensor(tmp_path / "leather_01_roughness.png"), _tensor(tmp_path / "leather_01_roughness.tif")
+    assert torch.equal(png, tif) and read_image(tmp_path / "leather_01_height.tif")[1]["bit_depth"] == 16
+    jpg = _tensor(tmp_path / "leather_01_diffuse.jpg")
+    assert read_image(tmp_path / "leather_01_diffuse.jpg")[1]["bit_depth"] == 8
+    smooth = MaterialMaps(diffuse=torch.full_like(maps.diffuse, 0.3), specular=maps.specular, roughness=maps.roughness,
+                          normal=maps.normal)
+    write_png_set(smooth, tmp_path / "s", formats=("jpeg",))
+    assert (srgb_to_linear(_tensor(tmp_path / "s" / "diffuse.jpg")) - 0.3).abs().max() < 0.01
+    assert jpg.shape == png.shape[:1] + (3,) + png.shape[2:]

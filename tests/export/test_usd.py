@@ -32,16 +32,20 @@ def exported(tmp_path):
 
 
 def test_preview_surface_inputs_and_color_spaces(exported):
-    """Specular workflow on; each input is fed by the right texture, output and color space; normal has scale 2, bias -1."""
+    """Specular workflow on, ior 1000; each input is fed by the right texture, output and color space; normal has
+    scale 2, bias -1; the height ships beside the file but is not wired to displacement unless asked."""
     _, path, _, stage = exported
     surface = UsdShade.Shader(stage.GetPrimAtPath("/Root/Material/PreviewSurface"))
     assert surface.GetIdAttr().Get() == "UsdPreviewSurface"
     assert surface.GetInput("useSpecularWorkflow").Get() == 1
+    assert surface.GetInput("ior").Get() == 1000.0
+    assert not surface.GetInput("displacement") and (path.parent / "material_height.png").is_file()
+    assert not UsdShade.Material(stage.GetPrimAtPath("/Root/Material")).GetDisplacementOutput().HasConnectedSource()
     expected = {"diffuseColor": ("material_diffuse.png", "rgb", "sRGB"),
                 "specularColor": ("material_specular.png", "rgb", "sRGB"),
                 "roughness": ("material_roughness.png", "r", "raw"),
                 "normal": ("material_normal.png", "rgb", "raw"),
-                "displacement": ("material_height.png", "r", "raw"),
+                "occlusion": ("material_occlusion.png", "r", "raw"),
                 "opacity": ("material_opacity.png", "r", "raw")}
     for name, (file, output, color_space) in expected.items():
         tex, asset, source_name = _source(surface.GetInput(name))
@@ -55,8 +59,24 @@ def test_preview_surface_inputs_and_color_spaces(exported):
     assert normal_tex.GetInput("bias").Get() == Gf.Vec4f(-1, -1, -1, 0)
 
 
+def test_displacement_when_asked_is_scaled_to_the_depth(tmp_path):
+    """--displacement 0.01 wires the height with scale 0.01 and bias -0.005 (±5 mm around the quad); out of range refused."""
+    maps = _maps()
+    path = tmp_path / "m.usda"
+    write_usd(maps, path, displacement=0.01)
+    stage = Usd.Stage.Open(str(path))
+    surface = UsdShade.Shader(stage.GetPrimAtPath("/Root/Material/PreviewSurface"))
+    tex, asset, output = _source(surface.GetInput("displacement"))
+    assert asset == "./m_height.png" and output == "r"
+    assert tex.GetInput("scale").Get()[0] == pytest.approx(0.01) and tex.GetInput("bias").Get()[0] == pytest.approx(-0.005)
+    assert UsdShade.Material(stage.GetPrimAtPath("/Root/Material")).GetDisplacementOutput().HasConnectedSource()
+    with pytest.raises(UserError, match="displacement"):
+        write_usd(maps, tmp_path / "x" / "m.usda", displacement=2.0)
+
+
 def test_mesh_binding_and_st_orientation(exported):
-    """The quad is bound to the material; st = (0, 0) sits at its bottom-left corner (USD's texture origin)."""
+    """The quad is bound to the material; st = (0, 0) sits at its bottom-left corner (USD's texture origin); the
+    stage is Z-up, so the quad (XY plane, facing +Z) lies as a floor."""
     _, _, _, stage = exported
     mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/Root/Quad"))
     material, _ = UsdShade.MaterialBindingAPI(mesh.GetPrim()).ComputeBoundMaterial()
@@ -65,7 +85,8 @@ def test_mesh_binding_and_st_orientation(exported):
     st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st").Get()
     origin = [i for i, uv in enumerate(st) if uv == Gf.Vec2f(0, 0)][0]
     assert points[origin][0] == min(p[0] for p in points) and points[origin][1] == min(p[1] for p in points)
-    assert UsdGeom.GetStageUpAxis(stage) == "Y"
+    assert UsdGeom.GetStageUpAxis(stage) == "Z"
+    assert {p[2] for p in points} == {0.0} and tuple(mesh.GetNormalsAttr().Get()[0]) == (0, 0, 1)
 
 
 def test_textures_hold_the_maps(exported, tmp_path):

@@ -110,3 +110,12 @@ def test_missing_curves_file_is_a_user_error(tmp_path, capture):
     with pytest.raises(UserError, match="nope.png"):
         write_report(tmp_path / "out", **capture)
     assert not (tmp_path / "out").exists()
+
+
+def test_timings_state_the_total_once(tmp_path, capture):
+    """With the run's own total_s among the timings, the table's total is that figure, not the sum of all rows."""
+    timings = {"train_s": 600.0, "synthesis_s": 30.0, "export_s": 10.0, "total_s": 645.0}
+    text = write_report(tmp_path, **{**capture, "timings": timings}).read_text(encoding="utf-8")
+    table = text.split("<h2>Timings</h2>", 1)[1].split("</table>", 1)[0]
+    assert "10 min 45 s" in table and "21 min" not in table
+    assert table.count("total") == 1 and "total_s" not in table

@@ -39,6 +39,14 @@ def main(version: bool = typer.Option(False, "--version", callback=_version, is_
     """matforge: recover diffuse, specular, roughness, normal and height maps from one flash photo."""
 
 
+NAME_HELP = ("Name every file starts with (leather_01 -> leather_01_diffuse.png, gltf/leather_01.gltf, "
+             "unreal/leather_01_ORM.png), so that several materials can share an engine project.")
+PRESET_HELP = ("Comma-separated engine presets, one sub-folder each, with the engine's names, packing and normal "
+               "convention: unreal, unity-urp, unity-hdrp, godot, blender, gltf (see the README's table).")
+DISPLACEMENT_HELP = ("Wire the USD file's height to displacement with this total depth in metres on the 1 m quad "
+                     "(e.g. 0.005); by default the height is not wired.")
+
+
 def _formats(text: str) -> tuple[str, ...]:
     return tuple(f.strip().lower() for f in text.split(",") if f.strip())
 
@@ -89,8 +97,12 @@ def capture(
     normal: str = typer.Option("opengl", help="Normal map convention: opengl (+Y up: glTF, Blender, Unity) or "
                                               "directx (+Y down: Unreal, Substance)."),
     bits: int = typer.Option(16, help="Bit depth of the PNG maps: 16 or 8."),
-    formats: Optional[str] = typer.Option(None, help="Comma-separated: png, exr, gltf, usd (default: png,gltf,usd; "
-                                                     "usd only when usd-core is installed, matforge[usd])."),
+    formats: Optional[str] = typer.Option(None, help="Comma-separated: png, exr, tiff, jpeg (the map set), gltf, glb, "
+                                                     "usd (default: png,gltf,usd; usd only when usd-core is "
+                                                     "installed, matforge[usd])."),
+    name: Optional[str] = typer.Option(None, help=NAME_HELP),
+    preset_export: Optional[str] = typer.Option(None, "--preset-export", help=PRESET_HELP),
+    displacement: Optional[float] = typer.Option(None, help=DISPLACEMENT_HELP),
     iterations: Optional[int] = typer.Option(None, help="Override the iterations (the stationary fit's steps, or the GAN preset's)."),
     seed: Optional[int] = typer.Option(None, help="Override the preset's random seed."),
     relief: Optional[float] = typer.Option(None, help="Relief of the normals read from the photo, relative to the "
@@ -108,7 +120,8 @@ def capture(
     opts = CaptureOptions(method=method, preset=preset, scale=scale, enlarge=enlarge, output_size=output_size,
                           tileable=tileable, fov_deg=fov, working_size=size,
                           discard_border=discard_border, curve=curve, normal_convention=normal, bits=bits,
-                          formats=_capture_formats(formats), iterations=iterations, seed=seed, relief=relief,
+                          formats=_capture_formats(formats), name=name, presets=_formats(preset_export or ""),
+                          displacement=displacement, iterations=iterations, seed=seed, relief=relief,
                           device=device, resume=resume, force=force)
     try:
         opts.validate()
@@ -208,7 +221,9 @@ def expand(
     curve: str = typer.Option("auto", help="Photo encoding: auto, srgb, gamma2.2 or linear."),
     normal: str = typer.Option("opengl", help="Normal map convention: opengl or directx."),
     bits: int = typer.Option(16, help="16 or 8."),
-    formats: str = typer.Option("png", help="Comma-separated: png, exr, gltf, usd."),
+    formats: str = typer.Option("png", help="Comma-separated: png, exr, tiff, jpeg, gltf, glb, usd."),
+    name: Optional[str] = typer.Option(None, help=NAME_HELP),
+    preset_export: Optional[str] = typer.Option(None, "--preset-export", help=PRESET_HELP),
     device: str = typer.Option("auto", help="cpu, cuda or auto."),
     force: bool = typer.Option(False, help="Replace existing results."),
 ) -> None:
@@ -219,8 +234,10 @@ def expand(
         from matforge.io.images import read_photo_tensor
         from matforge.methods.egsr2020.inference import expand as run_expand
         from matforge.methods.egsr2020.model_io import load_generator
+        from matforge.export import check_request
         from matforge.pipeline import SCALES, resolve_device, synthesis_progress
 
+        check_request(_formats(formats), name, _formats(preset_export or ""))
         if scale not in SCALES[1:]:
             raise UserError(f"--scale must be 2, 4, 8 or 16, got {scale}")
         dev = resolve_device(device)
@@ -236,7 +253,8 @@ def expand(
             maps = run_expand(generator.to(dev), linear, scale, settings=settings, device=dev, progress=bar)
         export_all(maps.to("cpu"), stage, formats=list(_formats(formats)), bits=bits, normal_convention=normal,
                    config={"model": str(model), "photo": {"path": str(photo), **info}, "scale": scale},
-                   renderer_settings=settings.to_dict(), overwrite=True)
+                   renderer_settings=settings.to_dict(), name=name, presets=_formats(preset_export or ""),
+                   overwrite=True)
         outdir.commit(stage, out)
     except UserError as e:
         _fail(str(e))
@@ -302,28 +320,45 @@ def view(
 def export_cmd(
     maps_dir: Path = typer.Argument(..., help="A folder of maps written by matforge (with manifest.json)."),
     out: Path = typer.Option(..., "-o", "--out", help="Output folder."),
-    format: str = typer.Option("gltf", "--format", help="Comma-separated: png, exr, gltf, usd."),
-    normal: str = typer.Option("opengl", help="Normal map convention of the PNG set: opengl or directx."),
+    format: str = typer.Option("gltf", "--format", "--formats", help="Comma-separated: png, exr, tiff, jpeg (the map "
+                                                                     "set), gltf, glb, usd."),
+    normal: str = typer.Option("opengl", help="Normal map convention of the map set: opengl or directx."),
     bits: int = typer.Option(16, help="16 or 8."),
+    name: Optional[str] = typer.Option(None, help=NAME_HELP),
+    preset_export: Optional[str] = typer.Option(None, "--preset-export", help=PRESET_HELP),
+    displacement: Optional[float] = typer.Option(None, help=DISPLACEMENT_HELP),
+    output_size: Optional[int] = typer.Option(None, "--output-size", help="Side of square maps in pixels: the "
+                                              "largest centred square of the maps, resampled (the manifest says so)."),
     force: bool = typer.Option(False, help="Replace existing results."),
 ) -> None:
-    """Convert a map folder to other formats (PNG set, EXR, glTF 2.0, USD)."""
+    """Convert a map folder to other formats (map set, glTF 2.0 / GLB, USD) and engine presets."""
     try:
-        from matforge.export import export_all
+        from matforge.export import check_request, export_all
         from matforge.io import outdir
         from matforge.io.mapset import read_map_set
+        from matforge.pipeline import MAX_OUTPUT_SIZE, MIN_OUTPUT_SIZE
+        from matforge.sizing import square
 
         fmts = _formats(format)
-        bad = [f for f in fmts if f not in ("png", "exr", "gltf", "usd")]
-        if bad:
-            raise UserError(f"unknown format(s) {', '.join(bad)}; use png, exr, gltf, usd")
+        presets = _formats(preset_export or "")
+        check_request(fmts, name, presets, displacement)
         if bits not in (8, 16):
             raise UserError(f"--bits must be 8 or 16, got {bits}")
+        if output_size is not None and not MIN_OUTPUT_SIZE <= output_size <= MAX_OUTPUT_SIZE:
+            raise UserError(f"--output-size must be between {MIN_OUTPUT_SIZE} and {MAX_OUTPUT_SIZE} pixels, "
+                            f"got {output_size}")
         maps, manifest = read_map_set(maps_dir)
+        config = {"source": str(maps_dir), "source_config": manifest.get("config", {})}
+        if output_size is not None:
+            _, h, w = maps.shape
+            maps = square(maps, output_size)
+            config["output_size"] = {"size": output_size, "from": [h, w],
+                                     "how": "the largest centred square, resampled"}
+        tileable = bool(manifest.get("config", {}).get("options", {}).get("tileable", False))
         stage = outdir.begin(out, force)
-        export_all(maps, stage, formats=list(fmts), bits=bits, normal_convention=normal,
-                   config={"source": str(maps_dir), "source_config": manifest.get("config", {})},
-                   renderer_settings=manifest.get("renderer", {}), overwrite=True)
+        export_all(maps, stage, formats=list(fmts), bits=bits, normal_convention=normal, config=config,
+                   renderer_settings=manifest.get("renderer", {}), name=name, presets=presets,
+                   displacement=displacement, periodic=tileable and output_size is None, overwrite=True)
         outdir.commit(stage, out)
     except UserError as e:
         _fail(str(e))

@@ -7,13 +7,21 @@ The material uses the specular workflow (``useSpecularWorkflow = 1``):
 - ``normal`` from a raw (n + 1) / 2 texture with ``scale = (2, 2, 2, 1)`` and
   ``bias = (-1, -1, -1, 0)``, OpenGL convention: UsdPreviewSurface's tangent frame follows +s and
   +t, and +t points to the image's top;
-- ``displacement`` from the height (raw r), when present;
+- ``ior = 1000``: the UsdPreviewSurface specification and Storm take F0 = ``specularColor`` in the
+  specular workflow and use ``ior`` only for refraction, but Blender's importer reads ``specularColor``
+  as a tint on the F0 of ``ior`` (0.04 at the default 1.5, 25x too weak); at ior 1000 that F0 is 0.996,
+  so both readings agree (the glTF export does the same);
+- ``occlusion`` from the ambient occlusion derived from the height (raw r);
+- ``displacement`` only when asked (``displacement`` = a depth in metres): the height, in [0, 1], is
+  scaled to ±depth / 2 around the quad (``scale`` = depth, ``bias`` = −depth / 2). Unasked, the height
+  ships beside the file but is not wired: UsdPreviewSurface displacement is in scene units, and the raw
+  height would be up to 1 m of relief on the 1 m quad;
 - ``opacity`` from the thin-layer opacity (raw r), when present. UsdPreviewSurface has no
   transmittance input; that map ships in the PNG set only.
 
 USD's texture coordinate origin is the image's bottom-left corner, so the quad's bottom-left
-vertex has st = (0, 0). The quad lies in the XY plane facing +Z (``upAxis = Y``), long side 1 m,
-keeping the maps' aspect ratio.
+vertex has st = (0, 0). The stage is Z-up and the quad lies as a floor in the XY plane facing +Z,
+long side 1 m, keeping the maps' aspect ratio, the image's top toward +Y.
 """
 
 from __future__ import annotations
@@ -27,6 +35,7 @@ from matforge.errors import UserError
 from matforge.export.pngset import check_single_material
 from matforge.io.atomic import atomic_write_text, ensure_absent
 from matforge.io.images import write_png
+from matforge.materials.derived import EngineMaps, material_ambient_occlusion
 from matforge.materials.maps import MaterialMaps, encode_normal, linear_to_srgb
 
 if TYPE_CHECKING:  # usd-core is optional (matforge[usd]); imported where it is used
@@ -38,13 +47,20 @@ TEXTURES = {
     "specular": ("specular", "sRGB", "rgb", "specularColor"),
     "roughness": ("roughness", "raw", "r", "roughness"),
     "normal": ("normal", "raw", "rgb", "normal"),
+    "occlusion": ("ao", "raw", "r", "occlusion"),
     "height": ("height", "raw", "r", "displacement"),
     "opacity": ("opacity", "raw", "r", "opacity"),
 }
 
+#: UsdPreviewSurface ``ior`` (see the module docstring).
+IOR = 1000.0
+
 
 def _roles(maps: MaterialMaps) -> list[str]:
-    return [role for role, (name, *_rest) in TEXTURES.items() if getattr(maps, name) is not None]
+    def present(name: str) -> bool:
+        return name == "ao" or getattr(maps, name) is not None
+
+    return [role for role, (name, *_rest) in TEXTURES.items() if present(name)]
 
 
 def usd_targets(maps: MaterialMaps, path: str | os.PathLike) -> list[Path]:
@@ -53,13 +69,15 @@ def usd_targets(maps: MaterialMaps, path: str | os.PathLike) -> list[Path]:
     return [path] + [path.with_name(f"{path.stem}_{role}.png") for role in _roles(maps)]
 
 
-def _texture_image(maps: MaterialMaps, role: str):
+def _texture_image(maps: MaterialMaps, role: str, periodic: bool, engine: EngineMaps | None):
     if role == "diffuse":
         return linear_to_srgb(maps.diffuse[0])
     if role == "specular":
         return linear_to_srgb(maps.specular_rgb()[0])
     if role == "normal":
         return encode_normal(maps.normal[0])
+    if role == "occlusion":
+        return (engine.ao if engine is not None else material_ambient_occlusion(maps, periodic=periodic))[0]
     return getattr(maps, role)[0]
 
 
@@ -82,12 +100,12 @@ def _pxr():
     return Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
 
 
-def _stage(maps: MaterialMaps, names: dict[str, str]) -> Usd.Stage:
+def _stage(maps: MaterialMaps, names: dict[str, str], displacement: float | None) -> Usd.Stage:
     Gf, Sdf, Usd, UsdGeom, UsdShade, Vt = _pxr()
     _, h, w = maps.shape
     sx, sy = (0.5, 0.5 * h / w) if w >= h else (0.5 * w / h, 0.5)
     stage = Usd.Stage.CreateInMemory()
-    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
     UsdGeom.SetStageMetersPerUnit(stage, UsdGeom.LinearUnits.meters)  # the sample's physical size is unknown
     root = UsdGeom.Xform.Define(stage, "/Root")
     stage.SetDefaultPrim(root.GetPrim())
@@ -110,8 +128,12 @@ def _stage(maps: MaterialMaps, names: dict[str, str]) -> Usd.Stage:
     surface = UsdShade.Shader.Define(stage, "/Root/Material/PreviewSurface")
     surface.CreateIdAttr("UsdPreviewSurface")
     surface.CreateInput("useSpecularWorkflow", Sdf.ValueTypeNames.Int).Set(1)
+    surface.CreateInput("ior", Sdf.ValueTypeNames.Float).Set(IOR)
     material.CreateSurfaceOutput().ConnectToSource(surface.ConnectableAPI(), "surface")
-    if maps.height is not None:
+    wired = dict(names)
+    if displacement is None:
+        wired.pop("height", None)
+    elif "height" in wired:
         material.CreateDisplacementOutput().ConnectToSource(surface.ConnectableAPI(), "displacement")
 
     reader = UsdShade.Shader.Define(stage, "/Root/Material/stReader")
@@ -119,7 +141,7 @@ def _stage(maps: MaterialMaps, names: dict[str, str]) -> Usd.Stage:
     reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("st")
     reader_out = reader.CreateOutput("result", Sdf.ValueTypeNames.Float2)
 
-    for role, file_name in names.items():
+    for role, file_name in wired.items():
         _, color_space, output, surface_input = TEXTURES[role]
         tex = UsdShade.Shader.Define(stage, f"/Root/Material/{role}Texture")
         tex.CreateIdAttr("UsdUVTexture")
@@ -131,6 +153,9 @@ def _stage(maps: MaterialMaps, names: dict[str, str]) -> Usd.Stage:
         if role == "normal":
             tex.CreateInput("scale", Sdf.ValueTypeNames.Float4).Set(Gf.Vec4f(2, 2, 2, 1))
             tex.CreateInput("bias", Sdf.ValueTypeNames.Float4).Set(Gf.Vec4f(-1, -1, -1, 0))
+        if role == "height":
+            tex.CreateInput("scale", Sdf.ValueTypeNames.Float4).Set(Gf.Vec4f(displacement, displacement, displacement, 1))
+            tex.CreateInput("bias", Sdf.ValueTypeNames.Float4).Set(Gf.Vec4f(*(3 * [-displacement / 2]), 0))
         value_type = Sdf.ValueTypeNames.Float3 if output == "rgb" else Sdf.ValueTypeNames.Float
         tex_out = tex.CreateOutput(output, value_type)
         kind = Sdf.ValueTypeNames.Normal3f if role == "normal" else (
@@ -141,8 +166,14 @@ def _stage(maps: MaterialMaps, names: dict[str, str]) -> Usd.Stage:
     return stage
 
 
-def write_usd(maps: MaterialMaps, path: str | os.PathLike, *, bits: int = 16, overwrite: bool = False) -> list[dict]:
+def write_usd(maps: MaterialMaps, path: str | os.PathLike, *, bits: int = 16, displacement: float | None = None,
+              periodic: bool = False, engine: EngineMaps | None = None, overwrite: bool = False) -> list[dict]:
     """Write ``path`` (a ``.usda``) and its PNG textures beside it (see the module docstring).
+
+    Args:
+        displacement: wire the height to ``displacement`` with this total depth in metres (none: not wired).
+        periodic: the maps wrap (tileable results), so the ambient occlusion wraps too.
+        engine: the derived maps, when the caller has them (:func:`matforge.materials.derived.engine_maps`).
 
     Returns:
         One dict per file, ``file`` relative to ``path``'s folder (see
@@ -151,22 +182,26 @@ def write_usd(maps: MaterialMaps, path: str | os.PathLike, *, bits: int = 16, ov
     check_single_material(maps)
     if bits not in (8, 16):
         raise UserError(f"bit depth must be 8 or 16, got {bits}")
+    if displacement is not None and not (0.0 < displacement <= 1.0):
+        raise UserError(f"displacement is a depth in metres on the 1 m quad, in (0, 1]; got {displacement}")
     _pxr()  # before any texture is written
     path = Path(path)
     ensure_absent(usd_targets(maps, path), overwrite)
     names = {role: f"{path.stem}_{role}.png" for role in _roles(maps)}
     written = []
     for role, file_name in names.items():
-        image = _texture_image(maps, role)
+        image = _texture_image(maps, role, periodic, engine)
         depth = 16 if role == "height" else bits
         write_png(path.with_name(file_name), image, depth, overwrite=overwrite)
         entry = {"file": file_name, "map": TEXTURES[role][0], "format": "png",
                  "color_space": "srgb" if TEXTURES[role][1] == "sRGB" else "linear",
-                 "bit_depth": depth, "channels": int(image.shape[0]), "usd_input": TEXTURES[role][3]}
+                 "bit_depth": depth, "channels": int(image.shape[0])}
+        if role != "height" or displacement is not None:
+            entry["usd_input"] = TEXTURES[role][3]
         if role == "normal":
             entry.update(encoding="(n + 1) / 2", normal_convention="opengl")
         written.append(entry)
-    stage = _stage(maps, names)  # held: the root layer is released with the stage
+    stage = _stage(maps, names, displacement)  # held: the root layer is released with the stage
     atomic_write_text(path, stage.GetRootLayer().ExportToString(), overwrite)
     written.insert(0, {"file": path.name, "map": "material", "format": "usda"})
     return written

@@ -335,25 +335,81 @@ def _to_hwc(image: np.ndarray | torch.Tensor) -> np.ndarray:
     return array
 
 
+def _quantise(image: np.ndarray | torch.Tensor, bits: int, fmt: str) -> np.ndarray:
+    if bits not in (8, 16):
+        raise UserError(f"{fmt} bit depth must be 8 or 16, got {bits}")
+    dtype = np.uint8 if bits == 8 else np.uint16
+    return np.round(np.clip(_to_hwc(image), 0.0, 1.0) * np.iinfo(dtype).max).astype(dtype)
+
+
+def _opencv_order(quantised: np.ndarray) -> np.ndarray:
+    if quantised.shape[2] == 3:
+        return cv2.cvtColor(quantised, cv2.COLOR_RGB2BGR)
+    if quantised.shape[2] == 4:
+        return cv2.cvtColor(quantised, cv2.COLOR_RGBA2BGRA)
+    return quantised
+
+
+def encode_png(image: np.ndarray | torch.Tensor, bits: int = 16) -> bytes:
+    """PNG file bytes of values in [0, 1] (clipped), 8 or 16 bits, 1, 3 or 4 channels."""
+    ok, encoded = cv2.imencode(".png", _opencv_order(_quantise(image, bits, "PNG")))
+    if not ok:
+        raise OSError("OpenCV could not encode a PNG")
+    return encoded.tobytes()
+
+
 def write_png(path: str | os.PathLike, image: np.ndarray | torch.Tensor, bits: int = 16, *,
               overwrite: bool = False) -> Path:
     """Write values in [0, 1] (clipped) as an 8- or 16-bit PNG with 1, 3 or 4 channels, atomically.
 
     Values are stored as given: encode colour maps (e.g. sRGB) before calling. Returns ``path``.
     """
-    if bits not in (8, 16):
-        raise UserError(f"PNG bit depth must be 8 or 16, got {bits}")
-    array = _to_hwc(image)
-    dtype = np.uint8 if bits == 8 else np.uint16
-    quantised = np.round(np.clip(array, 0.0, 1.0) * np.iinfo(dtype).max).astype(dtype)
-    if quantised.shape[2] == 3:
-        quantised = cv2.cvtColor(quantised, cv2.COLOR_RGB2BGR)
-    elif quantised.shape[2] == 4:
-        quantised = cv2.cvtColor(quantised, cv2.COLOR_RGBA2BGRA)
-    ok, encoded = cv2.imencode(".png", quantised)
+    return atomic_write_bytes(path, encode_png(image, bits), overwrite)
+
+
+def write_tiff(path: str | os.PathLike, image: np.ndarray | torch.Tensor, bits: int = 16, *,
+               overwrite: bool = False) -> Path:
+    """Write values in [0, 1] (clipped) as an 8- or 16-bit, deflate-compressed TIFF, atomically."""
+    quantised = _quantise(image, bits, "TIFF")
+    photometric = "minisblack" if quantised.shape[2] == 1 else "rgb"
+    extra = ("unassoc",) if quantised.shape[2] == 4 else None
+    with atomic_path(path, overwrite) as tmp:
+        tifffile.imwrite(tmp, quantised[..., 0] if quantised.shape[2] == 1 else quantised,
+                         photometric=photometric, extrasamples=extra, compression="zlib")
+    return Path(path)
+
+
+#: JPEG quality of map files (4:4:4, no chroma subsampling: maps are data, not photos).
+JPEG_QUALITY = 95
+
+
+def write_jpeg(path: str | os.PathLike, image: np.ndarray | torch.Tensor, *, overwrite: bool = False) -> Path:
+    """Write values in [0, 1] (clipped) as an 8-bit JPEG (1 or 3 channels), atomically."""
+    quantised = _quantise(image, 8, "JPEG")
+    if quantised.shape[2] == 4:
+        raise UserError("JPEG has no alpha channel; write this map as PNG or TIFF")
+    params = [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY, cv2.IMWRITE_JPEG_SAMPLING_FACTOR,
+              cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444]
+    ok, encoded = cv2.imencode(".jpg", _opencv_order(quantised), params)
     if not ok:
-        raise OSError(f"OpenCV could not encode {path} as PNG")
+        raise OSError(f"OpenCV could not encode {path} as JPEG")
     return atomic_write_bytes(path, encoded.tobytes(), overwrite)
+
+
+def write_all(jobs) -> list:
+    """Run image writers (zero-argument callables) side by side and return their results in order.
+
+    Encoders (OpenCV's PNG/JPEG, zlib, OpenEXR) release the GIL, so a result folder's dozens of maps
+    are written by threads at once; the first error is raised after every writer has finished.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    jobs = list(jobs)
+    if len(jobs) < 2:
+        return [job() for job in jobs]
+    with ThreadPoolExecutor(max_workers=min(len(jobs), max(1, os.cpu_count() or 1))) as pool:
+        futures = [pool.submit(job) for job in jobs]
+    return [f.result() for f in futures]
 
 
 def write_exr(path: str | os.PathLike, image: np.ndarray | torch.Tensor, channel_names: list[str] | None = None,

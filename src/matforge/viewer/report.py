@@ -186,7 +186,7 @@ def write_report(out_dir: str | os.PathLike, *,
         maps: the recovered maps (batch 1).
         renders: ``{name: linear (1, 3, H, W) render}``, e.g. relit under other lights.
         curves_png: the training-curves plot, if the method trained.
-        timings: ``{stage: seconds}``.
+        timings: ``{stage: seconds}`` of disjoint stages, and optionally ``total_s``, the run's wall clock.
         config: the full configuration of the capture, shown as JSON (converted as the manifest's,
             :func:`matforge.export.manifest.to_jsonable`).
         metrics: ``{name: value}`` when the capture was evaluated.
@@ -237,8 +237,11 @@ def write_report(out_dir: str | os.PathLike, *,
         sections.append("<h2>Training curves</h2>" + _figure(assets.file(curves_png), "training curves", wide=True))
 
     if timings:
-        rows = [(str(k), _seconds(v)) for k, v in timings.items()]
-        rows.append(("total", _seconds(sum(float(v) for v in timings.values()))))
+        # Stages are disjoint; the run's own wall-clock total (``total_s``, which also holds the gaps
+        # between stages) is stated once, never added to the stages again.
+        stages = {k: float(v) for k, v in timings.items() if k != "total_s"}
+        rows = [(str(k).removesuffix("_s"), _seconds(v)) for k, v in stages.items()]
+        rows.append(("total", _seconds(float(timings.get("total_s", sum(stages.values()))))))
         sections.append("<h2>Timings</h2>" + _table(rows, ("stage", "time")))
 
     if metrics:
