@@ -26,7 +26,7 @@ def test_png_set_reads_back_in_declared_conventions(tmp_path):
     files = write_png_set(maps, tmp_path)
     by_map = {f["map"]: f for f in files}
     assert {f["file"] for f in files} == {"diffuse.png", "specular.png", "roughness.png", "normal_opengl.png",
-                                           "height.png", "basecolor.png", "metallic.png", "ao.png", "opacity.png",
+                                           "height.png", "basecolor.png", "metallic.png", "ao.png", "curvature.png", "opacity.png",
                                            "transmittance.png"}
     assert by_map["diffuse"]["color_space"] == "srgb" and by_map["specular"]["color_space"] == "srgb"
     assert all(by_map[m]["color_space"] == "linear" for m in ("roughness", "normal", "height", "opacity"))

@@ -99,12 +99,15 @@ def test_textures_hold_the_maps(exported, tmp_path):
     assert read_image(tmp_path / "eight" / "m_height.png")[1]["bit_depth"] == 16
 
 
-def test_usd_validators_report_no_errors(exported):
-    """USD's own validators (shader Sdr compliance, normal-map texture rules, stage metadata, ...) find no errors."""
-    _, _, _, stage = exported
+def test_usd_validators_report_no_issues(exported, tmp_path):
+    """USD's own validators (shader Sdr compliance, normal-map texture rules, stage metadata, ...) report nothing,
+    not even a warning, with and without displacement."""
+    maps, _, _, stage = exported
+    write_usd(maps, tmp_path / "d" / "m.usda", displacement=0.01)
     registry = UsdValidation.ValidationRegistry()
-    errors = UsdValidation.ValidationContext(registry.GetOrLoadAllValidators()).Validate(stage)
-    assert [e.GetMessage() for e in errors if e.GetType() == UsdValidation.ValidationErrorType.Error] == []
+    for s in (stage, Usd.Stage.Open(str(tmp_path / "d" / "m.usda"))):
+        issues = UsdValidation.ValidationContext(registry.GetOrLoadAllValidators()).Validate(s)
+        assert [(str(e.GetType()), e.GetMessage()) for e in issues] == []
 
 
 def test_refuses_to_overwrite(exported):

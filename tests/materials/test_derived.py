@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from matforge.materials import procedural
-from matforge.materials.derived import (DIELECTRIC_F0, ambient_occlusion, base_color, height_texel_scale,
+from matforge.materials.derived import (DIELECTRIC_F0, ambient_occlusion, base_color, curvature, height_texel_scale,
                                         material_ambient_occlusion, metal_rough, metallic_from_specular,
                                         specular_from_metal_rough)
 from matforge.materials.maps import MaterialMaps, height_to_normal
@@ -93,3 +93,14 @@ def test_material_without_height_is_unoccluded_and_periodic_ao_wraps():
     clamped = ambient_occlusion(h, 8.0, radius=4, periodic=False)
     assert float(wrapped[0, 0, 16, 0]) < 0.99 and float(clamped[0, 0, 16, 31]) == 1.0
     assert float(wrapped[0, 0, 16, 31]) == 1.0  # the rim is open either way
+
+
+def test_curvature_is_bright_on_a_dome_dark_in_a_bowl_and_grey_on_a_plane():
+    """A dome (convex) reads above 0.5 at its top, a bowl below; a plane is 0.5 everywhere."""
+    yy, xx = torch.meshgrid(torch.arange(64.0), torch.arange(64.0), indexing="ij")
+    dome = torch.exp(-((yy - 32) ** 2 + (xx - 32) ** 2) / (2 * 8.0 ** 2))[None, None]
+    cdome = curvature(height_to_normal(dome, 8.0, mode="periodic"))
+    cbowl = curvature(height_to_normal(-dome, 8.0, mode="periodic"))
+    assert float(cdome[0, 0, 32, 32]) > 0.6 and float(cbowl[0, 0, 32, 32]) < 0.4
+    plane = curvature(height_to_normal(torch.zeros(1, 1, 16, 16), 8.0))
+    assert torch.allclose(plane, torch.full_like(plane, 0.5))

@@ -13,6 +13,7 @@ height.png                 linear       height in [0, 1], always 16-bit (8 bits 
 basecolor.png              sRGB         metal/rough base colour (:mod:`matforge.materials.derived`)
 metallic.png               linear       metal/rough metallic, 0 for dielectrics
 ao.png                     linear       ambient occlusion from the height (1 = open)
+curvature.png              linear       curvature from the normals (0.5 flat, brighter convex)
 opacity.png                linear       thin-layer opacity, when present
 transmittance.png          linear       thin-layer transmittance, when present
 =========================  ===========  ==========================================================
@@ -47,7 +48,7 @@ NORMAL_CONVENTIONS = ("opengl", "directx")
 
 #: Maps of the set in file order: (map, sRGB-encoded in 8/16-bit files).
 _SET_MAPS = (("diffuse", True), ("specular", True), ("roughness", False), ("normal", False), ("height", False),
-             ("basecolor", True), ("metallic", False), ("ao", False), ("opacity", False),
+             ("basecolor", True), ("metallic", False), ("ao", False), ("curvature", False), ("opacity", False),
              ("transmittance", False))
 _OPTIONAL = ("height", "opacity", "transmittance")
 
@@ -101,6 +102,7 @@ def _map_files(maps: MaterialMaps, normal_convention: str, name: str | None, eng
         "diffuse": maps.diffuse, "specular": maps.specular_rgb(), "roughness": maps.roughness,
         "normal": encode_normal(convert_normal_convention(maps.normal, "opengl", normal_convention)),
         "height": maps.height, "basecolor": engine.base_color, "metallic": engine.metallic, "ao": engine.ao,
+        "curvature": engine.curvature,
         "opacity": maps.opacity, "transmittance": maps.transmittance,
     }
     return [_MapFile(m, stem, srgb, _hwc(data[m])) for m, stem, srgb in _stems(maps, normal_convention, name)]

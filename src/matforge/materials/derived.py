@@ -1,4 +1,5 @@
-"""Maps derived from the captured ones for engines: metal/rough base colour and metallic, ambient occlusion.
+"""Maps derived from the captured ones for engines: metal/rough base colour and metallic, ambient occlusion,
+curvature.
 
 matforge captures the specular workflow (diffuse albedo ρd, specular albedo F0, roughness, normal,
 height). Game engines want the metal/rough workflow and an occlusion map; these pure functions make
@@ -174,6 +175,28 @@ def material_ambient_occlusion(maps: MaterialMaps, *, periodic: bool = False) ->
     return ambient_occlusion(maps.height, height_texel_scale(maps.height, maps.normal), periodic=periodic)
 
 
+def curvature(normal: torch.Tensor, *, periodic: bool = False) -> torch.Tensor:
+    """Curvature map ``(B, 1, H, W)`` in [0, 1] from normals: 0.5 flat, above convex (ridges, edges), below concave.
+
+    The divergence of the normal's tangent part (∂n_x/∂x + ∂n_y/∂y, y up, central differences) is twice
+    the mean curvature in 1/texel; it is shown as 0.5 + 0.5·tanh(k / k99), k99 the 99th percentile of
+    |k| in the map, so that each map's strongest edges approach 0 and 1 whatever its relief.
+    """
+    n = normal.float()
+    if periodic:
+        nx_r, nx_l = torch.roll(n[:, 0:1], -1, -1), torch.roll(n[:, 0:1], 1, -1)
+        ny_d, ny_u = torch.roll(n[:, 1:2], -1, -2), torch.roll(n[:, 1:2], 1, -2)
+    else:
+        px = F.pad(n[:, 0:1], (1, 1, 0, 0), mode="replicate")
+        py = F.pad(n[:, 1:2], (0, 0, 1, 1), mode="replicate")
+        nx_r, nx_l = px[..., :, 2:], px[..., :, :-2]
+        ny_d, ny_u = py[..., 2:, :], py[..., :-2, :]
+    k = 0.5 * (nx_r - nx_l) - 0.5 * (ny_d - ny_u)  # rows run down, y runs up
+    flat = k.flatten(1).abs()
+    scale = torch.quantile(flat[:, :: max(1, flat.shape[1] // 1_000_000)], 0.99, dim=1).clamp_min(1e-4)
+    return 0.5 + 0.5 * torch.tanh(k / scale.view(-1, 1, 1, 1))
+
+
 @dataclass(frozen=True)
 class EngineMaps:
     """The derived maps every engine export uses, computed once per material: linear ``(1, C, H, W)``."""
@@ -181,9 +204,11 @@ class EngineMaps:
     base_color: torch.Tensor
     metallic: torch.Tensor
     ao: torch.Tensor
+    curvature: torch.Tensor
 
 
 def engine_maps(maps: MaterialMaps, *, periodic: bool = False) -> EngineMaps:
-    """Base colour, metallic and ambient occlusion of a material (see the module docstring)."""
+    """Base colour, metallic, ambient occlusion and curvature of a material (see the module docstring)."""
     base, metallic = metal_rough(maps)
-    return EngineMaps(base, metallic, material_ambient_occlusion(maps, periodic=periodic))
+    return EngineMaps(base, metallic, material_ambient_occlusion(maps, periodic=periodic),
+                      curvature(maps.normal, periodic=periodic))
