@@ -65,11 +65,18 @@ def test_step_schedule_per_iteration(net, expected):
     assert counts == {k: 2 * v for k, v in expected.items()}
 
 
-def test_each_network_runs_only_as_often_as_needed():
-    """Per iteration: one tile, the frozen encoder once, De_{ρd,ρs} once without gradients + once for its
-    step, De_{n,α} 5 times + once without gradients, D 5 + 1 times in generator steps and once (real and
-    the reused fake in one batch) in its own step."""
-    trainer = Trainer(_photo(), TINY, CPU)
+@pytest.mark.parametrize("crops, expected", [
+    # One tile: the frozen encoder once, De_{ρd,ρs} once without gradients + once for its step, De_{n,α}
+    # 5 times + once without gradients, D 5 + 1 times in generator steps and once (real and the reused
+    # fake in one batch) in its own step.
+    ("per_iteration", {"encoder": 1, "decoder_nr": 6, "decoder_ds": 2, "d": 7, "tiles": 1}),
+    # A tile per step (the authors' code): each of the 7 steps encodes its own tile and runs the other
+    # decoder on it; the discriminator's step renders a fresh fake (both decoders) for its own tile.
+    ("per_step", {"encoder": 7, "decoder_nr": 7, "decoder_ds": 7, "d": 7, "tiles": 7}),
+])
+def test_each_network_runs_only_as_often_as_needed(crops, expected):
+    """Per iteration, each network runs only as often as its tiles need."""
+    trainer = Trainer(_photo(), TINY.replace(crops=crops), CPU)
     g = trainer.generator
     calls = {"encoder": 0, "decoder_nr": 0, "decoder_ds": 0, "d": 0, "tiles": 0}
     for name, m in (("encoder", g.encoder), ("decoder_nr", g.decoder_nr), ("decoder_ds", g.decoder_ds),
@@ -78,7 +85,32 @@ def test_each_network_runs_only_as_often_as_needed():
     sample = trainer.sample_tile
     trainer.sample_tile = lambda: (calls.__setitem__("tiles", calls["tiles"] + 1), sample())[1]
     trainer.iteration()
-    assert calls == {"encoder": 1, "decoder_nr": 6, "decoder_ds": 2, "d": 7, "tiles": 1}
+    assert calls == expected
+
+
+def test_paper_crops_are_seven_distinct_tiles_per_iteration_the_discriminator_its_own():
+    """The paper preset draws a new candidate tile for each of its 7 steps; the discriminator's real input is the
+    last of them, and its fake is rendered for that tile (not reused from a generator step)."""
+    from matforge.methods.egsr2020.config import PAPER
+
+    assert PAPER.crops == "per_step"
+    trainer = Trainer(_photo(128), TINY.replace(tile=32), CPU)
+    corners, reals = [], []
+    sample = trainer.sample_tile
+
+    def record():
+        out = sample()
+        corners.append(trainer.corner)
+        return out
+
+    trainer.sample_tile = record
+    logits = trainer._logits
+    trainer._logits = lambda image: (reals.append(image.detach().clone()) if image.shape[0] == 2 else None,
+                                     logits(image))[1]
+    trainer.iteration()
+    assert len(corners) == 7 and len(set(corners)) == 7
+    top, left = corners[-1]
+    assert torch.equal(reals[0][:1], trainer.photo[..., top:top + 32, left:left + 32])
 
 
 def test_steps_touch_only_their_network():
@@ -282,14 +314,8 @@ def test_upsample_alignment_targets_the_input_region():
         trainer.state.tile_rng.manual_seed(5)
         x, points, _ = trainer.sample_tile()
         trainer.state.tile_rng.manual_seed(5)
-        original = trainer._generator_steps
-
-        def spy(name, steps, x_c, features, target, pts, guess, base, _orig=original, _align=align):
-            seen[_align] = (target, pts)
-            return _orig(name, steps, x_c, features, target, pts, guess, base)
-
-        trainer._generator_steps = spy
-        trainer.iteration()
+        tile = trainer.draw_tile()  # the first step's tile
+        seen[align] = (tile.target, tile.points)
         if align == "tile":
             assert torch.equal(seen[align][0], x) and torch.equal(seen[align][1], points)
         elif align == "area":

@@ -34,7 +34,7 @@ PHOTO_CURVES = ("gamma2.2", "srgb", "linear")
 
 #: Options that change the numbers a run computes. A checkpoint can only be resumed with a config
 #: that agrees on all of them; the others (length, logging, speed knobs) may change between sessions.
-RESULT_FIELDS = ("network", "tile", "steps_nr", "steps_ds", "steps_d", "lr", "betas", "lambda_adv", "loss",
+RESULT_FIELDS = ("network", "tile", "crops", "steps_nr", "steps_ds", "steps_d", "lr", "betas", "lambda_adv", "loss",
                  "seed", "renderer", "fov_deg", "guess_kernel", "guess_sigma", "guide", "lambda_guide",
                  "lambda_render", "align", "clip_level")
 
@@ -49,6 +49,10 @@ GUIDES = ("guessed", "heuristic")
 #: their render averaged over 2x2 blocks (the photo as the area average of a twice finer surface).
 ALIGNS = ("tile", "upsample", "area")
 
+#: Which steps share a candidate tile: none (every optimiser step draws its own and the discriminator's
+#: step renders a fresh fake for its own, as the authors' code runs), or all steps of an iteration.
+CROPS = ("per_step", "per_iteration")
+
 
 @dataclass(frozen=True)
 class TrainConfig:
@@ -59,7 +63,10 @@ class TrainConfig:
         tile: side of the candidate tile x, the discriminator's input (paper: 256). The generator sees
             its centre of side ``tile // 2`` and outputs ``tile`` (2x); with ``network.pixel_aligned``
             the generator sees the whole candidate tile and outputs the same size.
-        iterations: training iterations (paper: 20,000), each on one random candidate tile.
+        iterations: training iterations (paper: 20,000).
+        crops: ``"per_step"`` (each of an iteration's optimiser steps on its own random candidate tile, the
+            discriminator's on its own with a fake rendered for it: the authors' code) or
+            ``"per_iteration"`` (one tile for all steps of an iteration), see :data:`CROPS`.
         steps_nr, steps_ds, steps_d: Adam steps per iteration on De_{n,α}, De_{ρd,ρs} and the
             discriminator (paper: 5, 1, 1). A one-stream generator takes ``steps_nr + steps_ds`` steps
             on its single decoder.
@@ -95,6 +102,7 @@ class TrainConfig:
 
     network: NetworkConfig = field(default_factory=NetworkConfig)
     tile: int = 256
+    crops: str = "per_step"
     iterations: int = 20000
     steps_nr: int = 5
     steps_ds: int = 1
@@ -141,6 +149,8 @@ class TrainConfig:
             raise UserError(f"guide must be one of {', '.join(GUIDES)}, got {self.guide!r}")
         if self.lambda_guide and self.guide != "heuristic":
             raise UserError("lambda_guide needs guide='heuristic' (the guessed diffuse map has no other maps)")
+        if self.crops not in CROPS:
+            raise UserError(f"crops must be one of {', '.join(CROPS)}, got {self.crops!r}")
         if self.align not in ALIGNS:
             raise UserError(f"align must be one of {', '.join(ALIGNS)}, got {self.align!r}")
         if self.network.base != "none" and self.align == "tile":
@@ -209,8 +219,10 @@ PAPER = TrainConfig()
 #: held-out materials was at or below the heuristic's at 200 iterations (metal plates had not settled
 #: at 100: 0.074 against 0.057) and rose on the leathers by 400 (brown_leather, seed 1: 0.0759 at 200,
 #: 0.0796 at 400). ``matforge capture`` of a 1024²
-#: photo (training, then 2018x2026 maps) took 50 s on the 2-core machine.
-FAST = TrainConfig(network=NetworkConfig(width=0.125, base="heuristic", base_relief=0.5), tile=128, iterations=200,
+#: photo (training, then 2018x2026 maps) took 50 s on the 2-core machine. One tile per iteration, as
+#: those measurements were made.
+FAST = TrainConfig(network=NetworkConfig(width=0.125, base="heuristic", base_relief=0.5), tile=128,
+                   crops="per_iteration", iterations=200,
                    lr=2e-4, lambda_adv=0.02, guide="heuristic", lambda_guide=3.0, lambda_render=1.0, align="area",
                    clip_level=0.98, photo_curve="srgb", preview_every=100, checkpoint_every=100)
 

@@ -1,12 +1,17 @@
 """Training the per-photo GAN (Zhao et al., EGSR 2020, Sec. 3.3), as the authors' code does it.
 
-Every iteration draws one random candidate tile x (256² in the paper) of the linear photo, with the
-same crop of the per-pixel surface points (so the render sees that tile's own view directions) and
-of the guessed diffuse map X* (eq. 7, computed once on the whole photo). The generator sees the
+A step's candidate tile x (256² in the paper) is a random crop of the linear photo, with the same crop
+of the per-pixel surface points (so the render sees that tile's own view directions) and of the guessed
+diffuse map X* (eq. 7, computed once on the whole photo). As in the authors' code (every run of their
+graph evaluates its random-crop op anew), each of an iteration's seven optimiser steps draws its own
+tile, and the discriminator's step renders a fresh fake for its own tile (``crops="per_step"``, the
+paper preset). ``crops="per_iteration"`` draws one tile per iteration for all its steps (the fast preset,
+whose measurements were made so). The generator sees the
 centre x_c (128²) and returns 256² maps; ``(t + 1) / 2`` takes them to [0, 1], the normal comes from
 the height (forward differences, x32) and the paper's renderer turns them into the fake image y.
 
-The 5:1:1 schedule of one iteration, each step computing only what it needs:
+The 5:1:1 schedule of one iteration, each step computing only what it needs (with one tile per
+iteration; with a tile per step, the encoder and the other decoder run again for each new tile):
 
 1. En(x_c) once, without gradients (the encoder is random and frozen).
 2. De_{ρd,ρs}(features) once without gradients, then 5 Adam steps on De_{n,α}, each a fresh
@@ -26,9 +31,6 @@ Variants (Sec. 4.3) are configs, not forks:
 - ``loss``: L_adv + L_d, L_adv + L_render (the render's gradient reaches whichever decoder is
   stepped), or L_adv alone;
 - pixel-aligned (Sec. 4.2): the generator sees the whole candidate tile and returns maps of its size.
-
-The paper's prose and the spec note that the authors' graph could redraw a tile at every step; the
-paper says one random tile per iteration (Sec. 3.3), which is what is done here.
 """
 
 from __future__ import annotations
@@ -102,6 +104,25 @@ def centre_crop(x: torch.Tensor, size: int) -> torch.Tensor:
     """The ``size`` x ``size`` centre of ``(B, C, H, W)``."""
     top, left = (x.shape[-2] - size) // 2, (x.shape[-1] - size) // 2
     return x[..., top : top + size, left : left + size]
+
+
+@dataclass
+class Tile:
+    """One candidate tile and what a step needs of it.
+
+    ``x``: the candidate tile (what the discriminator compares with); ``x_c``: the generator's input;
+    ``features``: the frozen encoder's features of ``x_c`` (None when the encoder trains); ``target``: what
+    the L1 terms compare with (:data:`~matforge.methods.egsr2020.config.ALIGNS`); ``points``, ``guess``:
+    the render's surface points and the guides under the output; ``base``: the 2x base (or None).
+    """
+
+    x: torch.Tensor
+    x_c: torch.Tensor
+    features: torch.Tensor | None
+    target: torch.Tensor
+    points: torch.Tensor
+    guess: torch.Tensor
+    base: torch.Tensor | None
 
 
 def loss_names(config: TrainConfig) -> list[str]:
@@ -206,6 +227,24 @@ class Trainer:
         self.corner = (top, left)
         return self.photo[crop], self.points[crop], self.guess[crop]
 
+    def draw_tile(self) -> "Tile":
+        """A new candidate tile with everything a step needs of it (see :class:`Tile`)."""
+        cfg = self.config
+        x, points, guess = self.sample_tile()
+        base = self.base_crop(*self.corner)
+        x_c = centre_crop(x, cfg.input_size).contiguous(memory_format=self.memory_format)
+        features = None if cfg.network.train_encoder else self._features(x_c)
+        target = x
+        if cfg.align == "upsample" and not cfg.network.pixel_aligned:
+            def enlarge(t: torch.Tensor) -> torch.Tensor:
+                return F.interpolate(centre_crop(t, cfg.input_size), scale_factor=2, mode="bilinear")
+
+            points, guess, target = enlarge(points), enlarge(guess), enlarge(x)
+        if cfg.align == "area" and not cfg.network.pixel_aligned:
+            points = self.points2x_crop(*self.corner)
+            guess, target = centre_crop(guess, cfg.input_size), x_c
+        return Tile(x, x_c, features, target, points, guess, base)
+
     def points2x_crop(self, top: int, left: int) -> torch.Tensor:
         """The surface points of the photo sampled twice as densely, under the generator input of the
         candidate tile at ``(top, left)``: the points of its 2x output."""
@@ -248,11 +287,11 @@ class Trainer:
         with self._amp():
             return self.disc(image.contiguous(memory_format=self.memory_format)).float()
 
-    def _generator_steps(self, stepped: str, steps: int, x_c: torch.Tensor, features: torch.Tensor | None,
-                         x: torch.Tensor, points: torch.Tensor, guess: torch.Tensor, base: torch.Tensor | None):
-        """``steps`` Adam steps on decoder ``stepped`` ('nr', 'ds' or the one-stream 'g').
+    def _generator_steps(self, stepped: str, steps: int, next_tile: Callable[[], "Tile"]):
+        """``steps`` Adam steps on decoder ``stepped`` ('nr', 'ds' or the one-stream 'g'), each on the tile
+        ``next_tile()`` gives (the same one, or a new one per step).
 
-        ``features`` are the frozen encoder's (None when the encoder is trained: then they are
+        A tile's ``features`` are the frozen encoder's (None when the encoder is trained: then they are
         recomputed with gradients per step). Returns the last ``(loss, adv, second, fake)``.
         """
         cfg = self.config
@@ -261,14 +300,17 @@ class Trainer:
         opts = [self.state.optimizers[stepped]]
         if cfg.network.train_encoder:
             opts.append(self.state.optimizers["encoder"])
-        fixed = None
+        fixed, fixed_for = None, None
         last = None
         self.discriminator.requires_grad_(False)
         for _ in range(steps):
+            tile = next_tile()
+            x_c, features, x, points, guess, base = (tile.x_c, tile.features, tile.target, tile.points, tile.guess,
+                                                     tile.base)
             f = self._features(x_c) if features is None else features
-            if other is not None and (fixed is None or features is None):
+            if other is not None and (fixed_for is not tile or features is None):
                 with torch.no_grad():
-                    fixed = self._decode(other, f.detach())
+                    fixed, fixed_for = self._decode(other, f.detach()), tile
             out = self._decode(stepped, f)
             if stepped == "g":
                 hr, ds = out[:, :2], out[:, 2:]
@@ -306,28 +348,20 @@ class Trainer:
         cfg = self.config
         return cfg.align == "area" and not cfg.network.pixel_aligned and cfg.input_size >= 32
 
-    def _fake_now(self, x_c: torch.Tensor, points: torch.Tensor, base: torch.Tensor | None) -> torch.Tensor:
-        """A render with the current weights (only when no generator step ran this iteration)."""
+    def _fake_now(self, tile: "Tile") -> torch.Tensor:
+        """A render of ``tile`` with the current weights (for a discriminator step without a fresh generator step)."""
         with torch.no_grad():
-            hr, ds = self.generator.decode(self._features(x_c))
-            return self._render(hr, ds, points, base)[0]
+            features = tile.features if tile.features is not None else self._features(tile.x_c)
+            with self._amp():
+                hr, ds = self.generator.decode(features)
+            return self._render(hr.float(), ds.float(), tile.points, tile.base)[0]
 
     def iteration(self) -> torch.Tensor:
-        """One training iteration (tile, 5:1:1 steps); returns the losses of :func:`loss_names`, detached."""
+        """One training iteration (5:1:1 steps on their tiles); returns the losses of :func:`loss_names`, detached."""
         cfg = self.config
-        x, points, guess = self.sample_tile()
-        base = self.base_crop(*self.corner)
-        x_c = centre_crop(x, cfg.input_size).contiguous(memory_format=self.memory_format)
-        features = None if cfg.network.train_encoder else self._features(x_c)
-        target = x
-        if cfg.align == "upsample" and not cfg.network.pixel_aligned:
-            def enlarge(t: torch.Tensor) -> torch.Tensor:
-                return F.interpolate(centre_crop(t, cfg.input_size), scale_factor=2, mode="bilinear")
-
-            points, guess, target = enlarge(points), enlarge(guess), enlarge(x)
-        if cfg.align == "area" and not cfg.network.pixel_aligned:
-            points = self.points2x_crop(*self.corner)
-            guess, target = centre_crop(guess, cfg.input_size), x_c
+        per_step = cfg.crops == "per_step"
+        shared = None if per_step else self.draw_tile()
+        next_tile = self.draw_tile if per_step else (lambda: shared)
 
         logged: list[torch.Tensor] = []
         last = None
@@ -335,16 +369,20 @@ class Trainer:
             else [("g", cfg.steps_nr + cfg.steps_ds)]
         nan = torch.full((), math.nan, device=self.device)
         for name, steps in groups:
-            result = self._generator_steps(name, steps, x_c, features, target, points, guess, base) if steps else None
+            result = self._generator_steps(name, steps, next_tile) if steps else None
             logged.append(result[0] if result is not None else nan)
             last = result or last
-        fake = last[3] if last is not None else self._fake_now(x_c, points, base)
-        if last is None and self.judge_at_1x:
-            fake = F.avg_pool2d(fake, 2)
-
         loss_d = nan
-        real = x_c if self.judge_at_1x else x  # at the fake's texel density
         for _ in range(cfg.steps_d):
+            if per_step or last is None:
+                # The discriminator's own tile, and a fake rendered for it with the current weights.
+                tile = next_tile()
+                fake = self._fake_now(tile)
+                if self.judge_at_1x:
+                    fake = F.avg_pool2d(fake, 2)
+            else:
+                tile, fake = shared, last[3]  # the last generator step's render, one update old
+            real = tile.x_c if self.judge_at_1x else tile.x  # at the fake's texel density
             logits = self._logits(torch.cat([real, fake], dim=0))
             loss_d = discriminator_loss(logits[:1], logits[1:])
             opt = self.state.optimizers["d"]
