@@ -22,6 +22,7 @@ import torch
 
 from matforge.devices import resolve_device
 from matforge.errors import UserError
+from matforge.threads import ThreadPolicy
 from matforge.io import outdir
 
 #: Where a GAN capture's training writes its curves (``OUT/model/``).
@@ -40,6 +41,10 @@ SCALES = (1, 2, 4, 8, 16)
 ENLARGE = ("auto", "upscale", "synthesis")
 #: Output sides a user may ask for (square maps).
 MIN_OUTPUT_SIZE, MAX_OUTPUT_SIZE = 64, 16384
+
+#: The paper's photo preparation (EGSR 2020 Sec. 4.1), the defaults of ``--preset paper``.
+PAPER_DISCARD_BORDER = 0.37
+PAPER_WORKING_SIZE = 1632
 #: The viewer embeds its maps in the page; larger results are subsampled for it.
 VIEWER_MAX_SIDE = 2048
 #: The preview sheet's and the report's renders are made from maps subsampled to this side.
@@ -57,8 +62,8 @@ class CaptureOptions:
     output_size: int | None = None
     tileable: bool = False
     fov_deg: float = 66.0
-    working_size: int | None = 1024
-    discard_border: float = 0.0
+    working_size: int | None = None
+    discard_border: float | None = None
     curve: str = "auto"
     normal_convention: str = "opengl"
     bits: int = 16
@@ -70,10 +75,20 @@ class CaptureOptions:
     seed: int | None = None
     relief: float | None = None
     device: str = "auto"
+    threads: int | None = None
     resume: bool = False
     force: bool = False
     progress: bool = True
     extra: dict = field(default_factory=dict)
+
+    def photo_preparation(self) -> tuple[float, int]:
+        """``(discard_border, working_size)``: as given, or the method's defaults. The GAN's paper preset
+        prepares photos as the paper does (Sec. 4.1: the outer 37% discarded, 1632 px long side, the size of
+        its 1632x1224 training photos); everything else keeps the whole photo at up to 1024 px."""
+        paper = self.method == "gan" and self.preset == "paper"
+        border = self.discard_border if self.discard_border is not None else (PAPER_DISCARD_BORDER if paper else 0.0)
+        size = self.working_size if self.working_size is not None else (PAPER_WORKING_SIZE if paper else 1024)
+        return border, size
 
     def validate(self) -> None:
         if self.method not in METHODS:
@@ -96,7 +111,7 @@ class CaptureOptions:
             raise UserError(f"--bits must be 8 or 16, got {self.bits}")
         if self.normal_convention not in ("opengl", "directx"):
             raise UserError(f"--normal must be opengl or directx, got {self.normal_convention!r}")
-        if not 0.0 <= self.discard_border < 0.9:
+        if self.discard_border is not None and not 0.0 <= self.discard_border < 0.9:
             raise UserError(f"--discard-border must be in [0, 0.9), got {self.discard_border}")
         if not 1.0 < self.fov_deg < 179.0:
             raise UserError(f"--fov must be between 1 and 179 degrees, got {self.fov_deg}")
@@ -108,6 +123,8 @@ class CaptureOptions:
 
             if not usd_available():
                 raise UserError(USD_HINT)
+        if self.threads is not None and self.threads < 1:
+            raise UserError(f"--threads must be at least 1, got {self.threads}")
         if self.working_size is not None and self.working_size < 64:
             raise UserError(f"--size must be at least 64 pixels, got {self.working_size}")
         if self.relief is not None:
@@ -167,13 +184,9 @@ def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
     if curve == "auto" and config is not None:
         curve = config.photo_curve  # as the preset says (paper: x^2.2, fast: the exact sRGB curve)
     linear, info = read_photo_tensor(photo, curve=curve, min_side=64)
-    prepared, prep_record = prepare_photo(linear, discard_border=opts.discard_border, working_size=opts.working_size,
+    discard_border, working_size = opts.photo_preparation()
+    prepared, prep_record = prepare_photo(linear, discard_border=discard_border, working_size=working_size,
                                          allow_upscale=False, edge_highlight="centre", fov_deg=opts.fov_deg)
-    if not prep_record.get("highlight_stands_out", True) and opts.progress:
-        import sys
-
-        print("note: no flash highlight stands out of this photo (a matte material?); the crop is centred on "
-              "the photo's centre", file=sys.stderr)
     if config is not None and opts.preset != "paper" and min(prepared.shape[-2:]) < config.min_photo_side:
         # a small photo trains on the largest candidate tile it holds twice (paper Sec. 3.1)
         fit = min(prepared.shape[-2:]) // 2 // 8 * 8
@@ -181,12 +194,34 @@ def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
             raise UserError(f"the prepared photo is {prepared.shape[-2]}x{prepared.shape[-1]} px, too small for the "
                             "GAN; use --method stationary")
         config = config.replace(tile=fit)
-    settings = config.render_settings() if config is not None else PAPER.replace(fov_deg=opts.fov_deg)
+    if config is not None and opts.preset == "paper" and min(prepared.shape[-2:]) < config.min_photo_side:
+        h, w = prepared.shape[-2:]
+        raise UserError(f"the prepared photo is {w}x{h} px (the {linear.shape[-1]}x{linear.shape[-2]} photo, border "
+                        f"{discard_border:g} discarded, cropped around the highlight), but the paper preset's "
+                        f"{config.tile} px candidate tiles need at least {config.min_photo_side} px on each side "
+                        "(paper Sec. 3.1); use a larger photo, or --preset fast")
+    if not prep_record.get("highlight_stands_out", True) and opts.progress:
+        import sys
+
+        print("note: no flash highlight stands out of this photo (a matte material?); the crop is centred on "
+              "the photo's centre", file=sys.stderr)
+    # The prepared photo's own field of view: the crop around the highlight (and a discarded border)
+    # narrows it, and every render of the prepared photo must see its flash geometry.
+    fov = prep_record["fov_deg"]
+    if config is not None:
+        config = config.replace(fov_deg=fov)
+    settings = config.render_settings() if config is not None else PAPER.replace(fov_deg=fov)
     timings = {"read_prepare_s": time.perf_counter() - t0}
     record: dict = {"options": _jsonable(asdict(opts)), "photo": {"path": str(photo), **info}, "prepare": prep_record}
     stage = outdir.begin(out, opts.force, resume=opts.resume)
     try:
-        return _capture_into(stage, out, opts, linear, prepared, settings, config, record, timings, t0)
+        # The GAN's narrow networks are small work; the stationary fit's FFTs and the paper preset are not.
+        small = config is not None and config.network.width < 0.5
+        threads = ThreadPolicy(opts.threads, small_work=small)
+        try:
+            return _capture_into(stage, out, opts, linear, prepared, settings, config, record, timings, t0, threads)
+        finally:
+            threads.close()
     except Interrupted:
         raise  # the checkpoint in the staging folder is what --resume continues from
     except KeyboardInterrupt:
@@ -203,7 +238,7 @@ def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
 
 
 def _capture_into(stage: Path, out: Path, opts: CaptureOptions, linear, prepared, settings, config, record: dict,
-                  timings: dict, t0: float) -> dict:
+                  timings: dict, t0: float, threads: ThreadPolicy) -> dict:
     """The method, the exports, the viewer and the report, written into ``stage``, then moved to ``out``."""
     from matforge import sizing
     from matforge.eval.metrics import imprint_scores, seam_scores
@@ -238,6 +273,7 @@ def _capture_into(stage: Path, out: Path, opts: CaptureOptions, linear, prepared
     record["scores"] = scores
 
     t = time.perf_counter()
+    record["threads"] = threads.record()
     renders = preview_renders(_at_most(maps, PREVIEW_MAX_SIDE), settings)
     written = export_all(maps, stage, formats=[*opts.formats, "preview"], bits=opts.bits,
                          normal_convention=opts.normal_convention, config=record,

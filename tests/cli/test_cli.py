@@ -249,7 +249,7 @@ def test_gan_photo_too_small_for_the_tiles(example, tmp_path):
     (the paper's tiles are part of the method); no output or staging folder is left behind."""
     out = tmp_path / "o"
     r = invoke("capture", example / "photo.png", "-o", out, "--method", "gan", "--preset", "paper", "--iterations", "1")
-    assert_one_line_error(r, "needs at least")
+    assert_one_line_error(r, "need at least 512 px", "border 0.37")
     assert not out.exists() and not (tmp_path / "o.partial").exists()
 
 

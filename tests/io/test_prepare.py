@@ -123,7 +123,8 @@ def test_the_kept_region_field_of_view_reaches_the_highlight_search(monkeypatch)
 
     monkeypatch.setattr(prepare, "locate_highlight", spy)
     prepare.prepare_photo(_flash_photo(306, 408, 153, 204), discard_border=0.37, fov_deg=66.0)
-    expected = math.degrees(2 * math.atan(0.63 * math.tan(math.radians(33.0))))
+    kept_fraction = round(408 * 0.63) / 408  # the kept region's width in whole pixels
+    expected = math.degrees(2 * math.atan(kept_fraction * math.tan(math.radians(33.0))))
     assert seen["fov_deg"] == pytest.approx(expected)
 
 
@@ -146,3 +147,39 @@ def test_highlight_search_keeps_off_centre_highlights_and_stays_centred_on_matte
     encoded, _ = flash_photo(generate("fabric", 256, seed=7), PAPER, seed=7)
     row, col, strength = locate_highlight(to_linear(encoded))
     assert (row, col) == (127, 127) and strength < 0.02
+
+
+def test_the_prepared_photo_carries_its_own_field_of_view():
+    """A known geometry: a flash photo of a uniform glossy plane at 66°, its centre half kept. The record's field of
+    view is 2·atan(0.5·tan 33°), and rendering the kept maps at that field of view reproduces the prepared photo,
+    while the whole photo's 66° does not (the highlight's width is set by the view and light angles)."""
+    import math
+
+    from matforge.materials.maps import MaterialMaps
+    from matforge.render.flash import PAPER, render
+
+    h = w = 256
+    maps = MaterialMaps(diffuse=torch.full((1, 3, h, w), 0.2), specular=torch.full((1, 1, h, w), 0.5),
+                        roughness=torch.full((1, 1, h, w), 0.25), normal=torch.tensor([0.0, 0, 1]).view(1, 3, 1, 1)
+                        .expand(1, 3, h, w).contiguous())
+    photo = render(maps, PAPER.replace(pixel_centers=True))
+    prepared, record = prepare_photo(photo, discard_border=0.5, center_highlight=False)
+    expected = math.degrees(2 * math.atan(0.5 * math.tan(math.radians(33))))
+    assert record["fov_deg"] == pytest.approx(expected)
+    kept = maps.crop(64, 64, 128, 128)
+    at_crop = render(kept, PAPER.replace(pixel_centers=True, fov_deg=record["fov_deg"]))
+    at_whole = render(kept, PAPER.replace(pixel_centers=True, fov_deg=66.0))
+    assert (at_crop - prepared).abs().max() < 1e-4
+    assert (at_whole - prepared).abs().max() > 0.05
+
+
+def test_paper_preset_prepares_photos_as_the_paper():
+    """--preset paper defaults to the paper's preparation (border 0.37, 1632 px long side); options given win; the
+    other methods keep the whole photo at up to 1024 px."""
+    from matforge.pipeline import CaptureOptions
+
+    assert CaptureOptions(method="gan", preset="paper").photo_preparation() == (0.37, 1632)
+    assert CaptureOptions(method="gan", preset="paper", discard_border=0.0, working_size=800).photo_preparation() \
+        == (0.0, 800)
+    assert CaptureOptions().photo_preparation() == (0.0, 1024)
+    assert CaptureOptions(method="gan").photo_preparation() == (0.0, 1024)

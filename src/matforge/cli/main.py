@@ -91,8 +91,10 @@ def capture(
                                               "enlarged photo's short side)."),
     tileable: bool = typer.Option(False, help="Make every map wrap without a seam (the same seam for all maps)."),
     fov: float = typer.Option(66.0, help="Horizontal field of view of the camera, degrees (paper: 66)."),
-    size: int = typer.Option(1024, help="Working size: the prepared photo's long side in pixels."),
-    discard_border: float = typer.Option(0.0, help="Fraction of the photo's border to drop first (paper: 0.37)."),
+    size: Optional[int] = typer.Option(None, help="Working size: the prepared photo's long side in pixels, at most "
+                                                  "(default 1024; the GAN's paper preset 1632, as the paper)."),
+    discard_border: Optional[float] = typer.Option(None, help="Fraction of the photo's border to drop first "
+                                                              "(default 0; the GAN's paper preset 0.37, as the paper)."),
     curve: str = typer.Option("auto", help="Photo encoding: auto, srgb, gamma2.2 (paper) or linear."),
     normal: str = typer.Option("opengl", help="Normal map convention: opengl (+Y up: glTF, Blender, Unity) or "
                                               "directx (+Y down: Unreal, Substance)."),
@@ -109,6 +111,9 @@ def capture(
                                                       "heuristic's (0 = flat; default: stationary's starting "
                                                       "relief and fast 0.5, heuristic 1)."),
     device: str = typer.Option("auto", help="cpu, cuda, cuda:N or auto."),
+    threads: Optional[int] = typer.Option(None, help="CPU threads (default: what other processes leave free, "
+                                                     "re-checked every few seconds; MATFORGE_THREADS and "
+                                                     "OMP_NUM_THREADS also fix it)."),
     resume: bool = typer.Option(False, help="Continue an interrupted capture from its checkpoint."),
     force: bool = typer.Option(False, help="Replace existing results."),
     jobs: int = typer.Option(1, help="Folder batches: captures in parallel, one process per CUDA GPU "
@@ -122,7 +127,7 @@ def capture(
                           discard_border=discard_border, curve=curve, normal_convention=normal, bits=bits,
                           formats=_capture_formats(formats), name=name, presets=_formats(preset_export or ""),
                           displacement=displacement, iterations=iterations, seed=seed, relief=relief,
-                          device=device, resume=resume, force=force)
+                          device=device, threads=threads, resume=resume, force=force)
     try:
         opts.validate()
         photos = _photos_in(photo)

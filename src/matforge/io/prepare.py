@@ -218,6 +218,12 @@ def _box(top: int, left: int, height: int, width: int) -> dict:
     return {"top": int(top), "left": int(left), "height": int(height), "width": int(width)}
 
 
+def cropped_fov(fov_deg: float, width_fraction: float) -> float:
+    """Horizontal field of view of a crop ``width_fraction`` of the photo's width wide, centred on the camera's
+    axis: tan(fov' / 2) = fraction · tan(fov / 2) (resizing the crop does not change it)."""
+    return math.degrees(2.0 * math.atan(width_fraction * math.tan(math.radians(fov_deg) / 2.0)))
+
+
 def prepare_photo(photo: torch.Tensor, *, discard_border: float = 0.0,
                   working_size: int | tuple[int, int] | None = None, center_highlight: bool = True,
                   blur_sigma_frac: float = 0.05, analysis_size: int = 256,
@@ -247,7 +253,8 @@ def prepare_photo(photo: torch.Tensor, *, discard_border: float = 0.0,
         ``(prepared, record)``: the ``(1, 3, h, w)`` result and a JSON-serialisable dict with
         ``input_size``, ``discard_border``, ``kept_box``, ``highlight`` (row, col in the input's
         pixels), ``center_highlight``, ``crop_box``, ``output_size``, ``scale`` (output / crop, per
-        axis), ``resize`` and the search settings.
+        axis), ``resize``, ``fov_deg`` (the prepared photo's own horizontal field of view, which renders
+        of it must use: :func:`cropped_fov`) and the search settings.
     """
     if photo.dim() != 4 or photo.shape[:2] != (1, 3):
         raise UserError(f"photo must have shape (1, 3, H, W), got {tuple(photo.shape)}")
@@ -264,7 +271,7 @@ def prepare_photo(photo: torch.Tensor, *, discard_border: float = 0.0,
     kept_w = max(1, round(w * (1.0 - discard_border)))
     kept_top, kept_left = (h - kept_h) // 2, (w - kept_w) // 2
     kept = photo[..., kept_top : kept_top + kept_h, kept_left : kept_left + kept_w]
-    kept_fov = math.degrees(2.0 * math.atan((1.0 - discard_border) * math.tan(math.radians(fov_deg) / 2.0)))
+    kept_fov = cropped_fov(fov_deg, kept_w / w)
     hl_row, hl_col, strength = locate_highlight(kept, blur_sigma_frac=blur_sigma_frac, analysis_size=analysis_size,
                                                 fov_deg=kept_fov)
     hl_row, hl_col = hl_row + kept_top, hl_col + kept_left
@@ -328,6 +335,7 @@ def prepare_photo(photo: torch.Tensor, *, discard_border: float = 0.0,
         "output_size": [int(out_size[0]), int(out_size[1])],
         "scale": [out_size[0] / crop_h, out_size[1] / crop_w],
         "resize": "bilinear, antialiased" if out_size != (crop_h, crop_w) else "none",
+        "fov_deg": cropped_fov(fov_deg, crop_w / w),
         "blur_sigma_frac": float(blur_sigma_frac),
         "analysis_size": int(analysis_size),
     }

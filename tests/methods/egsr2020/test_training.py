@@ -341,3 +341,18 @@ def test_guide_options_are_validated():
         TINY.replace(align="sideways")
     with pytest.raises(UserError, match="non-negative"):
         TINY.replace(lambda_render=-1.0)
+
+
+def test_training_prints_its_projected_time_and_checkpoints_by_the_clock(tmp_path, capsys, monkeypatch):
+    """After a warm-up iteration and three timed ones, training prints the projected time of the rest; a checkpoint is
+    also written whenever CHECKPOINT_S seconds have passed, whatever checkpoint_every says."""
+    from matforge.methods.egsr2020 import training
+
+    monkeypatch.setattr(training, "CHECKPOINT_S", 0.0)
+    saved = []
+    real = training.save_checkpoint
+    monkeypatch.setattr(training, "save_checkpoint", lambda *a, **k: (saved.append(1), real(*a, **k))[1])
+    train(_photo(), TINY.replace(iterations=6, checkpoint_every=0), out_dir=tmp_path, progress=True)
+    out = capsys.readouterr().out
+    assert "projected:" in out and "the remaining 2 iterations" in out and "--resume" in out
+    assert len(saved) >= 6  # one per iteration (the clock always says it is time) and the final one

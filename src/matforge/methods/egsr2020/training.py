@@ -66,6 +66,21 @@ from matforge.render.flash import RenderSettings, shade, surface_points
 PREVIEW_NAME = "preview.png"
 CURVES_NAME = "training_curves.png"
 
+#: Iterations timed (after a warm-up one) for the projected training time printed at the start.
+PROJECT_AFTER = 3
+
+#: A checkpoint at least this often (seconds), whatever ``checkpoint_every`` says: on a CPU the paper
+#: preset's 1,000 iterations take hours, and a killed run should lose minutes, not hours.
+CHECKPOINT_S = 600.0
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
 
 def check_photo(photo: torch.Tensor, config: TrainConfig) -> None:
     """Refuse photos the GAN cannot train on, with a message saying what to do."""
@@ -581,18 +596,30 @@ def train(photo_linear: torch.Tensor, config: TrainConfig, *, out_dir: str | Pat
     stop = _StopRequest()
     status = "completed"
     trainer.generator.train()
+    first = state.iteration
+    timer = time.perf_counter()
+    last_save = timer
     with _stop_signals(stop), _progress(progress) as bar:
         task = bar.add_task("train", total=config.iterations, completed=state.iteration, losses="")
         while state.iteration < config.iterations:
             pending.append(trainer.iteration())
+            if state.iteration - first == 1:
+                timer = time.perf_counter()  # the first iteration warms up; time the next ones
+            elif state.iteration - first == 1 + PROJECT_AFTER and progress:
+                per_it = (time.perf_counter() - timer) / PROJECT_AFTER
+                left = config.iterations - state.iteration
+                bar.console.print(f"projected: {per_it:.2f} s per iteration on {dev.type}, the remaining "
+                                  f"{left:,} iterations in about {_duration(per_it * left)}; Ctrl-C keeps a "
+                                  "checkpoint that --resume continues")
             if every(config.log_every):
                 flush()
                 bar.update(task, losses="  ".join(f"{k} {state.history[k][-1]:.3f}" for k in names))
             bar.update(task, completed=state.iteration)
             if out is not None and every(config.preview_every):
                 write_png(out / PREVIEW_NAME, trainer.preview())
-            if out is not None and every(config.checkpoint_every):
+            if out is not None and (every(config.checkpoint_every) or time.perf_counter() - last_save > CHECKPOINT_S):
                 save_all()
+                last_save = time.perf_counter()
             stopped_by_callback = callback is not None and bool(callback(state.iteration, trainer))
             if stopped_by_callback or stop.signum is not None:
                 status = "interrupted"
