@@ -4,10 +4,11 @@ Two things went wrong with torch's defaults on a shared machine (``benchmarks/be
 numbers in ``benchmarks/README.md``):
 
 - OpenMP threads *spin* at every operation's barrier while a descheduled peer finishes; beside other
-  busy processes that burns the CPU the peer needs: the default capture ran 5.8x slower than quiet, with
-  3.2x the CPU time, and two captures at once 2.8x each. matforge sets ``OMP_WAIT_POLICY=PASSIVE`` (in
-  ``matforge/__init__.py``, before torch loads libgomp; a value the user set is kept), so waiting
-  threads sleep: 2.2x beside one busy process per CPU and 1.75x for two at once, CPU time unchanged.
+  busy processes that burns the CPU the peer needs: with torch's defaults the demo capture ran 3.6x
+  slower than quiet beside one busy process per CPU, and two captures at once 3.5x each, both with 1.9x
+  the CPU time. matforge sets ``OMP_WAIT_POLICY=PASSIVE`` (in ``matforge/__init__.py``, before torch
+  loads libgomp; a value the user set is kept), so waiting threads sleep: 2.0x and 1.8x, CPU time
+  within 4% of the quiet run's.
 - Small work gains nothing from more threads: the GAN's ``fast`` preset (1/8-width networks on 64²
   inputs) captured the demo in 41 s on one thread and 47 s on two, quiet. Large work (the stationary
   fit's FFTs, the paper preset's full-width networks) nearly halves its time with two.

@@ -151,6 +151,7 @@ def test_bad_photos_get_one_line(case, tmp_path):
     (["--preset-export", "unreal,cryengine"], "cryengine"),
     (["--name", "../escape"], "--name"),
     (["--displacement", "0.01", "--formats", "png,gltf"], "add usd"),
+    (["--devices", "cuda:0"], "CUDA GPU"),
     (["--displacement", "3", "--formats", "png,usd"], "(0, 1]"),
 ])
 def test_wrong_arguments(args, fragment, example, tmp_path):
@@ -199,6 +200,25 @@ def test_jobs_on_a_cpu_run_one_at_a_time(example, tmp_path):
     assert r.exit_code == 0, r.output
     assert "one at a time" in r.output
     assert (out / "a" / "manifest.json").is_file() and (out / "b" / "manifest.json").is_file()
+
+
+def test_batch_is_sharded_across_launcher_processes(example, tmp_path, monkeypatch):
+    """Under torchrun (RANK, WORLD_SIZE), each process captures every WORLD_SIZE-th photo from its RANK on."""
+    folder = tmp_path / "photos"
+    folder.mkdir()
+    for name in ("a.png", "b.png", "c.png"):
+        (folder / name).write_bytes((example / "photo.png").read_bytes())
+    out = tmp_path / "batch"
+    monkeypatch.setenv("WORLD_SIZE", "2")
+    monkeypatch.setenv("RANK", "1")
+    r = invoke("capture", folder, "-o", out, "--method", "heuristic", "--formats", "png")
+    assert r.exit_code == 0, r.output
+    assert "process 2 of 2" in r.output
+    assert sorted(p.name for p in out.iterdir()) == ["b"]
+    monkeypatch.setenv("RANK", "0")
+    r = invoke("capture", folder, "-o", out, "--method", "heuristic", "--formats", "png")
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in out.iterdir()) == ["a", "b", "c"]
 
 
 def test_batch_devices_use_one_worker_per_gpu(monkeypatch):

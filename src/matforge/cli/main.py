@@ -111,13 +111,16 @@ def capture(
                                                       "heuristic's (0 = flat; default: stationary's starting "
                                                       "relief and fast 0.5, heuristic 1)."),
     device: str = typer.Option("auto", help="cpu, cuda, cuda:N or auto."),
-    threads: Optional[int] = typer.Option(None, help="CPU threads (default: what other processes leave free, "
-                                                     "re-checked every few seconds; MATFORGE_THREADS and "
-                                                     "OMP_NUM_THREADS also fix it)."),
+    threads: Optional[int] = typer.Option(None, help="CPU threads (default: one per usable CPU, one for the GAN's "
+                                                     "fast preset, whose small work gains nothing from more; "
+                                                     "MATFORGE_THREADS and OMP_NUM_THREADS also fix it)."),
     resume: bool = typer.Option(False, help="Continue an interrupted capture from its checkpoint."),
     force: bool = typer.Option(False, help="Replace existing results."),
     jobs: int = typer.Option(1, help="Folder batches: captures in parallel, one process per CUDA GPU "
                                      "(on a CPU they run one at a time)."),
+    devices: Optional[str] = typer.Option(None, help="Folder batches: the GPUs to spread the photos over, "
+                                                     "one process each (e.g. cuda:0,cuda:1). Several machines: "
+                                                     "start the command under torchrun (see the README)."),
 ) -> None:
     """Recover material maps from a flash photo (or every photo of a folder)."""
     from matforge.pipeline import CaptureOptions, capture as run_capture
@@ -130,6 +133,7 @@ def capture(
                           device=device, threads=threads, resume=resume, force=force)
     try:
         opts.validate()
+        device_list = _device_list(devices)
         photos = _photos_in(photo)
         if photos is None:
             summary = run_capture(Path(photo), out, opts)
@@ -140,7 +144,7 @@ def capture(
             raise UserError(f"--jobs must be at least 1, got {jobs}")
     except UserError as e:
         _fail(str(e), getattr(e, "exit_code", 2))
-    _batch(photos, out, opts, jobs)
+    _batch(photos, out, opts, jobs, device_list)
 
 
 def _capture_one(photo: Path, target: Path, opts, device: str | None) -> tuple[str, str, str]:
@@ -158,6 +162,22 @@ def _capture_one(photo: Path, target: Path, opts, device: str | None) -> tuple[s
         return photo.name, "failed", str(e)
 
 
+def _device_list(text: str | None) -> list[str] | None:
+    """``--devices`` as a list of CUDA devices, checked; None when not given."""
+    if text is None:
+        return None
+    import torch
+
+    names = [d.strip() for d in text.split(",") if d.strip()]
+    for d in names:
+        if not d.startswith("cuda"):
+            raise UserError(f"--devices takes CUDA devices (cuda:0,cuda:1); got {d!r}")
+        index = int(d.split(":", 1)[1]) if ":" in d and d.split(":", 1)[1].isdigit() else 0
+        if index >= torch.cuda.device_count():
+            raise UserError(f"--devices names {d}, but this machine has {torch.cuda.device_count()} CUDA GPU(s)")
+    return names or None
+
+
 def _batch_devices(jobs: int, device: str) -> list[str | None]:
     """One entry per parallel worker: a CUDA device each when there are several GPUs, else one worker."""
     import torch
@@ -167,7 +187,26 @@ def _batch_devices(jobs: int, device: str) -> list[str | None]:
     return [None]
 
 
-def _batch(photos: list[Path], out: Path, opts, jobs: int = 1) -> None:
+def _launcher_shard() -> tuple[int, int, int | None]:
+    """``(rank, world size, local rank)`` when a launcher started several copies of this command.
+
+    torchrun (``torchrun --nnodes 4 --nproc-per-node 8 -m matforge capture photos/ -o out/``) and other
+    launchers that follow its convention (RANK, WORLD_SIZE, LOCAL_RANK) start one process per GPU on
+    every machine; each takes every WORLD_SIZE-th photo from its RANK on, on GPU LOCAL_RANK. Photos
+    another process finished are skipped, so a restarted run goes on where it stopped.
+    """
+    try:
+        world = int(os.environ.get("WORLD_SIZE", "1"))
+        rank = int(os.environ.get("RANK", "0"))
+    except ValueError:
+        return 0, 1, None
+    if world <= 1 or not 0 <= rank < world:
+        return 0, 1, None
+    local = os.environ.get("LOCAL_RANK")
+    return rank, world, int(local) if local is not None and local.isdigit() else None
+
+
+def _batch(photos: list[Path], out: Path, opts, jobs: int = 1, device_list: list[str] | None = None) -> None:
     """One sub-folder per photo; finished ones are skipped; failures are listed and the run goes on."""
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -178,7 +217,17 @@ def _batch(photos: list[Path], out: Path, opts, jobs: int = 1) -> None:
     if not photos:
         _fail("no photos (.jpg, .png, .tif, .exr) found there; check the folder or glob")
     console = Console(stderr=True)
-    devices = _batch_devices(jobs, opts.device)
+    rank, world, local_rank = _launcher_shard()
+    if world > 1:
+        photos = photos[rank::world]
+        console.print(f"process {rank + 1} of {world}: {len(photos)} of the photos")
+        if local_rank is not None and opts.device in ("auto", "cuda"):
+            import torch
+
+            if torch.cuda.is_available():
+                opts.device = f"cuda:{local_rank % torch.cuda.device_count()}"
+        jobs = 1  # the launcher already runs one process per device
+    devices = device_list if device_list and world == 1 else _batch_devices(jobs, opts.device)
     if jobs > 1 and len(devices) == 1:
         console.print("note: fewer than two CUDA GPUs are visible, so the captures run one at a time")
     rows = []
