@@ -1,4 +1,4 @@
-"""Benchmark: the cost of one per-photo GAN training iteration (seed 000), counted and timed.
+"""Benchmark: the cost of one per-photo GAN training iteration (EGSR 2020), counted and timed.
 
 1. FLOPs of one ``paper`` iteration (torch.utils.flop_counter.FlopCounterMode, convolutions and
    matrix products; elementwise work is not counted), on the meta device (no arithmetic is done):

@@ -1,6 +1,6 @@
 """Benchmark: 8192² maps from a 4096² photo by exact tiled inference, with peak memory and wall time.
 
-The seed-000 generator (untrained, the code's N(0, 0.02) initialisation: weights do not change the
+The EGSR 2020 generator (untrained, the code's N(0, 0.02) initialisation: weights do not change the
 cost) runs through :func:`matforge.methods.egsr2020.tiled.tiled_generate`; each tile's outputs go
 straight into preallocated numpy arrays (uint16 for the PNGs, float32 only for the height, whose
 forward differences give the normals afterwards in strips of rows), never into whole-image float32

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# GPU check of the per-photo GAN training (seed 000): CPU/CUDA agreement, speed and memory of the
+# GPU check of the per-photo GAN training (EGSR 2020): CPU/CUDA agreement, speed and memory of the
 # paper preset, and the train() path on CUDA. See scripts/gpu_check.py for what it measures.
 #
 #   scripts/gpu_check.sh                                   # defaults: 300 timed iterations per variant

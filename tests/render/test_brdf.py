@@ -105,7 +105,7 @@ def test_smith_g1_limits():
 
 
 def test_paper_distribution_formula():
-    """The seed-000 D adds 1e-4 inside the squared denominator: α² / (π ((n·h)²(α² − 1) + 1 + 1e-4)²)."""
+    """The EGSR 2020 D adds 1e-4 inside the squared denominator: α² / (π ((n·h)²(α² − 1) + 1 + 1e-4)²)."""
     for c, r in [(1.0, 0.3), (0.9, 0.5), (0.5, 0.8)]:
         a2 = (r * r) ** 2
         expected = a2 / (math.pi * (c * c * (a2 - 1) + 1 + 1e-4) ** 2)

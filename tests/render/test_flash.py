@@ -112,7 +112,7 @@ def test_orthographic_head_on_is_uniform():
 
 
 def paper_pixel(maps: MaterialMaps, r: int, c: int) -> list[float]:
-    """The seed-000 renderer for one pixel, by hand: pixel units, y pointing down the image, DirectX normal."""
+    """The EGSR 2020 renderer for one pixel, by hand: pixel units, y pointing down the image, DirectX normal."""
     _, h, w = maps.shape
     d = w / (2 * math.tan(math.radians(33.0)))
     to_cam = (w / 2 - c, h / 2 - r, d)
@@ -131,7 +131,7 @@ def paper_pixel(maps: MaterialMaps, r: int, c: int) -> list[float]:
 
 
 def test_paper_preset_matches_hand_computation():
-    """PAPER at a few pixels equals the seed-000 formulas evaluated by hand (66°, corner pixels, π f (n·l))."""
+    """PAPER at a few pixels equals the EGSR 2020 formulas evaluated by hand (66°, corner pixels, π f (n·l))."""
     maps = random_maps(3, 6, 8, height_scale=6.0)
     img = render(maps, PAPER)
     for r, c in [(0, 0), (2, 5), (5, 7), (3, 4)]:

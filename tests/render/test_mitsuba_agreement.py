@@ -189,7 +189,7 @@ def test_comparison_detects_a_flipped_green_channel():
 
 
 def test_comparison_detects_corner_sampled_pixels():
-    """Sampling pixels at their top-left corners (the seed-000 code) is visibly off Mitsuba's pixel grid."""
+    """Sampling pixels at their top-left corners (the EGSR 2020 code) is visibly off Mitsuba's pixel grid."""
     maps, settings, light = case("point-right-below-fov66-rough0.1")
     ref = mitsuba_render(maps, settings, light)
     corner = matforge_render(maps, settings.replace(pixel_centers=False), fresnel_is_f0=True)

@@ -15,7 +15,7 @@ Methods
   Fig. 12); not pixel-aligned, so it gets the synthesis metrics only.
 - ``joint-quilt``: its control, the heuristic at 1x quilted to 2x with all maps stacked (one set of
   block choices); the two differ only in whether the maps are synthesised together.
-- ``fast``, ``paper``: the per-photo GAN (seed 000) with that preset of
+- ``fast``, ``paper``: the per-photo GAN (EGSR 2020) with that preset of
   :mod:`matforge.methods.egsr2020.config`, 2x maps.
 - The paper's Sec. 4.3 ablations, each the ``fast`` preset with one change so that they run on a
   CPU: ``ablation-trained-encoder`` (the encoder is optimised too), ``ablation-one-stream`` (one

@@ -1,4 +1,4 @@
-"""Photo preparation before capture (seed 000, Sec. 4.1).
+"""Photo preparation before capture (EGSR 2020, Sec. 4.1).
 
 The paper prepares its phone photos as follows: "We discard the outer 37% of the 3264×2448 images,
 move the brightest part to image center and then resize the remaining part to 1632×1224". Here:

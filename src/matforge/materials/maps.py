@@ -14,7 +14,7 @@ Convention
   z = out of the surface (the OpenGL convention). DirectX-style maps (y = image down) are converted
   at the boundary with :func:`opengl_to_directx` / :func:`directx_to_opengl`.
 - ``transmittance`` (1 or 3 channels) and ``opacity`` (1 channel), both in [0, 1]: the thin-layer
-  model of the flatbed-scanner paper (seed 001).
+  model of the flatbed-scanner paper (flatbed 2025).
 - Row 0 of a tensor is the top of the image.
 """
 
@@ -40,7 +40,7 @@ MAP_CHANNELS: dict[str, tuple[int, ...]] = {
     "opacity": (1,),
 }
 
-#: Scale the paper's code applies to height differences before normalising (seed 000, egsr2020.md).
+#: Scale the paper's code applies to height differences before normalising (EGSR 2020, egsr2020.md).
 PAPER_HEIGHT_SCALE = 32.0
 
 #: Exponent of the paper's gamma curve (x ** 2.2).
@@ -262,7 +262,7 @@ class MaterialMaps:
     @classmethod
     def from_generator_outputs(cls, height_rough: torch.Tensor, diffuse_spec: torch.Tensor,
                                height_scale: float = PAPER_HEIGHT_SCALE) -> "MaterialMaps":
-        """Maps from the seed-000 decoders' tanh outputs: (height, roughness) and (diffuse RGB, specular).
+        """Maps from the EGSR 2020 decoders' tanh outputs: (height, roughness) and (diffuse RGB, specular).
 
         Values go from [-1, 1] to [0, 1] by (x + 1) / 2 and the normal comes from the height.
         """

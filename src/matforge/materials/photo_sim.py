@@ -1,7 +1,7 @@
 """Simulated flash photos of known materials, and the novel conditions used to evaluate recoveries.
 
 A simulated capture is: render the ground-truth maps with a :class:`~matforge.render.flash.RenderSettings`
-(the seed-000 flash by default), pick the exposure so the flash highlight is barely clipped (the 99.5th
+(the EGSR 2020 flash by default), pick the exposure so the flash highlight is barely clipped (the 99.5th
 percentile of the brightest channel lands at 0.95), add Gaussian sensor noise in linear units, encode
 with a colour curve (sRGB by default) and quantise to 8 or 16 bits, as a phone would save the photo.
 

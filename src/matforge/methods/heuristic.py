@@ -12,7 +12,7 @@ a flat sample of roughness r (F0 = 1) divided by E. Steps:
    the fitted highlight, divides the photo by its modelled shading: where a pixel matches the model Q
    is its albedo, and unlike subtracting the lobe it never goes negative where bumps scatter the
    highlight away (creases next to sparkling bumps would otherwise turn black).
-3. **Diffuse.** The guessed diffuse map of the per-photo GAN (seed 000, eq. 4-7) computed on Q (a
+3. **Diffuse.** The guessed diffuse map of the per-photo GAN (EGSR 2020, eq. 4-7) computed on Q (a
    Gaussian as wide as 0.4 of the photo with sigma = its width, like the paper's 101 / 101, so it
    removes shading at the scale of the photo whatever the resolution; border ``"normalized"``, so
    there is no artificial bright border),

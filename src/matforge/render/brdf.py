@@ -5,7 +5,7 @@ Convention
 All vectors are ``(B, 3, H, W)`` unit vectors in the tangent frame of the flat sample (x = image
 right, y = image up, z = out of the surface); ``n`` is the shading normal, ``l`` the direction to the
 light and ``v`` the direction to the camera. Roughness is perceptual, GGX alpha = r**2. Dot products
-are clamped at ``EPS`` (1e-8) as in the seed-000 code.
+are clamped at ``EPS`` (1e-8) as in the EGSR 2020 authors' code.
 
 Cook-Torrance: f = D·G·F / (4 (n·l)(n·v)) + diffuse; we write the specular term as F·D·V/4 with the
 visibility V = G / ((n·l)(n·v)).
@@ -28,7 +28,7 @@ def dot(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 def ggx_distribution(n_dot_h: torch.Tensor, alpha: torch.Tensor) -> torch.Tensor:
     """GGX / Trowbridge-Reitz D = α² / (π ((n·h)² (α² − 1) + 1)²).
 
-    The seed-000 code adds 1e-4 inside the square of the denominator; :func:`ggx_distribution_paper`
+    The EGSR 2020 code adds 1e-4 inside the square of the denominator; :func:`ggx_distribution_paper`
     reproduces that.
     """
     a2 = alpha * alpha
@@ -37,7 +37,7 @@ def ggx_distribution(n_dot_h: torch.Tensor, alpha: torch.Tensor) -> torch.Tensor
 
 
 def ggx_distribution_paper(n_dot_h: torch.Tensor, alpha: torch.Tensor) -> torch.Tensor:
-    """The seed-000 code's D = α² / (π ((n·h)² (α² − 1) + 1 + 1e-4)²)."""
+    """The EGSR 2020 code's D = α² / (π ((n·h)² (α² − 1) + 1 + 1e-4)²)."""
     a2 = alpha * alpha
     denom = n_dot_h * n_dot_h * (a2 - 1.0) + 1.0 + 1e-4
     return a2 / (math.pi * denom * denom)

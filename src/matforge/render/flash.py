@@ -12,7 +12,7 @@ With a light of intensity I the pixel value is
 
     pixel = 2^exposure · I · π · f(l, v) · (n·l) · falloff
 
-so a white Lambertian plane lit head-on gives I at the centre (``falloff`` is 1 there). The seed-000
+so a white Lambertian plane lit head-on gives I at the centre (``falloff`` is 1 there). The EGSR 2020
 code's configuration (66° FOV, co-located flash, no falloff, π·f·(n·l)) is :data:`PAPER`.
 """
 
@@ -45,7 +45,7 @@ class RenderSettings:
         exposure: camera exposure in stops.
         distribution, visibility, fresnel, diffuse_model: see :func:`matforge.render.brdf.cook_torrance`.
         pixel_centers: sample pixels at their centres (True) or at their top-left corners, as the
-            seed-000 code does (False).
+            EGSR 2020 code does (False).
     """
 
     fov_deg: float | None = 66.0
@@ -84,7 +84,7 @@ class RenderSettings:
         return 1.0 / math.tan(math.radians(self.fov_deg) / 2.0)
 
 
-#: The seed-000 code's renderer: 66° FOV, co-located flash, no falloff, GGX(+1e-4), Smith–Schlick,
+#: The EGSR 2020 code's renderer: 66° FOV, co-located flash, no falloff, GGX(+1e-4), Smith–Schlick,
 #: spherical-Gaussian Fresnel, ρd/π, corner-sampled pixels.
 PAPER = RenderSettings()
 

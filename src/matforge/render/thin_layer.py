@@ -1,4 +1,4 @@
-"""The thin-layer BSDF of the flatbed-scanner paper (seed 001) and its scanner renders.
+"""The thin-layer BSDF of the flatbed-scanner paper (flatbed 2025) and its scanner renders.
 
     f(A, N, S, R, O, T) = O · (A/π + s(N, S, R)) + T · A
 

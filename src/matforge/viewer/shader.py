@@ -22,7 +22,7 @@ from matforge.render.flash import RenderSettings
 #: Dot-product clamp of every cosine (brdf.dot).
 EPS = brdf.EPS
 
-#: The seed-000 code's term inside the square of the GGX denominator (brdf.ggx_distribution_paper).
+#: The EGSR 2020 code's term inside the square of the GGX denominator (brdf.ggx_distribution_paper).
 GGX_PAPER_OFFSET = 1e-4
 
 #: Spherical-Gaussian Schlick: F = F0 + (1 − F0) 2^((−A v·h − B) v·h) (brdf.fresnel_schlick_sg).

@@ -1,4 +1,4 @@
-"""Training configuration of the per-photo GAN (Zhao et al., EGSR 2020, seed 000).
+"""Training configuration of the per-photo GAN (Zhao et al., EGSR 2020).
 
 One small dataclass holds every option of a run (nanoGPT style). :data:`PRESETS` names two of them:
 

@@ -1,4 +1,4 @@
-"""The guessed diffuse map of the per-photo GAN (seed 000, paper eq. 4-7).
+"""The guessed diffuse map of the per-photo GAN (EGSR 2020, paper eq. 4-7).
 
 The paper normalises the linear photo X by a strong local mean and standard deviation (after
 [AAL16]) and uses the result as the target of the diffuse map:

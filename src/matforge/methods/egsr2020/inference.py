@@ -1,4 +1,4 @@
-"""Prediction with a trained seed-000 generator: whole-photo 2x synthesis and iterative expansion.
+"""Prediction with a trained EGSR 2020 generator: whole-photo 2x synthesis and iterative expansion.
 
 Sec. 3.3: the fully convolutional generator, trained on 128² tiles, runs on the whole photo and
 gives maps at twice its size. Sec. 4.1 / Fig. 8 (iterative expansion): to go further, render the

@@ -1,4 +1,4 @@
-"""Networks of the per-photo GAN (Zhao et al., EGSR 2020, seed 000), as its published code builds them.
+"""Networks of the per-photo GAN (Zhao et al., EGSR 2020), as its published code builds them.
 
 Generator (Sec. 3.1, eq. 2-3): a random, frozen encoder En and two decoders, De_{n,α} (height and
 roughness) and De_{ρd,ρs} (diffuse RGB and specular). Discriminator: a PatchGAN giving 16x16 logits

@@ -1,4 +1,4 @@
-"""Exact tiled inference of the seed-000 generator, for outputs larger than memory allows at once.
+"""Exact tiled inference of the EGSR 2020 generator, for outputs larger than memory allows at once.
 
 Why tiling is not trivial
 -------------------------

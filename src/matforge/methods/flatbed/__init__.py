@@ -1,4 +1,4 @@
-"""The flatbed-scanner SVBSDF estimator (seed 001: Rodriguez-Pardo et al., "Single-image Reflectance and
+"""The flatbed-scanner SVBSDF estimator (flatbed 2025: Rodriguez-Pardo et al., "Single-image Reflectance and
 Transmittance Estimation from Any Flatbed Scanner", 2025, supplementary material).
 
 Modules, in reading order: :mod:`.config` (presets), :mod:`.blocks` (network pieces),

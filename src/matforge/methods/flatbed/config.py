@@ -1,4 +1,4 @@
-"""Configuration of the flatbed-scanner estimator (seed 001): networks, losses, augmentation, data, training.
+"""Configuration of the flatbed-scanner estimator (flatbed 2025): networks, losses, augmentation, data, training.
 
 One frozen dataclass per concern, gathered in :class:`TrainConfig` (nanoGPT style). :data:`PRESETS`
 names three of them:

@@ -1,4 +1,4 @@
-"""Render-aware evaluation of estimated thin-layer maps and their consistency across scanners (seed 001).
+"""Render-aware evaluation of estimated thin-layer maps and their consistency across scanners (flatbed 2025).
 
 Three questions, three functions:
 
