@@ -235,6 +235,8 @@ def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
         if not opts.resume:
             shutil.rmtree(stage, ignore_errors=True)
         raise
+    finally:
+        outdir.release(out)  # committed, failed or interrupted: the folder is free again
 
 
 def _capture_into(stage: Path, out: Path, opts: CaptureOptions, linear, prepared, settings, config, record: dict,
@@ -291,7 +293,7 @@ def _capture_into(stage: Path, out: Path, opts: CaptureOptions, linear, prepared
     _write_json(stage / "timings.json", timings)
     outdir.commit(stage, out)
     return {"out": str(out), "files": [str(f) for f in files], "timings": timings, "size": list(maps.shape[1:]),
-            "scores": scores}
+            "scores": scores, "maps": maps}
 
 
 def _recover(prepared: torch.Tensor, settings, opts: CaptureOptions, record: dict):

@@ -53,3 +53,38 @@ def test_ensure_absent_reports_count_and_directory_target(tmp_path):
     ensure_absent([tmp_path / "a"], overwrite=True)
     with pytest.raises(UserError, match="is a directory"):
         atomic_write_bytes(tmp_path, b"x", overwrite=True)
+
+
+def test_two_captures_into_one_folder_at_once(tmp_path):
+    """Two captures started into the same -o: one succeeds, the other exits 2 with one line naming the folder in use;
+    the result is complete. A lock left by a killed process is taken over with a warning."""
+    import subprocess
+    import sys
+    import time
+
+    ex = tmp_path / "ex"
+    subprocess.run([sys.executable, "-m", "matforge", "example", "-o", str(ex), "--size", "256"], check=True,
+                   capture_output=True)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "matforge", "capture", str(ex / "photo.png"), "-o", str(out), "--formats", "png",
+           "--iterations", "60"]
+    first = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lock = tmp_path / "out.lock"
+    deadline = time.time() + 60
+    while not lock.exists() and first.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
+    assert lock.exists(), "the first capture never took the lock"
+    second = subprocess.run(cmd, capture_output=True, text=True)
+    assert second.returncode == 2
+    lines = [ln for ln in second.stderr.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1 and "in use by another matforge run" in lines[0] and "Traceback" not in second.stderr
+    stdout, stderr = first.communicate(timeout=300)
+    assert first.returncode == 0, stderr
+    assert (out / "manifest.json").is_file() and (out / "diffuse.png").is_file() and not lock.exists()
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    lock.write_text('{"pid": %d, "host": "%s"}' % (dead.pid, __import__("socket").gethostname()))
+    third = subprocess.run(cmd + ["--force", "--method", "heuristic"], capture_output=True, text=True)
+    assert third.returncode == 0, third.stderr
+    assert "taking over" in third.stderr and not lock.exists()

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import torch
 
+from matforge._callable import make_callable
 from matforge.errors import UserError
 from matforge.export.gltf import gltf_targets, write_gltf
 from matforge.export.manifest import MANIFEST_NAME, write_manifest
@@ -175,6 +176,9 @@ def export_all(maps: MaterialMaps, out_dir: str | os.PathLike, formats=("png",),
                                           overwrite=overwrite)]
     return written
 
+
+# ``matforge.export(maps, out, ...)`` is also :func:`matforge.api.export` (see :mod:`matforge._callable`).
+make_callable(__name__, "export")
 
 __all__ = ["EXPORT_FORMATS", "PRESETS", "export_all", "write_gltf", "write_manifest", "write_png_set", "write_preview_sheet",
            "write_usd"]

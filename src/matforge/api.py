@@ -1,0 +1,111 @@
+"""The Python API: capture, render, export and scan in a few calls.
+
+Every function here is what a command does, without the command line::
+
+    >>> import tempfile, pathlib
+    >>> import matforge
+    >>> from matforge.materials import procedural
+    >>> work = pathlib.Path(tempfile.mkdtemp())
+    >>> truth = procedural.preset("denim", 128)
+    >>> photo = matforge.simulate_photo(truth, work / "photo.png")     # a flash photo of known maps
+    >>> maps = matforge.capture(photo, method="heuristic")             # in memory; out=... also writes a folder
+    >>> maps.shape                                                     # (batch, height, width): 2x, square
+    (1, 254, 254)
+    >>> image = matforge.render(maps, light="point", light_position=(0.5, 0.5, 1.5))   # linear (1, 3, H, W)
+    >>> tuple(image.shape)
+    (1, 3, 254, 254)
+    >>> files = matforge.export(maps, work / "engine", formats=["png", "glb"], presets=["unreal"], name="denim")
+    >>> sorted(p.name for p in files["unreal"])
+    ['denim_BaseColor.png', 'denim_Height.png', 'denim_Normal.png', 'denim_ORM.png']
+
+Maps are :class:`matforge.materials.maps.MaterialMaps` (linear float tensors, OpenGL normals; the
+conventions are in that module). Options are those of ``matforge capture --help`` with underscores
+(``enlarge="synthesis"``, ``output_size=2048``, ``tileable=True``, ``preset="paper"`` with
+``method="gan"`` ...); :class:`matforge.errors.UserError` says what is wrong with an input.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import torch
+
+from matforge.materials.maps import MaterialMaps
+
+
+def capture(photo: str | os.PathLike, out: str | os.PathLike | None = None, *, method: str = "stationary",
+            **options) -> MaterialMaps:
+    """Recover the maps of a flash photo (a file) as ``matforge capture`` does; returns them (on the CPU).
+
+    Args:
+        photo: the photo's path (JPEG, PNG, TIFF or EXR).
+        out: also write the result folder there (maps, glTF, USD, viewer, report, manifest); ``None``
+            writes nothing.
+        method: ``stationary`` (default), ``gan`` or ``heuristic``.
+        options: the other fields of :class:`matforge.pipeline.CaptureOptions` (``progress`` defaults to
+            False here).
+    """
+    from matforge.pipeline import CaptureOptions, capture as run_capture
+
+    options.setdefault("progress", False)
+    if out is None:
+        options.setdefault("formats", ("png",))
+    opts = CaptureOptions(method=method, **options)
+    if out is not None:
+        return run_capture(Path(photo), Path(out), opts)["maps"]
+    work = Path(tempfile.mkdtemp(prefix="matforge_capture_"))
+    try:
+        return run_capture(Path(photo), work / "result", opts)["maps"]
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def render(maps: MaterialMaps, settings=None, **changes) -> torch.Tensor:
+    """A linear ``(B, 3, H, W)`` render of ``maps``; ``settings`` default to the EGSR 2020 flash
+    (:data:`matforge.render.flash.PAPER`), ``changes`` replace its fields (``light="point"``,
+    ``light_position=(x, y, z)``, ``fov_deg``, ``falloff`` ...)."""
+    from matforge.render.flash import PAPER, render as run_render
+
+    settings = (settings or PAPER).replace(**changes) if changes else (settings or PAPER)
+    with torch.no_grad():
+        return run_render(maps, settings)
+
+
+def export(maps: MaterialMaps, out: str | os.PathLike, formats=("png",), **options) -> dict[str, list[Path]]:
+    """Write ``maps`` into the folder ``out`` (see :func:`matforge.export.export_all` for ``formats`` and
+    ``options``: ``presets``, ``name``, ``bits``, ``normal_convention``, ``displacement`` ...)."""
+    from matforge.export import export_all
+
+    return export_all(maps, out, formats=formats, **options)
+
+
+def scan(image: str | os.PathLike | torch.Tensor, model: str | os.PathLike | None = None, *,
+         tta: bool = True, tile: int | None = None) -> MaterialMaps:
+    """The flatbed 2025 estimate (maps with opacity and transmittance) of a flatbed scan.
+
+    Args:
+        image: a scan's path, or a ``(1, 3, H, W)`` tensor of scanner-encoded values in [0, 1].
+        model: a trained model (default: the shipped one).
+        tta: average over the 8 flips and rotations.
+        tile: tile side for large scans (default: the estimator's).
+    """
+    from matforge.methods.flatbed.infer import DEFAULT_TILE, estimate, load_model, read_scan
+
+    flatbed = load_model(model)
+    if not isinstance(image, torch.Tensor):
+        image, _ = read_scan(image, flatbed.gamma)
+    maps, _ = estimate(flatbed, image, tta=tta, tile=DEFAULT_TILE if tile is None else tile)
+    return maps
+
+
+def simulate_photo(maps: MaterialMaps, path: str | os.PathLike, *, seed: int = 0) -> Path:
+    """Write an 8-bit sRGB flash photo of ``maps`` (the EGSR 2020 flash, auto-exposed, sensor noise) to ``path``."""
+    from matforge.io.images import write_png
+    from matforge.materials.photo_sim import flash_photo
+    from matforge.render.flash import PAPER
+
+    encoded, _ = flash_photo(maps, PAPER, seed=seed)
+    return write_png(path, encoded.astype("float32") / 255.0, bits=8)
