@@ -19,7 +19,7 @@ from pathlib import Path
 import torch
 
 from matforge.io.images import write_png
-from matforge.materials.photo_sim import flash_photo
+from matforge.simulation.photo import flash_photo
 from matforge.materials.procedural import generate
 from matforge.pipeline import CaptureOptions, capture
 from matforge.render.flash import PAPER

@@ -17,7 +17,7 @@ import time
 import torch
 from rich.progress import Progress
 
-from matforge.materials.photo_sim import flash_photo, to_linear
+from matforge.simulation.photo import flash_photo, to_linear
 from matforge.materials.procedural import preset
 from matforge.methods.egsr2020.config import FAST
 from matforge.methods.egsr2020.inference import expand

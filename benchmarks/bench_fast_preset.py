@@ -1,7 +1,7 @@
 """Benchmark: quality against wall-clock time of per-photo GAN configs, to choose the ``fast`` preset.
 
 For each procedural material (ground truth from :mod:`matforge.materials.procedural`) a simulated flash
-photo is made (:func:`matforge.materials.photo_sim.flash_photo`: the paper's flash, auto-exposed, noise
+photo is made (:func:`matforge.simulation.photo.flash_photo`: the paper's flash, auto-exposed, noise
 0.01, sRGB 8-bit) and linearised. Then:
 
 - every candidate config trains on the photo; when its *training* wall time (evaluation excluded)
@@ -9,7 +9,7 @@ photo is made (:func:`matforge.materials.photo_sim.flash_photo`: the paper's fla
 - the heuristic method and the flat Lambertian baseline (:mod:`matforge.methods.heuristic`) run on it.
 
 Evaluation: novel-light render RMSE (sRGB, renders clamped to [0, 1]; the mean over the conditions of
-:func:`matforge.materials.photo_sim.novel_lights`, four point lights and one novel view) between the
+:func:`matforge.simulation.photo.novel_lights`, four point lights and one novel view) between the
 predicted and the true maps. The GAN outputs maps at 2x the photo: for a pixel-to-pixel comparison
 the generator runs on the whole photo (:func:`matforge.methods.egsr2020.inference.synthesize`) and its
 maps are area-averaged 2x back to the photo's size (diffuse, specular, roughness, height averaged;
@@ -38,7 +38,7 @@ import torch.nn.functional as F
 
 from matforge.eval.metrics import rmse
 from matforge.materials.maps import MaterialMaps, linear_to_srgb, normalize
-from matforge.materials.photo_sim import auto_exposure, flash_photo, novel_lights, render_condition, to_linear
+from matforge.simulation.photo import auto_exposure, flash_photo, novel_lights, render_condition, to_linear
 from matforge.materials.procedural import preset as material
 from matforge.methods.egsr2020.config import FAST, PAPER, TrainConfig
 from matforge.methods.egsr2020.inference import synthesize

@@ -4,7 +4,7 @@ Each held-out material (the families in turn, seeds never used for training data
 random scanner and estimated with :func:`matforge.methods.flatbed.infer.estimate` (8-fold TTA). The
 baseline predicts a flat normal and, for each other map, the held-out set's own mean value (an oracle
 constant a model must beat). Reported, per material and as means over the materials
-(:mod:`matforge.methods.flatbed.evaluate`):
+(:mod:`matforge.eval.flatbed`):
 
 - per-map errors: the mean angular error of the normals (degrees) and the MAE and RMSE of albedo
   (linear), specular, roughness, opacity and transmittance;
@@ -34,7 +34,7 @@ import torch
 
 from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps
-from matforge.methods.flatbed.evaluate import KINDS, SCALAR_MAPS, render_metrics, scanner_spread
+from matforge.eval.flatbed import KINDS, SCALAR_MAPS, render_metrics, scanner_spread
 from matforge.methods.flatbed.families import ALL_FAMILIES, generate_material
 from matforge.methods.flatbed.infer import estimate, file_sha256, load_model
 from matforge.methods.flatbed.scanners import SCANNERS, directional_scan, random_scanner

@@ -23,7 +23,7 @@ import torch
 
 from bench_fast_preset import novel_rmse
 from matforge.materials.maps import MaterialMaps, height_to_normal, linear_to_srgb, normalize
-from matforge.materials.photo_sim import auto_exposure, flash_photo, to_linear
+from matforge.simulation.photo import auto_exposure, flash_photo, to_linear
 from matforge.materials.procedural import PRESETS, preset
 from matforge.methods.heuristic import HEIGHT_RELIEF, heuristic_maps
 from matforge.render.flash import PAPER, shade, surface_points

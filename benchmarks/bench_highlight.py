@@ -1,6 +1,6 @@
 """Benchmark: how far from the true flash centre ``find_highlight`` puts the highlight.
 
-Simulated flash photos (:func:`matforge.materials.photo_sim.flash_photo`, 8-bit sRGB with noise) of
+Simulated flash photos (:func:`matforge.simulation.photo.flash_photo`, 8-bit sRGB with noise) of
 every procedural family (:data:`matforge.materials.procedural.FAMILIES`) at seeds 0-5, under the
 paper's flash (cosine only: a weak falloff) and the physical one (inverse square), at 512 px; the
 flash is above the image centre. Prints the cases more than 20 px off and the mean and largest
@@ -18,7 +18,7 @@ import statistics
 import torch
 
 from matforge.io.prepare import find_highlight
-from matforge.materials.photo_sim import flash_photo, to_linear
+from matforge.simulation.photo import flash_photo, to_linear
 from matforge.materials.procedural import FAMILIES, generate
 from matforge.render.flash import PAPER, PHYSICAL
 

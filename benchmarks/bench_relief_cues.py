@@ -28,7 +28,7 @@ import torch
 from bench_fast_preset import novel_rmse
 from bench_heuristic_limits import cross_statistic
 from matforge.materials.maps import height_to_normal, luminance
-from matforge.materials.photo_sim import auto_exposure, flash_photo, to_linear
+from matforge.simulation.photo import auto_exposure, flash_photo, to_linear
 from matforge.materials.procedural import PRESETS, preset
 from matforge.methods import heuristic as H
 from matforge.render.flash import PAPER, light_and_view, surface_points

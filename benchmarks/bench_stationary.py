@@ -9,7 +9,7 @@ For every case of a suite (simulated flash photos with ground truth, :mod:`matfo
 - ``tileable``: the 200-step maps made seamless (``--tileable``).
 
 Scores: novel-light render RMSE (sRGB; the four point lights and the novel view of
-``photo_sim.novel_lights``), the worst flash imprint over the diffuse, specular, roughness and height
+``simulation.photo.novel_lights``), the worst flash imprint over the diffuse, specular, roughness and height
 (mean and local contrast; ``eval.metrics.flash_imprint``) and, for the tileable maps, the worst seam
 score. Prints a table per suite and writes ``benchmarks/results/stationary_{suite}[_seed{N}].json``.
 

@@ -34,7 +34,7 @@ import torch
 
 from matforge.eval.metrics import render_errors
 from matforge.materials.maps import MaterialMaps
-from matforge.materials.photo_sim import auto_exposure, flash_photo, to_linear
+from matforge.simulation.photo import auto_exposure, flash_photo, to_linear
 from matforge.materials.procedural import preset as material
 from matforge.methods.egsr2020.config import PAPER, TrainConfig
 from matforge.methods.egsr2020.networks import NetworkConfig

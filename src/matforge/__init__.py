@@ -2,7 +2,7 @@
 
 import os as _os
 
-__version__ = "0.1.0"
+from matforge._version import __version__
 
 # OpenMP threads that spin while waiting at a barrier burn the CPU that a descheduled peer needs, so on a
 # shared machine torch slowed several-fold and its CPU time tripled; sleeping waiters cost next to nothing

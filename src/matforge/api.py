@@ -64,19 +64,15 @@ def capture(photo: str | os.PathLike, out: str | os.PathLike | None = None, *, m
 
 
 def render(maps: MaterialMaps, settings=None, **changes) -> torch.Tensor:
-    """A linear ``(B, 3, H, W)`` render of ``maps``; ``settings`` default to the EGSR 2020 flash
-    (:data:`matforge.render.flash.PAPER`), ``changes`` replace its fields (``light="point"``,
-    ``light_position=(x, y, z)``, ``fov_deg``, ``falloff`` ...)."""
-    from matforge.render.flash import PAPER, render as run_render
+    """A linear ``(B, 3, H, W)`` render of ``maps``: :func:`matforge.render.flash.render_maps`."""
+    from matforge.render.flash import render_maps
 
-    settings = (settings or PAPER).replace(**changes) if changes else (settings or PAPER)
-    with torch.no_grad():
-        return run_render(maps, settings)
+    return render_maps(maps, settings, **changes)
 
 
 def export(maps: MaterialMaps, out: str | os.PathLike, formats=("png",), **options) -> dict[str, list[Path]]:
-    """Write ``maps`` into the folder ``out`` (see :func:`matforge.export.export_all` for ``formats`` and
-    ``options``: ``presets``, ``name``, ``bits``, ``normal_convention``, ``displacement`` ...)."""
+    """Write ``maps`` into the folder ``out``: :func:`matforge.export.export_all` (``formats``, ``presets``,
+    ``name``, ``bits``, ``normal_convention``, ``displacement`` ...)."""
     from matforge.export import export_all
 
     return export_all(maps, out, formats=formats, **options)
@@ -104,7 +100,7 @@ def scan(image: str | os.PathLike | torch.Tensor, model: str | os.PathLike | Non
 def simulate_photo(maps: MaterialMaps, path: str | os.PathLike, *, seed: int = 0) -> Path:
     """Write an 8-bit sRGB flash photo of ``maps`` (the EGSR 2020 flash, auto-exposed, sensor noise) to ``path``."""
     from matforge.io.images import write_png
-    from matforge.materials.photo_sim import flash_photo
+    from matforge.simulation.photo import flash_photo
     from matforge.render.flash import PAPER
 
     encoded, _ = flash_photo(maps, PAPER, seed=seed)

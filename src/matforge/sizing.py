@@ -58,7 +58,7 @@ def synthesise(maps: MaterialMaps, size: tuple[int, int], seed: int = 0) -> Mate
     """New texture of ``size`` pixels at the texel density of ``maps``, all maps quilted together
     (module docstring). The height is quilted with the others, so the normal still agrees with it.
     """
-    from matforge.eval.quilting import quilt_together
+    from matforge.quilting import quilt_together
 
     _, h, w = maps.shape
     names = [n for n in ("diffuse", "specular", "roughness", "normal", "height") if getattr(maps, n) is not None]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from matforge.errors import UserError
-from matforge.eval.weights import fetch_weights
+from matforge.perceptual.weights import fetch_weights
 
 
 @pytest.fixture(scope="session")

@@ -8,7 +8,7 @@ import torch
 from matforge.errors import UserError
 from matforge.eval.baselines import brute_force, flat, heuristic, joint_quilt, quilt_jointly, quilt_separately
 from matforge.eval.metrics import cross_map_consistency
-from matforge.materials.photo_sim import flash_photo, to_linear
+from matforge.simulation.photo import flash_photo, to_linear
 from matforge.materials.procedural import preset
 
 

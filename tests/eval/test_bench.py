@@ -14,7 +14,7 @@ from matforge.eval import bench, report
 from matforge.eval.metrics import map_errors
 from matforge.eval.suites import Case
 from matforge.materials.maps import MaterialMaps
-from matforge.materials.photo_sim import auto_exposure, flash_photo, to_linear
+from matforge.simulation.photo import auto_exposure, flash_photo, to_linear
 from matforge.materials.procedural import preset
 
 

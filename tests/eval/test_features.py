@@ -1,4 +1,4 @@
-"""The VGG16 / AlexNet extractors and LPIPS of :mod:`matforge.eval.features`."""
+"""The VGG16 / AlexNet extractors and LPIPS of :mod:`matforge.perceptual.features`."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import torch
 import torch.nn as nn
 
 from matforge.errors import UserError
-from matforge.eval.features import LPIPS, AlexNetFeatures, VGG16Features, get_lpips, scale_input
+from matforge.perceptual.features import LPIPS, AlexNetFeatures, VGG16Features, get_lpips, scale_input
 from matforge.materials.maps import linear_to_srgb
 from matforge.materials.procedural import preset
 

@@ -10,7 +10,7 @@ import torch
 from matforge.errors import UserError
 from matforge.eval import metrics as M
 from matforge.materials.maps import MaterialMaps, srgb_to_linear
-from matforge.materials.photo_sim import NOVEL_CONDITIONS
+from matforge.simulation.photo import NOVEL_CONDITIONS
 from matforge.materials.procedural import preset, spectral_noise
 
 

@@ -1,4 +1,4 @@
-"""Image quilting (Efros & Freeman 2001) in :mod:`matforge.eval.quilting`."""
+"""Image quilting (Efros & Freeman 2001) in :mod:`matforge.quilting`."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from matforge.errors import UserError
-from matforge.eval.quilting import _min_cut, quilt
+from matforge.quilting import _min_cut, quilt
 
 
 def test_min_cut_follows_the_cheapest_connected_path():

@@ -9,7 +9,7 @@ import torch
 from matforge.errors import UserError
 from matforge.eval import suites as S
 from matforge.materials.maps import height_to_normal, luminance, opengl_to_directx, srgb_to_linear
-from matforge.materials.photo_sim import auto_exposure
+from matforge.simulation.photo import auto_exposure
 from matforge.materials.procedural import spectral_noise
 
 

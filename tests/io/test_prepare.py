@@ -93,7 +93,7 @@ def test_weak_highlight_on_bricks_is_found_near_the_centre():
     """Under the paper's flash (cosine only, no falloff) a brick wall's highlight is weak and its light
     bricks are the brightest blurred spots: the flash model fitted over the whole photo still finds the
     centre, where the brightest-spot rule went to a corner (361 px off at 512 px)."""
-    from matforge.materials.photo_sim import flash_photo, to_linear
+    from matforge.simulation.photo import flash_photo, to_linear
     from matforge.materials.procedural import generate
     from matforge.render.flash import PAPER
 
@@ -133,7 +133,7 @@ def test_highlight_search_keeps_off_centre_highlights_and_stays_centred_on_matte
     bright albedo fits a lobe almost as well anywhere, and a matte cloth give the centre (the flash is held
     over the sample), and the cloth is reported as showing no highlight."""
     from matforge.io.prepare import locate_highlight
-    from matforge.materials.photo_sim import flash_photo, to_linear
+    from matforge.simulation.photo import flash_photo, to_linear
     from matforge.materials.procedural import generate
     from matforge.render.flash import PAPER
 

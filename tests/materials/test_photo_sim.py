@@ -6,7 +6,7 @@ import torch
 
 from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps, linear_to_srgb, normalize
-from matforge.materials.photo_sim import (EXPOSURE_TARGET, Condition, auto_exposure, flash_photo, novel_lights,
+from matforge.simulation.photo import (EXPOSURE_TARGET, Condition, auto_exposure, flash_photo, novel_lights,
                                           render_condition, render_novel, to_linear)
 from matforge.materials.procedural import generate
 from matforge.render.brdf import cook_torrance

@@ -3,7 +3,7 @@ import torch
 
 from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps
-from matforge.materials.photo_sim import auto_exposure, flash_photo, render_novel, to_linear
+from matforge.simulation.photo import auto_exposure, flash_photo, render_novel, to_linear
 from matforge.materials.procedural import preset
 from matforge.methods.heuristic import (ROUGH_RANGE, SPEC_RANGE, fit_highlight, flat_baseline,
                                         heuristic_maps)

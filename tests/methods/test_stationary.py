@@ -5,7 +5,7 @@ import torch
 
 from matforge.errors import UserError
 from matforge.eval.metrics import imprint_scores
-from matforge.materials.photo_sim import flash_photo, to_linear
+from matforge.simulation.photo import flash_photo, to_linear
 from matforge.materials.procedural import preset
 from matforge.methods.heuristic import heuristic_maps
 from matforge.methods.stationary import (BASE_RELIEF, StationaryConfig, _gauss, ring_spread, ring_weights,

@@ -6,7 +6,7 @@
 - :func:`brute_force`: the paper's "brute force SVBRDF synthesis" (Sec. 4.2, Fig. 12): recover maps
   at 1x (the heuristic, or any recovery such as the GAN's pixel-aligned variant), then enlarge each
   map **separately** with a texture synthesis method, here image quilting
-  (:mod:`matforge.eval.quilting`), each map with its own random seed. The maps are each plausible
+  (:mod:`matforge.quilting`), each map with its own random seed. The maps are each plausible
   but no longer agree with each other, which
   :func:`matforge.eval.metrics.cross_map_consistency` measures;
 - :func:`joint_quilt`: its control, the same 1x maps enlarged **jointly** (:func:`quilt_jointly`: all
@@ -21,7 +21,7 @@ from typing import Callable
 import torch
 
 from matforge.errors import UserError
-from matforge.eval.quilting import quilt, quilt_together
+from matforge.quilting import quilt, quilt_together
 from matforge.materials.maps import MaterialMaps, normalize
 from matforge.methods.heuristic import flat_baseline, heuristic_maps
 from matforge.render.flash import PAPER, RenderSettings

@@ -67,7 +67,7 @@ and get ``None``.
 
 The GAN knows nothing of the camera's exposure: its albedos are in the photo's units, off the
 truth's by the factor 2^e of the simulated photo's exposure e
-(:func:`matforge.materials.photo_sim.auto_exposure`). Its diffuse and specular maps are divided by
+(:func:`matforge.simulation.photo.auto_exposure`). Its diffuse and specular maps are divided by
 that factor before scoring (the render is linear in both, but for the Fresnel term, which is F0
 itself only at normal incidence), which is the knowledge the baselines get through their render
 settings.
@@ -104,10 +104,10 @@ from matforge.eval import baselines
 from matforge.eval.metrics import (cross_map_consistency, gram_features, imprint_scores, map_errors, render_errors,
                                    seam_scores, swd_features, synthesis_renders, vgg_features)
 from matforge.eval.suites import SUITES, STK_SETS, Case, load_suite
-from matforge.eval.weights import FETCH_HINT, weight_path
+from matforge.perceptual.weights import FETCH_HINT, weight_path
 from matforge.materials.maps import MaterialMaps, luminance
 from matforge.methods.egsr2020.config import PRESETS, TrainConfig
-from matforge.methods.egsr2020.guessed_diffuse import guessed_diffuse
+from matforge.imaging import guessed_diffuse
 
 FAST = PRESETS["fast"]
 

@@ -6,7 +6,7 @@ Three kinds, for three kinds of result:
    grid (the paper's Sec. 4.2 pixel-aligned variant, Fig. 9). RMSE of diffuse in sRGB, of specular
    and roughness as stored (linear), and the angle between normals in degrees (mean, 95th percentile).
 2. **Render errors** (:func:`render_errors`): both map sets rendered with the same renderer under
-   the fixed novel conditions of :mod:`matforge.materials.photo_sim` (four off-axis point lights and
+   the fixed novel conditions of :mod:`matforge.simulation.photo` (four off-axis point lights and
    one off-axis view with its flash), compared by RMSE in sRGB, SSIM and LPIPS.
 3. **Synthesis metrics** for results that are not pixel-aligned (the 2x synthesis, brute-force
    quilting; the paper's Fig. 12 shows them without errors): sliced Wasserstein distance
@@ -33,9 +33,9 @@ import torch
 import torch.nn.functional as F
 
 from matforge.errors import UserError
-from matforge.eval.features import get_features, get_lpips
+from matforge.perceptual.features import get_features, get_lpips
 from matforge.materials.maps import MaterialMaps, linear_to_srgb
-from matforge.materials.photo_sim import NOVEL_CONDITIONS, Condition, render_novel
+from matforge.simulation.photo import NOVEL_CONDITIONS, Condition, render_novel
 from matforge.render.flash import PAPER, RenderSettings, render
 
 
@@ -107,7 +107,7 @@ def render_errors(pred: MaterialMaps, true: MaterialMaps, settings: RenderSettin
     """Errors between renders of ``pred`` and ``true`` under each novel condition.
 
     ``settings`` should be the photo's exposed settings
-    (:func:`matforge.materials.photo_sim.auto_exposure`), so renders are on the photo's scale. Renders
+    (:func:`matforge.simulation.photo.auto_exposure`), so renders are on the photo's scale. Renders
     are clamped to [0, 1] and sRGB-encoded before comparison. Keys ``"{condition}/rmse_srgb"``,
     ``"{condition}/ssim"``, ``"{condition}/lpips"`` and their means over the conditions as
     ``"mean/..."``; ``lpips_net=None`` leaves LPIPS out (it needs the fetched weights).

@@ -8,7 +8,7 @@
 - ``figures/<case>.png``: per material, a row for the truth and one per result: the photo (truth row)
   or the result's re-render under the photo's flash, the diffuse (sRGB), specular, roughness and
   normal maps, and renders under each novel condition of
-  :data:`matforge.materials.photo_sim.NOVEL_CONDITIONS`. A 2x synthesis is shown whole (its scored
+  :data:`matforge.simulation.photo.NOVEL_CONDITIONS`. A 2x synthesis is shown whole (its scored
   centre crop outlined when the crop was the reading scored); the renders are of the scored maps.
 - ``figures/quality_vs_time.png``: with several budgets, mean render RMSE, SSIM, LPIPS and SWD of the
   learned methods against their budget, the learning-free methods as horizontal lines.
@@ -27,7 +27,7 @@ import torch
 
 from matforge.io.atomic import atomic_path, atomic_write_text
 from matforge.materials.maps import MaterialMaps, encode_normal, linear_to_srgb
-from matforge.materials.photo_sim import NOVEL_CONDITIONS, render_novel
+from matforge.simulation.photo import NOVEL_CONDITIONS, render_novel
 from matforge.render.flash import render
 
 RESULTS_NAME = "results.json"

@@ -1,7 +1,7 @@
 """Evaluation suites: seeded, reproducible sets of flash photos, most with ground-truth maps.
 
 - :func:`procedural`: a dozen materials of :func:`matforge.materials.procedural.suite`, rendered as
-  flash photos by :func:`matforge.materials.photo_sim.flash_photo` (8-bit sRGB, sensor noise).
+  flash photos by :func:`matforge.simulation.photo.flash_photo` (8-bit sRGB, sensor noise).
 - :func:`supertuxkart`: photo-based texture sets of the Debian package ``supertuxkart-data``
   (diffuse + normal + gloss maps, see :data:`STK_SETS`) turned into SVBRDFs by :func:`stk_svbrdf` and
   rendered as flash photos. The package is large (628 MB download, checked with ``apt-cache show``
@@ -46,7 +46,7 @@ import torch.nn.functional as F
 from PIL import Image
 
 from matforge.errors import UserError
-from matforge.eval.weights import cache_root
+from matforge.perceptual.weights import cache_root
 from matforge.materials.maps import (MaterialMaps, convert_normal_convention, decode_normal, luminance, normalize,
                                      srgb_to_linear)
 from matforge.render.flash import PAPER, RenderSettings
@@ -65,7 +65,7 @@ class Case:
         photo: the photo, linear ``(1, 3, H, W)`` (decoded from ``encoded`` where there is one).
         maps: the ground-truth maps, or ``None`` for real photos.
         settings: the render settings the photo was taken with, exposure included
-            (:func:`matforge.materials.photo_sim.auto_exposure`); render evaluation conditions with these.
+            (:func:`matforge.simulation.photo.auto_exposure`); render evaluation conditions with these.
         licence: provenance and licence of the data.
         encoded: the photo as saved, ``H x W x 3`` uint8 sRGB, when simulated.
     """
@@ -95,7 +95,7 @@ def _resize(x: torch.Tensor, size: int) -> torch.Tensor:
 
 def _simulate(name: str, maps: MaterialMaps, settings: RenderSettings, seed: int, noise_std: float,
               licence: str) -> Case:
-    from matforge.materials.photo_sim import auto_exposure, flash_photo, to_linear
+    from matforge.simulation.photo import auto_exposure, flash_photo, to_linear
 
     encoded, _ = flash_photo(maps, settings, noise_std=noise_std, seed=seed, bits=8, curve="srgb")
     return Case(name, to_linear(encoded, "srgb"), maps, auto_exposure(maps, settings), licence, encoded)

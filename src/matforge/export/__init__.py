@@ -178,7 +178,7 @@ def export_all(maps: MaterialMaps, out_dir: str | os.PathLike, formats=("png",),
 
 
 # ``matforge.export(maps, out, ...)`` is also :func:`matforge.api.export` (see :mod:`matforge._callable`).
-make_callable(__name__, "export")
+make_callable(__name__, export_all)
 
 __all__ = ["EXPORT_FORMATS", "PRESETS", "export_all", "write_gltf", "write_manifest", "write_png_set", "write_preview_sheet",
            "write_usd"]

@@ -37,7 +37,7 @@ import numpy as np
 import pygltflib as gl
 import torch
 
-import matforge
+from matforge._version import __version__
 from matforge.export.pngset import check_single_material
 from matforge.io.atomic import atomic_write_bytes, atomic_write_text, ensure_absent
 from matforge.io.images import encode_png, write_all, write_png
@@ -130,7 +130,7 @@ def _document(maps: MaterialMaps, textures: dict[str, str | bytes], binary: bool
     primitive = gl.Primitive(attributes=gl.Attributes(POSITION=0, NORMAL=1, TANGENT=2, TEXCOORD_0=3),
                              indices=4, material=0, mode=gl.TRIANGLES)
     document = gl.GLTF2(
-        asset=gl.Asset(version="2.0", generator=f"matforge {matforge.__version__}"),
+        asset=gl.Asset(version="2.0", generator=f"matforge {__version__}"),
         extensionsUsed=["KHR_materials_specular", "KHR_materials_ior"],
         scene=0, scenes=[gl.Scene(nodes=[0])], nodes=[gl.Node(mesh=0, name="material_quad")],
         meshes=[gl.Mesh(primitives=[primitive], name="material_quad")],

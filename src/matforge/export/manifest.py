@@ -18,10 +18,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-import matforge
+from matforge._version import __version__
 from matforge.io.atomic import atomic_write_text
+from matforge.io.outdir import MANIFEST_NAME
 
-MANIFEST_NAME = "manifest.json"
 
 #: Tensors up to this many elements are written as (nested) lists; larger ones are refused.
 _MAX_TENSOR_ELEMENTS = 64
@@ -65,7 +65,7 @@ def build_manifest(files: list[dict], config: dict | None = None, renderer=None,
     per_file = {f["file"]: f["normal_convention"] for f in files if "normal_convention" in f}
     conventions = sorted(set(per_file.values()))
     manifest = {
-        "matforge_version": matforge.__version__,
+        "matforge_version": __version__,
         "created_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "normal_convention": conventions[0] if len(conventions) == 1 else per_file,
         "files": files,

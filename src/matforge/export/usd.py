@@ -30,7 +30,7 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import matforge
+from matforge._version import __version__
 from matforge.errors import UserError
 from matforge.export.pngset import check_single_material
 from matforge.io.atomic import atomic_write_text, ensure_absent
@@ -109,7 +109,7 @@ def _stage(maps: MaterialMaps, names: dict[str, str], displacement: float | None
     UsdGeom.SetStageMetersPerUnit(stage, UsdGeom.LinearUnits.meters)  # the sample's physical size is unknown
     root = UsdGeom.Xform.Define(stage, "/Root")
     stage.SetDefaultPrim(root.GetPrim())
-    stage.GetRootLayer().documentation = f"matforge {matforge.__version__} material export"
+    stage.GetRootLayer().documentation = f"matforge {__version__} material export"
 
     mesh = UsdGeom.Mesh.Define(stage, "/Root/Quad")
     # Bottom-left, bottom-right, top-right, top-left: counter-clockwise from +Z.

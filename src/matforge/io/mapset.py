@@ -8,7 +8,7 @@ from pathlib import Path
 import torch
 
 from matforge.errors import UserError
-from matforge.export.manifest import MANIFEST_NAME
+from matforge.io.outdir import MANIFEST_NAME
 from matforge.io.images import read_image
 from matforge.materials.maps import MAP_CHANNELS, MaterialMaps, convert_normal_convention, decode_normal, srgb_to_linear
 

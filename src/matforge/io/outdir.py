@@ -21,6 +21,9 @@ from pathlib import Path
 
 from matforge.errors import UserError
 
+#: The file that describes a result folder (written by :mod:`matforge.export.manifest`).
+MANIFEST_NAME = "manifest.json"
+
 #: Locks this process holds (removed at exit, whatever happened).
 _HELD: set[Path] = set()
 

@@ -44,7 +44,7 @@ import torch.nn.functional as F
 
 from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps, height_to_normal, luminance
-from matforge.methods.egsr2020.guessed_diffuse import SIGMA_EPS, blur, local_statistics, minmax_per_channel
+from matforge.imaging import SIGMA_EPS, blur, local_statistics, minmax_per_channel
 from matforge.render.flash import PAPER, RenderSettings, light_and_view, shade, surface_points
 
 #: Roughness values tried by the highlight fit.

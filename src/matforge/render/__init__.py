@@ -4,5 +4,6 @@
 """
 
 from matforge._callable import make_callable
+from matforge.render.flash import render_maps
 
-make_callable(__name__, "render")
+make_callable(__name__, render_maps)

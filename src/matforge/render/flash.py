@@ -183,6 +183,19 @@ def render(maps: MaterialMaps, settings: RenderSettings = PAPER,
     return img
 
 
+def render_maps(maps: MaterialMaps, settings: RenderSettings | None = None, **changes) -> torch.Tensor:
+    """A linear ``(B, 3, H, W)`` render of ``maps`` without gradients (``matforge.render(maps, ...)``).
+
+    ``settings`` default to :data:`PAPER` (the EGSR 2020 flash); ``changes`` replace its fields
+    (``light="point"``, ``light_position=(x, y, z)``, ``fov_deg``, ``falloff`` ...).
+    """
+    settings = settings or PAPER
+    if changes:
+        settings = settings.replace(**changes)
+    with torch.no_grad():
+        return render(maps, settings)
+
+
 def parse_vector(text: str) -> tuple[float, float, float]:
     """``"X,Y,Z"`` to a tuple of three floats."""
     parts = [p for p in text.replace(" ", "").split(",") if p]

@@ -20,7 +20,7 @@ from urllib.parse import quote
 import numpy as np
 import torch
 
-from matforge import __version__
+from matforge._version import __version__
 from matforge.errors import UserError
 from matforge.export.manifest import to_jsonable
 from matforge.io.atomic import atomic_write_text

@@ -5,7 +5,7 @@ import torch
 import torch.nn.functional as F
 
 from matforge.errors import UserError
-from matforge.methods.egsr2020.guessed_diffuse import FFT_TAPS, blur, guessed_diffuse, normalized_image
+from matforge.imaging import FFT_TAPS, blur, guessed_diffuse, normalized_image
 
 
 def _dense_blur(x: torch.Tensor, k: int, sigma: float) -> torch.Tensor:

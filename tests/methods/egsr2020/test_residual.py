@@ -6,7 +6,7 @@ import torch.nn.functional as F
 
 from matforge.errors import UserError
 from matforge.materials.maps import PAPER_HEIGHT_SCALE, height_to_normal
-from matforge.materials.photo_sim import flash_photo, to_linear
+from matforge.simulation.photo import flash_photo, to_linear
 from matforge.materials.procedural import preset
 from matforge.methods.egsr2020.config import FAST, TrainConfig
 from matforge.methods.egsr2020.inference import expand, synthesize

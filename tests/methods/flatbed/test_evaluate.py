@@ -13,10 +13,10 @@ import pytest
 import torch
 
 from matforge.errors import UserError
-from matforge.eval.weights import weight_path
+from matforge.perceptual.weights import weight_path
 from matforge.materials.maps import MaterialMaps, linear_to_srgb
 from matforge.methods.flatbed import config as config_mod
-from matforge.methods.flatbed.evaluate import (EVAL_LIGHTS, KINDS, SCALAR_MAPS, EvalLights, bsdf_renders, map_errors,
+from matforge.eval.flatbed import (EVAL_LIGHTS, KINDS, SCALAR_MAPS, EvalLights, bsdf_renders, map_errors,
                                                map_spread, render_metrics, scanner_spread)
 from matforge.methods.flatbed.families import generate_material
 from matforge.methods.flatbed.scanners import SCANNERS

@@ -7,6 +7,8 @@ import json
 from pathlib import Path
 
 import pytest
+
+from matforge.pipeline import scan_command
 import torch
 
 from matforge.errors import UserError
@@ -21,7 +23,7 @@ from matforge.methods.flatbed.estimator import build_estimator
 from matforge.methods.flatbed.families import generate_material
 from matforge.methods.flatbed.generators import ImageGenerator
 from matforge.methods.flatbed.infer import (DIHEDRAL, MODEL_NAME, SHIPPED_MODEL, FlatbedModel, blend_weights, estimate,
-                                            inverse_image, inverse_normals, load_model, scan_command, tile_windows,
+                                            inverse_image, inverse_normals, load_model, tile_windows,
                                             transform_image, transform_normals)
 from matforge.methods.flatbed.scanners import directional_scan, random_scanner
 from matforge.methods.flatbed.train import train_command

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from matforge.errors import UserError
-from matforge.eval.weights import weight_path
+from matforge.perceptual.weights import weight_path
 from matforge.methods.flatbed.config import PAPER, LossWeights
 from matforge.methods.flatbed.estimator import normal_from_square
 from matforge.methods.flatbed.losses import (PREDICTED_MAPS, angular_loss, estimator_loss, frequency_loss,

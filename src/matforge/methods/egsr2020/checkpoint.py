@@ -16,7 +16,7 @@ from pathlib import Path
 import torch
 import torch.nn as nn
 
-from matforge import __version__
+from matforge._version import __version__
 from matforge.errors import UserError
 from matforge.io.atomic import atomic_path
 

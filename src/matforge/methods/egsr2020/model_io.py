@@ -16,7 +16,7 @@ from safetensors import SafetensorError
 from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 
-from matforge import __version__
+from matforge._version import __version__
 from matforge.errors import UserError
 from matforge.io.atomic import atomic_path, atomic_write_text
 from matforge.methods.egsr2020.config import TrainConfig

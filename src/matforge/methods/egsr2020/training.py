@@ -56,7 +56,7 @@ from matforge.materials.maps import PAPER_HEIGHT_SCALE, encode_normal, encode_ph
 from matforge.methods.egsr2020.checkpoint import (CHECKPOINT_NAME, TrainingState, load_checkpoint,
                                                   photo_fingerprint, save_checkpoint)
 from matforge.methods.egsr2020.config import TrainConfig
-from matforge.methods.egsr2020.guessed_diffuse import guessed_diffuse
+from matforge.imaging import guessed_diffuse
 from matforge.methods.egsr2020.losses import discriminator_loss, generator_loss, guide_loss, render_loss
 from matforge.methods.egsr2020.model_io import save_generator
 from matforge.methods.egsr2020.networks import Generator, PatchDiscriminator, init_weights

@@ -6,5 +6,6 @@ Modules, in reading order: :mod:`.config` (presets), :mod:`.blocks` (network pie
 estimator, elliptical-grid normals), :mod:`.discriminator` (U-Net discriminator, CutMix losses),
 :mod:`.losses`, :mod:`.augment`, :mod:`.scanners` (simulated scans), :mod:`.families` (lace, paper,
 plastic), :mod:`.data` (shards on disk, the data set), :mod:`.ddp`, :mod:`.train`, :mod:`.infer`
-(``scan_command``).
+(the model and the estimate). The ``matforge scan`` command is :func:`matforge.pipeline.scan_command`;
+the evaluation is :mod:`matforge.eval.flatbed`.
 """

@@ -39,6 +39,9 @@ from dataclasses import dataclass, field
 
 from matforge.errors import UserError
 
+#: The file a training stage writes its inference weights to (packaged by :func:`.infer.package_model`).
+WEIGHTS_NAME = "weights.safetensors"
+
 #: The two training stages: the delighting/relighting CycleGAN and the SVBSDF estimator.
 STAGES = ("delighting", "estimator")
 

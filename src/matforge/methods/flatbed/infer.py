@@ -50,7 +50,7 @@ from matforge.errors import UserError
 from matforge.io.atomic import atomic_path
 from matforge.io.images import read_image, write_png
 from matforge.materials.maps import MaterialMaps, normalize
-from matforge.methods.flatbed.config import TrainConfig
+from matforge.methods.flatbed.config import WEIGHTS_NAME, TrainConfig
 from matforge.methods.flatbed.estimator import SVBSDFEstimator, albedo_from_delit, estimator_input
 from matforge.methods.flatbed.generators import ImageGenerator
 from matforge.methods.flatbed.scanners import DIFFUSE_REFERENCE
@@ -84,7 +84,6 @@ def package_model(run_dir: str | os.PathLike) -> Path | None:
 
     Returns its path, or None while a stage has no weights yet.
     """
-    from matforge.methods.flatbed.train import WEIGHTS_NAME
 
     run = Path(run_dir)
     parts = {s: run / s / WEIGHTS_NAME for s in ("delighting", "estimator")}
@@ -372,62 +371,3 @@ def file_sha256(path: Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             digest.update(block)
     return digest.hexdigest()
-
-
-def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model_path: str | os.PathLike | None = None,
-                 *, tta: bool = True, tile: int = DEFAULT_TILE, precision: str = "auto",
-                 formats: tuple[str, ...] = ("png",), bits: int = 16, normal_convention: str = "opengl",
-                 device: str = "auto", force: bool = False, progress: bool = False) -> Path:
-    """``matforge scan``: estimate albedo, normal, specular, roughness, opacity and transmittance from a scan.
-
-    Args:
-        scan_path: a flatbed scan (PNG, JPEG, TIFF or EXR), any size.
-        out_dir: result folder (the map set of :func:`matforge.export.export_all`, ``delit.png``,
-            ``uncertainty_<map>.png`` and ``manifest.json``, which records the model file and its SHA-256).
-        model_path: a ``model.safetensors`` from ``matforge train-scan`` (or its folder); None: the shipped model.
-        tta: average over the 8 flips and rotations and write the uncertainties.
-        tile, precision: as for :func:`estimate`.
-        formats, bits, normal_convention: as for ``matforge capture``.
-        device: auto, cpu or cuda.
-        force: replace an existing result.
-        progress: show a progress bar over the tiles.
-
-    Returns ``out_dir``.
-    """
-    from matforge.export import export_all
-    from matforge.io import outdir
-    from matforge.methods.flatbed.ddp import resolve_device
-    from matforge.pipeline import synthesis_progress
-
-    out = Path(out_dir)
-    outdir.check_target(out, force)
-    if precision not in PRECISIONS:
-        raise UserError(f"--precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
-    if tile and tile < MIN_TILE:
-        raise UserError(f"--tile must be 0 (no tiling) or at least {MIN_TILE} pixels, got {tile}")
-    dev = resolve_device(device)
-    path = resolve_model_path(model_path)
-    model = load_model(path, dev)
-    scan, info = read_scan(scan_path, model.gamma)
-    with synthesis_progress(progress) as bar:
-        maps, extra = estimate(model, scan, tta=tta, tile=tile, precision=precision, progress=bar)
-    stage = outdir.begin(out, force)
-    aux = []
-    for name, t in extra.items():
-        if name.startswith("uncertainty") and not tta:
-            continue
-        scalar_uncertainty = name.startswith("uncertainty_") and name != "uncertainty_normal"
-        value = t.sqrt() if scalar_uncertainty else t
-        write_png(stage / f"{name}.png", value, bits=16, overwrite=True)
-        aux.append({"file": f"{name}.png", "map": name, "format": "png", "bit_depth": 16,
-                    "color_space": "scanner" if name == "delit" else "linear",
-                    "meaning": ("delighting output (reference scanner encoding)" if name == "delit" else
-                                "1 - |mean normal| over the 8 flips/rotations" if name == "uncertainty_normal"
-                                else "standard deviation over the 8 flips/rotations")})
-    model_record = {"path": str(path), "shipped": path == SHIPPED_MODEL, "sha256": file_sha256(path)}
-    export_all(maps, stage, formats=list(formats), bits=bits, normal_convention=normal_convention,
-               config={"model": model_record, "tta": tta, "tile": tile, "precision": precision,
-                       "device": str(dev), "estimator": model.configs["estimator"].to_dict()["network"]},
-               extra={"scan": info, "auxiliary": aux}, overwrite=True)
-    outdir.commit(stage, out)
-    return out

@@ -67,14 +67,14 @@ def style_loss(pred: dict[str, torch.Tensor], target: dict[str, torch.Tensor], l
 
 
 def load_style_network(weight: float):
-    """The frozen LPIPS-AlexNet of :mod:`matforge.eval.features`, or None when ``weight`` is 0.
+    """The frozen LPIPS-AlexNet of :mod:`matforge.perceptual.features`, or None when ``weight`` is 0.
 
     Raises :class:`UserError` (with the fetch hint) when the weights were never fetched.
     """
     if weight <= 0:
         return None
-    from matforge.eval.features import get_lpips
-    from matforge.eval.weights import FETCH_HINT, weight_path, weights_dir
+    from matforge.perceptual.features import get_lpips
+    from matforge.perceptual.weights import FETCH_HINT, weight_path, weights_dir
 
     if not weight_path("alex").is_file():
         raise UserError(f"the style loss (λ_style = {weight}) needs the LPIPS-AlexNet weights, not found in "

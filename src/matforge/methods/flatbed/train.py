@@ -19,7 +19,7 @@ augmentations and CutMix boxes are seeded per sample, the CutMix coin per step, 
 Rank 0 writes, in the stage's folder, ``state.pt`` (everything to resume: weights, optimisers,
 schedulers, scalers, step, history, config) and ``weights.safetensors`` (the inference networks and
 their config), both atomically; :func:`train_command` runs both stages and packages
-``model.safetensors`` for :func:`~.infer.scan_command`.
+``model.safetensors`` for :func:`matforge.pipeline.scan_command`.
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ from matforge.errors import UserError
 from matforge.io.atomic import atomic_path
 from matforge.methods.flatbed import ddp
 from matforge.methods.flatbed.augment import cutmix_coin, cutmix_masks
-from matforge.methods.flatbed.config import STAGES, TrainConfig, preset
+from matforge.methods.flatbed.config import STAGES, WEIGHTS_NAME, TrainConfig, preset
 from matforge.methods.flatbed.data import ScanDataset, generate_dataset, make_loader, read_index
 from matforge.methods.flatbed.discriminator import (build_discriminator, cutmix_loss, cutmix_probability, d_loss,
                                                     g_loss, mix)
@@ -52,7 +52,6 @@ from matforge.methods.flatbed.generators import build_cycle_gan, cycle_discrimin
 from matforge.methods.flatbed.losses import PREDICTED_MAPS, estimator_loss, load_style_network
 
 STATE_NAME = "state.pt"
-WEIGHTS_NAME = "weights.safetensors"
 STATE_FORMAT = "matforge.flatbed.state/1"
 WEIGHTS_FORMAT = "matforge.flatbed.weights/1"
 #: Options that may change when a run is resumed (length and logging); all others must match.

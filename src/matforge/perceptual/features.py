@@ -11,7 +11,7 @@ normalisation rewritten for [-1, 1] inputs. Each extractor returns the five ReLU
 - AlexNet: relu1 ... relu5 (64, 192, 384, 256, 256 channels).
 
 Layers follow torchvision's ``features`` numbering so the converted weights load by name. The weights
-come from :mod:`matforge.eval.weights`; parameters are frozen, gradients still flow to the inputs.
+come from :mod:`matforge.perceptual.weights`; parameters are frozen, gradients still flow to the inputs.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import os
 import torch
 import torch.nn as nn
 
-from matforge.eval.weights import load_weights
+from matforge.perceptual.weights import load_weights
 
 #: LPIPS's input normalisation for images in [-1, 1].
 LPIPS_SHIFT = (-0.030, -0.088, -0.188)
@@ -126,7 +126,7 @@ class LPIPS(nn.Module):
 
     Args:
         net: ``"alex"`` (LPIPS's default) or ``"vgg"``.
-        cache_dir: where :func:`matforge.eval.weights.fetch_weights` stored the weights.
+        cache_dir: where :func:`matforge.perceptual.weights.fetch_weights` stored the weights.
     """
 
     def __init__(self, net: str = "alex", cache_dir: str | os.PathLike | None = None) -> None:

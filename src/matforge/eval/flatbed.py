@@ -35,7 +35,7 @@ import torch
 
 from matforge.errors import UserError
 from matforge.eval.metrics import angular_error_deg, lpips, rmse
-from matforge.eval.weights import FETCH_HINT, weight_path
+from matforge.perceptual.weights import FETCH_HINT, weight_path
 from matforge.materials.maps import MaterialMaps, linear_to_srgb, normalize
 from matforge.methods.flatbed.infer import FlatbedModel, estimate
 from matforge.methods.flatbed.scanners import Scanner, directional_scan
