@@ -67,23 +67,28 @@ def test_material_fields(tmp_path):
     assert all((tmp_path / f["file"]).is_file() for f in files)
 
 
-def test_dielectric_texture_contents(tmp_path):
-    """A dielectric: base colour = diffuse, metallic 0, ORM's R = AO and G = roughness, specular ≈ F0 / 0.996."""
-    maps = _dielectric()
+def _written(maps, tmp_path):
+    """The glTF of ``maps`` read back: ``(base colour linear, ORM, specular colour linear, material, gltf, path)``."""
     path = tmp_path / "material.gltf"
     write_gltf(maps, path)
     gltf = pygltflib.GLTF2().load(str(path))
     mat = gltf.materials[0]
-    step = 1 / 255
-    base = _texture(gltf, path, mat.pbrMetallicRoughness.baseColorTexture)
-    assert (srgb_to_linear(base) - maps.diffuse).abs().max() < 2 * step
+    base = srgb_to_linear(_texture(gltf, path, mat.pbrMetallicRoughness.baseColorTexture))
     orm = _texture(gltf, path, mat.pbrMetallicRoughness.metallicRoughnessTexture)
+    spec_info = pygltflib.TextureInfo(**mat.extensions["KHR_materials_specular"]["specularColorTexture"])
+    return base, orm, srgb_to_linear(_texture(gltf, path, spec_info)), mat, gltf, path
+
+
+def test_dielectric_texture_contents(tmp_path):
+    """A dielectric: base colour = diffuse, metallic 0, ORM's R = AO and G = roughness, specular ≈ F0 / 0.996."""
+    maps = _dielectric()
+    base, orm, spec, mat, gltf, path = _written(maps, tmp_path)
+    step = 1 / 255
+    assert (base - maps.diffuse).abs().max() < 2 * step
     assert torch.all(orm[:, 2] == 0)
     assert (orm[:, 1:2] - maps.roughness).abs().max() <= step / 2 + 1e-6
     assert (orm[:, 0:1] - material_ambient_occlusion(maps)).abs().max() <= step / 2 + 1e-6
-    spec_info = pygltflib.TextureInfo(**mat.extensions["KHR_materials_specular"]["specularColorTexture"])
-    f0 = IOR_F0_SCALE * srgb_to_linear(_texture(gltf, path, spec_info))
-    assert (f0 - maps.specular_rgb()).abs().max() < 2 * step
+    assert (IOR_F0_SCALE * spec - maps.specular_rgb()).abs().max() < 2 * step
     normal = decode_normal(_texture(gltf, path, mat.normalTexture))
     assert (normal - maps.normal).abs().max() < 0.02
 
@@ -91,14 +96,8 @@ def test_dielectric_texture_contents(tmp_path):
 def test_extension_reader_gets_the_captured_f0_back(tmp_path):
     """On any maps, a KHR_materials_specular reader's F0 = m·B + (1 − m)·0.996·S is the captured F0 where representable."""
     maps = _maps()
-    path = tmp_path / "material.gltf"
-    write_gltf(maps, path)
-    gltf = pygltflib.GLTF2().load(str(path))
-    mat = gltf.materials[0]
-    base = srgb_to_linear(_texture(gltf, path, mat.pbrMetallicRoughness.baseColorTexture))
-    m = _texture(gltf, path, mat.pbrMetallicRoughness.metallicRoughnessTexture)[:, 2:3]
-    spec_info = pygltflib.TextureInfo(**mat.extensions["KHR_materials_specular"]["specularColorTexture"])
-    s = srgb_to_linear(_texture(gltf, path, spec_info))
+    base, orm, s, _, _, _ = _written(maps, tmp_path)
+    m = orm[:, 2:3]
     f0 = m * base + (1 - m) * IOR_F0_SCALE * s
     exact_s = (maps.specular_rgb() - m * base) / ((1 - m) * IOR_F0_SCALE).clamp_min(1e-6)
     representable = ((exact_s >= 0) & (exact_s <= 1)).all(dim=1, keepdim=True).expand_as(f0) & (m < 0.9)
@@ -167,23 +166,16 @@ _HAVE_VALIDATOR = shutil.which("node") is not None and (NPM_PREFIX / "node_modul
 
 
 @pytest.mark.skipif(not _HAVE_VALIDATOR, reason="needs node and gltf-validator (npm install --prefix .cache/npm gltf-validator)")
-def test_khronos_validator_reports_no_errors_or_warnings(tmp_path):
-    """The Khronos glTF validator finds no errors and no warnings in the export, and does flag a broken one."""
-    path = tmp_path / "material.gltf"
+@pytest.mark.parametrize("suffix", [".gltf", ".glb"])
+def test_khronos_validator_reports_no_errors_or_warnings(tmp_path, suffix):
+    """The Khronos glTF validator finds no errors and no warnings in the .gltf and the single-file .glb, and does flag
+    a broken .gltf (a missing texture)."""
+    path = tmp_path / f"material{suffix}"
     write_gltf(_maps(opacity=1), path)
     run = subprocess.run(["bash", str(VALIDATE), str(path)], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stdout + run.stderr
     assert "errors=0 warnings=0" in run.stdout
-    (tmp_path / "material_normal.png").unlink()
-    run = subprocess.run(["bash", str(VALIDATE), str(path)], capture_output=True, text=True, timeout=120)
-    assert run.returncode == 1 and "errors=0" not in run.stdout
-
-
-@pytest.mark.skipif(not _HAVE_VALIDATOR, reason="needs node and gltf-validator (npm install --prefix .cache/npm gltf-validator)")
-def test_khronos_validator_passes_the_glb(tmp_path):
-    """The single-file GLB passes the Khronos validator with no errors and no warnings."""
-    path = tmp_path / "material.glb"
-    write_gltf(_maps(opacity=1), path)
-    run = subprocess.run(["bash", str(VALIDATE), str(path)], capture_output=True, text=True, timeout=120)
-    assert run.returncode == 0, run.stdout + run.stderr
-    assert "errors=0 warnings=0" in run.stdout
+    if suffix == ".gltf":
+        (tmp_path / "material_normal.png").unlink()
+        run = subprocess.run(["bash", str(VALIDATE), str(path)], capture_output=True, text=True, timeout=120)
+        assert run.returncode == 1 and "errors=0" not in run.stdout

@@ -429,10 +429,9 @@ def example(
 ) -> None:
     """Write a procedural flash photo (photo.png) and its ground-truth maps (truth/)."""
     try:
+        from matforge.api import simulate_photo
         from matforge.export import export_all
         from matforge.io import outdir
-        from matforge.io.images import write_png
-        from matforge.simulation.photo import flash_photo
         from matforge.materials.procedural import FAMILIES, generate
         from matforge.render.flash import PAPER
 
@@ -442,8 +441,7 @@ def example(
             raise UserError(f"--size must be between 64 and 8192, got {size}")
         stage = outdir.begin(out, force)
         maps = generate(family, size, seed)
-        encoded, _ = flash_photo(maps, PAPER, seed=seed)
-        write_png(stage / "photo.png", encoded.astype("float32") / 255.0, bits=8)
+        simulate_photo(maps, stage / "photo.png", seed=seed)
         export_all(maps, stage / "truth", formats=["png"], bits=16, normal_convention="opengl",
                    config={"family": family, "size": size, "seed": seed}, renderer_settings=PAPER.to_dict(),
                    overwrite=True)
