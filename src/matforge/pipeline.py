@@ -25,6 +25,7 @@ from matforge.devices import resolve_device
 from matforge.errors import UserError
 from matforge.threads import ThreadPolicy
 from matforge.io import outdir
+from matforge.io.jsonfile import to_jsonable, write_json
 
 #: Where a GAN capture's training writes its curves (``OUT/model/``).
 CURVES_NAME = "training_curves.png"
@@ -213,7 +214,7 @@ def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
         config = config.replace(fov_deg=fov)
     settings = config.render_settings() if config is not None else PAPER.replace(fov_deg=fov)
     timings = {"read_prepare_s": time.perf_counter() - t0}
-    record: dict = {"options": _jsonable(asdict(opts)), "photo": {"path": str(photo), **info}, "prepare": prep_record}
+    record: dict = {"options": to_jsonable(asdict(opts), "options"), "photo": {"path": str(photo), **info}, "prepare": prep_record}
     stage = outdir.begin(out, opts.force, resume=opts.resume)
     try:
         # The GAN's narrow networks are small work; the stationary fit's FFTs and the paper preset are not.
@@ -246,7 +247,6 @@ def _capture_into(stage: Path, out: Path, opts: CaptureOptions, linear, prepared
     from matforge import sizing
     from matforge.eval.metrics import imprint_scores, seam_scores
     from matforge.export import export_all
-    from matforge.viewer.html import write_viewer
     from matforge.viewer.report import write_report
 
     mode = enlarge_mode(opts)
@@ -284,14 +284,12 @@ def _capture_into(stage: Path, out: Path, opts: CaptureOptions, linear, prepared
                          displacement=opts.displacement, periodic=opts.tileable, overwrite=True)
     files = [p for paths in written.values() for p in paths]
     timings["export_s"] = time.perf_counter() - t
-    small = _at_most(maps, VIEWER_MAX_SIDE)
-    write_viewer(stage, small, settings, photo=prepared, normal_convention="opengl", tiling=2 if opts.tileable else 1)
-    files.append(stage / "viewer.html")
+    files.append(add_viewer(stage, maps, settings, photo=prepared, tiling=2 if opts.tileable else 1))
     timings["total_s"] = time.perf_counter() - t0
     curves = stage / "model" / CURVES_NAME
-    write_report(stage, photo=linear, prepared=prepared, maps=small, renders=renders,
+    write_report(stage, photo=linear, prepared=prepared, maps=_at_most(maps, VIEWER_MAX_SIDE), renders=renders,
                  curves_png=curves if curves.is_file() else None, timings=timings, config=record)
-    _write_json(stage / "timings.json", timings)
+    write_json(stage / "timings.json", timings)
     outdir.commit(stage, out)
     return {"out": str(out), "files": [str(f) for f in files], "timings": timings, "size": list(maps.shape[1:]),
             "scores": scores, "maps": maps}
@@ -321,6 +319,20 @@ def _recover(prepared: torch.Tensor, settings, opts: CaptureOptions, record: dic
     record["stationary_result"] = {"relief": maps.extra["relief_gain"], "specular": float(maps.extra["fit"][0, 1]),
                                    "roughness": float(maps.extra["fit"][0, 2])}
     return maps
+
+
+def add_viewer(stage: Path, maps, settings=None, *, photo=None, tiling: int = 1,
+               title: str = "matforge material") -> Path:
+    """``viewer.html`` for a result folder (every command writes one, so ``matforge view`` opens any result).
+
+    ``settings`` are the renderer the maps were made for (default: the EGSR 2020 flash, also for scans,
+    whose viewer relights the reflection); maps larger than :data:`VIEWER_MAX_SIDE` are subsampled.
+    """
+    from matforge.render.flash import PAPER
+    from matforge.viewer.html import write_viewer
+
+    return write_viewer(stage, _at_most(maps, VIEWER_MAX_SIDE), settings or PAPER, photo=photo,
+                        normal_convention="opengl", title=title, tiling=tiling)
 
 
 def _at_most(maps, max_side: int):
@@ -396,25 +408,6 @@ def _run_gan(prepared: torch.Tensor, stage: Path, opts: CaptureOptions, config):
     return maps.to("cpu"), config.to_dict(), {"train_s": train_s, "synthesis_s": time.perf_counter() - t}
 
 
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
-
-
-def _write_json(path: Path, data) -> None:
-    import json
-    import os
-
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(_jsonable(data), indent=2))
-    os.replace(tmp, path)
-
-
 def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model_path: str | os.PathLike | None = None,
                  *, tta: bool = True, tile: int | None = None, precision: str = "auto",
                  formats: tuple[str, ...] = ("png",), bits: int = 16, normal_convention: str = "opengl",
@@ -472,5 +465,6 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
                config={"model": model_record, "tta": tta, "tile": tile, "precision": precision,
                        "device": str(dev), "estimator": model.configs["estimator"].to_dict()["network"]},
                extra={"scan": info, "auxiliary": aux}, overwrite=True)
+    add_viewer(stage, maps, title="matforge scan")
     outdir.commit(stage, out)
     return out

@@ -262,6 +262,7 @@ def test_gan_capture_writes_2x_maps_and_a_reusable_model(gan_result, tmp_path):
     assert r.exit_code == 0, r.output
     side = np.asarray(Image.open(tmp_path / "x4" / "diffuse.png")).shape[:2]
     assert side == (4 * 320, 4 * 320)
+    assert (tmp_path / "x4" / "viewer.html").is_file()  # `matforge view` opens an expansion too
 
 
 def test_gan_photo_too_small_for_the_tiles(example, tmp_path):
@@ -433,3 +434,20 @@ def test_export_command_squares_and_presets_an_existing_result(heuristic_result,
     assert read_image(out / "unreal" / "rock_ORM.png")[0].shape[:2] == (256, 256)
     config = json.loads((out / "manifest.json").read_text())["config"]
     assert config["output_size"]["size"] == 256 and "square" in config["output_size"]["how"]
+
+
+def test_every_command_result_opens_in_the_viewer(heuristic_result, example, tmp_path):
+    """capture, export, scan (and expand, in the GAN test) all leave a manifest and viewer.html, so `matforge view` opens
+    any result folder; the viewer's server accepts each."""
+    from matforge.viewer.server import make_server
+
+    scan_png = tmp_path / "scan.png"
+    Image.fromarray((np.random.default_rng(0).random((96, 96, 3)) * 255).astype("uint8")).save(scan_png)
+    r = invoke("scan", scan_png, "-o", tmp_path / "scanned", "--no-tta")
+    assert r.exit_code == 0, r.output
+    r = invoke("export", heuristic_result, "-o", tmp_path / "exported", "--format", "png")
+    assert r.exit_code == 0, r.output
+    for folder in (heuristic_result, tmp_path / "exported", tmp_path / "scanned"):
+        assert (folder / "manifest.json").is_file() and (folder / "viewer.html").is_file(), folder
+        server = make_server(folder)
+        server.server_close()

@@ -289,7 +289,7 @@ def expand(
         from matforge.methods.egsr2020.inference import expand as run_expand
         from matforge.methods.egsr2020.model_io import load_generator
         from matforge.export import check_request
-        from matforge.pipeline import SCALES, resolve_device, synthesis_progress
+        from matforge.pipeline import SCALES, add_viewer, resolve_device, synthesis_progress
 
         check_request(_formats(formats), name, _formats(preset_export or ""))
         if scale not in SCALES[1:]:
@@ -309,6 +309,7 @@ def expand(
                    config={"model": str(model), "photo": {"path": str(photo), **info}, "scale": scale},
                    renderer_settings=settings.to_dict(), name=name, presets=_formats(preset_export or ""),
                    overwrite=True)
+        add_viewer(stage, maps.to("cpu"), settings)
         outdir.commit(stage, out)
     except UserError as e:
         _fail(str(e))
@@ -370,6 +371,20 @@ def view(
         _fail(str(e))
 
 
+def _renderer_of(manifest: dict):
+    """The renderer settings a result folder records (None when it records none usable)."""
+    from matforge.render.flash import RenderSettings
+
+    recorded = manifest.get("renderer")
+    if not isinstance(recorded, dict):
+        return None
+    try:
+        fields = {k: tuple(v) if isinstance(v, list) else v for k, v in recorded.items()}
+        return RenderSettings(**fields)
+    except (TypeError, ValueError):
+        return None
+
+
 @app.command("export")
 def export_cmd(
     maps_dir: Path = typer.Argument(..., help="A folder of maps written by matforge (with manifest.json)."),
@@ -390,7 +405,7 @@ def export_cmd(
         from matforge.export import check_request, export_all
         from matforge.io import outdir
         from matforge.io.mapset import read_map_set
-        from matforge.pipeline import MAX_OUTPUT_SIZE, MIN_OUTPUT_SIZE
+        from matforge.pipeline import MAX_OUTPUT_SIZE, MIN_OUTPUT_SIZE, add_viewer
         from matforge.sizing import square
 
         fmts = _formats(format)
@@ -413,6 +428,7 @@ def export_cmd(
         export_all(maps, stage, formats=list(fmts), bits=bits, normal_convention=normal, config=config,
                    renderer_settings=manifest.get("renderer", {}), name=name, presets=presets,
                    displacement=displacement, periodic=tileable and output_size is None, overwrite=True)
+        add_viewer(stage, maps, _renderer_of(manifest), tiling=2 if tileable and output_size is None else 1)
         outdir.commit(stage, out)
     except UserError as e:
         _fail(str(e))

@@ -18,17 +18,16 @@ Figures use matplotlib's Agg canvas only (no display needed).
 
 from __future__ import annotations
 
-import json
-import math
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from matforge.io.atomic import atomic_path, atomic_write_text
+from matforge.io.jsonfile import write_json
 from matforge.materials.maps import MaterialMaps, encode_normal, linear_to_srgb
-from matforge.simulation.photo import NOVEL_CONDITIONS, render_novel
 from matforge.render.flash import render
+from matforge.simulation.photo import NOVEL_CONDITIONS, render_novel
 
 RESULTS_NAME = "results.json"
 REPORT_NAME = "report.md"
@@ -66,21 +65,9 @@ CURVE_METRICS: tuple[tuple[str, str], ...] = (("mean/rmse_srgb", "render RMSE â†
 # ---------------------------------------------------------------------------------------------
 # results.json
 # ---------------------------------------------------------------------------------------------
-def _jsonable(x):
-    """NaN and infinities as ``null`` (strict JSON), tuples as lists."""
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    return x
-
-
 def write_results(folder: Path, meta: dict, records: list[dict]) -> Path:
     """``results.json`` in ``folder`` (atomically replaced)."""
-    text = json.dumps(_jsonable({"meta": meta, "records": records}), indent=1, allow_nan=False)
-    return atomic_write_text(Path(folder) / RESULTS_NAME, text + "\n", overwrite=True)
+    return write_json(Path(folder) / RESULTS_NAME, {"meta": meta, "records": records}, indent=1, nonfinite="null")
 
 
 # ---------------------------------------------------------------------------------------------

@@ -7,55 +7,15 @@ maps were made with, plus the matforge version.
 
 from __future__ import annotations
 
-import dataclasses
 import datetime
-import enum
 import json
-import math
 import os
 from pathlib import Path
 
-import numpy as np
-import torch
-
 from matforge._version import __version__
 from matforge.io.atomic import atomic_write_text
+from matforge.io.jsonfile import to_jsonable
 from matforge.io.outdir import MANIFEST_NAME
-
-
-#: Tensors up to this many elements are written as (nested) lists; larger ones are refused.
-_MAX_TENSOR_ELEMENTS = 64
-
-
-def to_jsonable(value, where: str = "manifest"):
-    """``value`` as plain JSON types: dataclasses, paths, tuples, enums, numpy and small torch values.
-
-    Raises :class:`TypeError` naming the offending key for anything else (a programming error, not
-    a user one). Non-finite floats become strings so the file stays strict JSON.
-    """
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        value = dataclasses.asdict(value)
-    if isinstance(value, dict):
-        return {str(k): to_jsonable(v, f"{where}.{k}") for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [to_jsonable(v, f"{where}[{i}]") for i, v in enumerate(value)]
-    if isinstance(value, enum.Enum):
-        return to_jsonable(value.value, where)
-    if isinstance(value, os.PathLike):
-        return os.fspath(value)
-    if isinstance(value, torch.Tensor):
-        if value.numel() > _MAX_TENSOR_ELEMENTS:
-            raise TypeError(f"{where} is a tensor of shape {tuple(value.shape)}; store a summary, not the data")
-        return to_jsonable(value.detach().cpu().tolist(), where)
-    if isinstance(value, np.ndarray):
-        return to_jsonable(torch.from_numpy(value), where)
-    if isinstance(value, np.generic):
-        return to_jsonable(value.item(), where)
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    if value is None or isinstance(value, (bool, int, float, str)):
-        return value
-    raise TypeError(f"{where} has type {type(value).__name__}, which cannot be written to JSON")
 
 
 def build_manifest(files: list[dict], config: dict | None = None, renderer=None, extra: dict | None = None) -> dict:

@@ -48,7 +48,7 @@ from safetensors.torch import load_file, save_file
 
 from matforge.errors import UserError
 from matforge.io.atomic import atomic_path
-from matforge.io.images import read_image, write_png
+from matforge.io.images import read_image
 from matforge.materials.maps import MaterialMaps, normalize
 from matforge.methods.flatbed.config import WEIGHTS_NAME, TrainConfig
 from matforge.methods.flatbed.estimator import SVBSDFEstimator, albedo_from_delit, estimator_input
