@@ -5,6 +5,7 @@ User errors print one line (``error: ...``) on stderr and exit with code 2, with
 
 from __future__ import annotations
 
+import functools
 import glob
 import os
 import sys
@@ -25,6 +26,22 @@ PHOTO_EXTS = {".jpg", ".jpeg", ".png", ".tif", ".tiff", ".exr"}
 def _fail(message: str, code: int = 2) -> None:
     typer.echo(f"error: {message}", err=True)
     raise typer.Exit(code)
+
+
+def _command(*args, **kwargs):
+    """``app.command(...)`` whose :class:`UserError` becomes one line on stderr and its exit code (2), in one place."""
+
+    def register(function):
+        @functools.wraps(function)  # Typer reads the options from the wrapped signature
+        def guarded(*a, **k):
+            try:
+                return function(*a, **k)
+            except UserError as e:
+                _fail(str(e), getattr(e, "exit_code", 2))
+
+        return app.command(*args, **kwargs)(guarded)
+
+    return register
 
 
 def _version(value: bool) -> None:
@@ -74,7 +91,7 @@ def _photos_in(source: str) -> list[Path] | None:
     return None
 
 
-@app.command()
+@_command()
 def capture(
     photo: str = typer.Argument(..., help="A flash photo, a folder of photos, or a glob (quote it)."),
     out: Path = typer.Option(..., "-o", "--out", help="Output folder (one sub-folder per photo for batches)."),
@@ -131,19 +148,16 @@ def capture(
                           formats=_capture_formats(formats), name=name, presets=_formats(preset_export or ""),
                           displacement=displacement, iterations=iterations, seed=seed, relief=relief,
                           device=device, threads=threads, resume=resume, force=force)
-    try:
-        opts.validate()
-        device_list = _device_list(devices)
-        photos = _photos_in(photo)
-        if photos is None:
-            summary = run_capture(Path(photo), out, opts)
-            typer.echo(f"wrote {summary['out']} ({summary['size'][1]}x{summary['size'][0]} maps, "
-                       f"{summary['timings']['total_s']:.1f} s)")
-            return
-        if jobs < 1:
-            raise UserError(f"--jobs must be at least 1, got {jobs}")
-    except UserError as e:
-        _fail(str(e), getattr(e, "exit_code", 2))
+    opts.validate()
+    device_list = _device_list(devices)
+    photos = _photos_in(photo)
+    if photos is None:
+        summary = run_capture(Path(photo), out, opts)
+        typer.echo(f"wrote {summary['out']} ({summary['size'][1]}x{summary['size'][0]} maps, "
+                   f"{summary['timings']['total_s']:.1f} s)")
+        return
+    if jobs < 1:
+        raise UserError(f"--jobs must be at least 1, got {jobs}")
     _batch(photos, out, opts, jobs, device_list)
 
 
@@ -266,7 +280,7 @@ def _batch(photos: list[Path], out: Path, opts, jobs: int = 1, device_list: list
         raise typer.Exit(1)
 
 
-@app.command()
+@_command()
 def expand(
     model: Path = typer.Argument(..., help="A trained model (the model.safetensors of a capture, or its folder)."),
     photo: Path = typer.Argument(..., help="A photo to expand (any size)."),
@@ -282,41 +296,38 @@ def expand(
     force: bool = typer.Option(False, help="Replace existing results."),
 ) -> None:
     """Reuse a trained model on any photo: iterative 2x expansion without retraining."""
-    try:
-        from matforge.export import export_all
-        from matforge.io import outdir
-        from matforge.io.images import read_photo_tensor
-        from matforge.methods.egsr2020.inference import expand as run_expand
-        from matforge.methods.egsr2020.model_io import load_generator
-        from matforge.export import check_request
-        from matforge.pipeline import SCALES, add_viewer, resolve_device, synthesis_progress
+    from matforge.export import export_all
+    from matforge.io import outdir
+    from matforge.io.images import read_photo_tensor
+    from matforge.methods.egsr2020.inference import expand as run_expand
+    from matforge.methods.egsr2020.model_io import load_generator
+    from matforge.export import check_request
+    from matforge.pipeline import SCALES, add_viewer, resolve_device, synthesis_progress
 
-        check_request(_formats(formats), name, _formats(preset_export or ""))
-        if scale not in SCALES[1:]:
-            raise UserError(f"--scale must be 2, 4, 8 or 16, got {scale}")
-        dev = resolve_device(device)
-        if (model / "model" / "model.safetensors").is_file():
-            model = model / "model"  # the folder of a capture
-        generator, meta = load_generator(model)
-        settings = meta["settings"]
-        if curve == "auto":
-            curve = meta.get("training", {}).get("photo_curve", "auto")  # as the model was trained
-        stage = outdir.begin(out, force)
-        linear, info = read_photo_tensor(photo, curve=curve, min_side=16)
-        with synthesis_progress(True) as bar:
-            maps = run_expand(generator.to(dev), linear, scale, settings=settings, device=dev, progress=bar)
-        export_all(maps.to("cpu"), stage, formats=list(_formats(formats)), bits=bits, normal_convention=normal,
-                   config={"model": str(model), "photo": {"path": str(photo), **info}, "scale": scale},
-                   renderer_settings=settings.to_dict(), name=name, presets=_formats(preset_export or ""),
-                   overwrite=True)
-        add_viewer(stage, maps.to("cpu"), settings)
-        outdir.commit(stage, out)
-    except UserError as e:
-        _fail(str(e))
+    check_request(_formats(formats), name, _formats(preset_export or ""))
+    if scale not in SCALES[1:]:
+        raise UserError(f"--scale must be 2, 4, 8 or 16, got {scale}")
+    dev = resolve_device(device)
+    if (model / "model" / "model.safetensors").is_file():
+        model = model / "model"  # the folder of a capture
+    generator, meta = load_generator(model)
+    settings = meta["settings"]
+    if curve == "auto":
+        curve = meta.get("training", {}).get("photo_curve", "auto")  # as the model was trained
+    stage = outdir.begin(out, force)
+    linear, info = read_photo_tensor(photo, curve=curve, min_side=16)
+    with synthesis_progress(True) as bar:
+        maps = run_expand(generator.to(dev), linear, scale, settings=settings, device=dev, progress=bar)
+    export_all(maps.to("cpu"), stage, formats=list(_formats(formats)), bits=bits, normal_convention=normal,
+               config={"model": str(model), "photo": {"path": str(photo), **info}, "scale": scale},
+               renderer_settings=settings.to_dict(), name=name, presets=_formats(preset_export or ""),
+               overwrite=True)
+    add_viewer(stage, maps.to("cpu"), settings)
+    outdir.commit(stage, out)
     typer.echo(f"wrote {out}")
 
 
-@app.command()
+@_command()
 def render(
     maps_dir: Path = typer.Argument(..., help="A folder of maps written by matforge (with manifest.json)."),
     out: Path = typer.Option(..., "-o", "--out", help="Output image (.png or .exr)."),
@@ -329,46 +340,40 @@ def render(
     force: bool = typer.Option(False, help="Replace an existing image."),
 ) -> None:
     """Render a map folder under a light (sRGB PNG, or linear EXR)."""
-    try:
-        from matforge.io.images import write_exr, write_png
-        from matforge.io.mapset import read_map_set
-        from matforge.materials.maps import linear_to_srgb
-        from matforge.render.flash import PAPER, parse_vector, render as run_render
+    from matforge.io.images import write_exr, write_png
+    from matforge.io.mapset import read_map_set
+    from matforge.materials.maps import linear_to_srgb
+    from matforge.render.flash import PAPER, parse_vector, render as run_render
 
-        if out.exists() and not force:
-            raise UserError(f"{out} exists; pass --force to replace it")
-        maps, _ = read_map_set(maps_dir)
-        try:
-            settings = PAPER.replace(fov_deg=fov, falloff=falloff, intensity=intensity, exposure=exposure)
-            if light != "colocated":
-                settings = settings.replace(light="point", light_position=parse_vector(light))
-        except ValueError as e:
-            raise UserError(str(e)) from None
-        img = run_render(maps, settings)
-        if out.suffix.lower() == ".exr":
-            write_exr(out, img[0].permute(1, 2, 0).numpy())
-        elif out.suffix.lower() == ".png":
-            write_png(out, linear_to_srgb(img)[0].permute(1, 2, 0).numpy(), bits=8)
-        else:
-            raise UserError(f"cannot write {out.suffix!r} images; use .png or .exr")
-    except UserError as e:
-        _fail(str(e))
+    if out.exists() and not force:
+        raise UserError(f"{out} exists; pass --force to replace it")
+    maps, _ = read_map_set(maps_dir)
+    try:
+        settings = PAPER.replace(fov_deg=fov, falloff=falloff, intensity=intensity, exposure=exposure)
+        if light != "colocated":
+            settings = settings.replace(light="point", light_position=parse_vector(light))
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    img = run_render(maps, settings)
+    if out.suffix.lower() == ".exr":
+        write_exr(out, img[0].permute(1, 2, 0).numpy())
+    elif out.suffix.lower() == ".png":
+        write_png(out, linear_to_srgb(img)[0].permute(1, 2, 0).numpy(), bits=8)
+    else:
+        raise UserError(f"cannot write {out.suffix!r} images; use .png or .exr")
     typer.echo(f"wrote {out}")
 
 
-@app.command()
+@_command()
 def view(
     out: Path = typer.Argument(..., help="A result folder (with viewer.html)."),
     port: int = typer.Option(0, help="Port on 127.0.0.1 (0: any free port)."),
     no_browser: bool = typer.Option(False, "--no-browser", help="Only print the URL."),
 ) -> None:
     """Serve a result's relighting viewer on 127.0.0.1 and open it in a browser when there is one."""
-    try:
-        from matforge.viewer.server import view_command
+    from matforge.viewer.server import view_command
 
-        view_command(out, open_browser=not no_browser, port=port)
-    except UserError as e:
-        _fail(str(e))
+    view_command(out, open_browser=not no_browser, port=port)
 
 
 def _renderer_of(manifest: dict):
@@ -385,7 +390,7 @@ def _renderer_of(manifest: dict):
         return None
 
 
-@app.command("export")
+@_command("export")
 def export_cmd(
     maps_dir: Path = typer.Argument(..., help="A folder of maps written by matforge (with manifest.json)."),
     out: Path = typer.Option(..., "-o", "--out", help="Output folder."),
@@ -401,41 +406,38 @@ def export_cmd(
     force: bool = typer.Option(False, help="Replace existing results."),
 ) -> None:
     """Convert a map folder to other formats (map set, glTF 2.0 / GLB, USD) and engine presets."""
-    try:
-        from matforge.export import check_request, export_all
-        from matforge.io import outdir
-        from matforge.io.mapset import read_map_set
-        from matforge.pipeline import MAX_OUTPUT_SIZE, MIN_OUTPUT_SIZE, add_viewer
-        from matforge.sizing import square
+    from matforge.export import check_request, export_all
+    from matforge.io import outdir
+    from matforge.io.mapset import read_map_set
+    from matforge.pipeline import MAX_OUTPUT_SIZE, MIN_OUTPUT_SIZE, add_viewer
+    from matforge.sizing import square
 
-        fmts = _formats(format)
-        presets = _formats(preset_export or "")
-        check_request(fmts, name, presets, displacement)
-        if bits not in (8, 16):
-            raise UserError(f"--bits must be 8 or 16, got {bits}")
-        if output_size is not None and not MIN_OUTPUT_SIZE <= output_size <= MAX_OUTPUT_SIZE:
-            raise UserError(f"--output-size must be between {MIN_OUTPUT_SIZE} and {MAX_OUTPUT_SIZE} pixels, "
-                            f"got {output_size}")
-        maps, manifest = read_map_set(maps_dir)
-        config = {"source": str(maps_dir), "source_config": manifest.get("config", {})}
-        if output_size is not None:
-            _, h, w = maps.shape
-            maps = square(maps, output_size)
-            config["output_size"] = {"size": output_size, "from": [h, w],
-                                     "how": "the largest centred square, resampled"}
-        tileable = bool(manifest.get("config", {}).get("options", {}).get("tileable", False))
-        stage = outdir.begin(out, force)
-        export_all(maps, stage, formats=list(fmts), bits=bits, normal_convention=normal, config=config,
-                   renderer_settings=manifest.get("renderer", {}), name=name, presets=presets,
-                   displacement=displacement, periodic=tileable and output_size is None, overwrite=True)
-        add_viewer(stage, maps, _renderer_of(manifest), tiling=2 if tileable and output_size is None else 1)
-        outdir.commit(stage, out)
-    except UserError as e:
-        _fail(str(e))
+    fmts = _formats(format)
+    presets = _formats(preset_export or "")
+    check_request(fmts, name, presets, displacement)
+    if bits not in (8, 16):
+        raise UserError(f"--bits must be 8 or 16, got {bits}")
+    if output_size is not None and not MIN_OUTPUT_SIZE <= output_size <= MAX_OUTPUT_SIZE:
+        raise UserError(f"--output-size must be between {MIN_OUTPUT_SIZE} and {MAX_OUTPUT_SIZE} pixels, "
+                        f"got {output_size}")
+    maps, manifest = read_map_set(maps_dir)
+    config = {"source": str(maps_dir), "source_config": manifest.get("config", {})}
+    if output_size is not None:
+        _, h, w = maps.shape
+        maps = square(maps, output_size)
+        config["output_size"] = {"size": output_size, "from": [h, w],
+                                 "how": "the largest centred square, resampled"}
+    tileable = bool(manifest.get("config", {}).get("options", {}).get("tileable", False))
+    stage = outdir.begin(out, force)
+    export_all(maps, stage, formats=list(fmts), bits=bits, normal_convention=normal, config=config,
+               renderer_settings=manifest.get("renderer", {}), name=name, presets=presets,
+               displacement=displacement, periodic=tileable and output_size is None, overwrite=True)
+    add_viewer(stage, maps, _renderer_of(manifest), tiling=2 if tileable and output_size is None else 1)
+    outdir.commit(stage, out)
     typer.echo(f"wrote {out}")
 
 
-@app.command()
+@_command()
 def example(
     out: Path = typer.Option(..., "-o", "--out", help="Output folder."),
     family: str = typer.Option("leather", help="bricks, leather, wood, fabric or stone."),
@@ -444,30 +446,27 @@ def example(
     force: bool = typer.Option(False, help="Replace existing results."),
 ) -> None:
     """Write a procedural flash photo (photo.png) and its ground-truth maps (truth/)."""
-    try:
-        from matforge.api import simulate_photo
-        from matforge.export import export_all
-        from matforge.io import outdir
-        from matforge.materials.procedural import FAMILIES, generate
-        from matforge.render.flash import PAPER
+    from matforge.api import simulate_photo
+    from matforge.export import export_all
+    from matforge.io import outdir
+    from matforge.materials.procedural import FAMILIES, generate
+    from matforge.render.flash import PAPER
 
-        if family not in FAMILIES:
-            raise UserError(f"unknown family {family!r}; use one of {', '.join(FAMILIES)}")
-        if not 64 <= size <= 8192:
-            raise UserError(f"--size must be between 64 and 8192, got {size}")
-        stage = outdir.begin(out, force)
-        maps = generate(family, size, seed)
-        simulate_photo(maps, stage / "photo.png", seed=seed)
-        export_all(maps, stage / "truth", formats=["png"], bits=16, normal_convention="opengl",
-                   config={"family": family, "size": size, "seed": seed}, renderer_settings=PAPER.to_dict(),
-                   overwrite=True)
-        outdir.commit(stage, out)
-    except UserError as e:
-        _fail(str(e))
+    if family not in FAMILIES:
+        raise UserError(f"unknown family {family!r}; use one of {', '.join(FAMILIES)}")
+    if not 64 <= size <= 8192:
+        raise UserError(f"--size must be between 64 and 8192, got {size}")
+    stage = outdir.begin(out, force)
+    maps = generate(family, size, seed)
+    simulate_photo(maps, stage / "photo.png", seed=seed)
+    export_all(maps, stage / "truth", formats=["png"], bits=16, normal_convention="opengl",
+               config={"family": family, "size": size, "seed": seed}, renderer_settings=PAPER.to_dict(),
+               overwrite=True)
+    outdir.commit(stage, out)
     typer.echo(f"wrote {out}/photo.png and its ground truth in {out}/truth")
 
 
-@app.command()
+@_command()
 def scan(
     scan_path: Path = typer.Argument(..., help="A flatbed scan (PNG, JPEG, TIFF or EXR)."),
     out: Path = typer.Option(..., "-o", "--out", help="Output folder."),
@@ -483,13 +482,10 @@ def scan(
     force: bool = typer.Option(False, help="Replace existing results."),
 ) -> None:
     """Flatbed scan → albedo, normal, specular, roughness, opacity and transmittance (flatbed 2025)."""
-    try:
-        from matforge.pipeline import scan_command
+    from matforge.pipeline import scan_command
 
-        scan_command(scan_path, out, model, tta=tta, tile=tile, precision=precision, formats=_formats(formats),
-                     bits=bits, normal_convention=normal, device=device, force=force, progress=True)
-    except UserError as e:
-        _fail(str(e))
+    scan_command(scan_path, out, model, tta=tta, tile=tile, precision=precision, formats=_formats(formats),
+                 bits=bits, normal_convention=normal, device=device, force=force, progress=True)
     typer.echo(f"wrote {out}")
 
 
@@ -508,23 +504,20 @@ def train_scan(
     device: str = typer.Option("auto", help="cpu, cuda or auto."),
 ) -> None:
     """Train the flatbed-scan delighting and SVBSDF networks on simulated scans."""
-    try:
-        from matforge.methods.flatbed.train import train_command
+    from matforge.methods.flatbed.train import train_command
 
-        path = train_command(out, data, preset_name=preset, stage=stage, steps=steps, batch=batch,
-                             materials=materials, matsynth=str(matsynth) if matsynth else None, nproc=nproc,
-                             resume=resume, device=device)
-    except UserError as e:
-        _fail(str(e))
+    path = train_command(out, data, preset_name=preset, stage=stage, steps=steps, batch=batch,
+                         materials=materials, matsynth=str(matsynth) if matsynth else None, nproc=nproc,
+                         resume=resume, device=device)
     typer.echo(f"wrote {path}")
 
 
-app.command("train-scan")(train_scan)
+_command("train-scan")(train_scan)
 # The command's first name, kept (out of --help) so that older notes still work.
-app.command("train-flatbed", hidden=True)(train_scan)
+_command("train-flatbed", hidden=True)(train_scan)
 
 
-@app.command()
+@_command()
 def bench(
     suite: str = typer.Option(..., help="procedural, supertuxkart, glmark2 or photos."),
     methods: str = typer.Option("flat,heuristic,stationary-base,stationary,fast",
@@ -542,13 +535,10 @@ def bench(
     force: bool = typer.Option(False, help="Replace existing results."),
 ) -> None:
     """Benchmark methods on a suite with ground truth: metrics, report and figures."""
-    try:
-        from matforge.eval.bench import bench_command
+    from matforge.eval.bench import bench_command
 
-        path = bench_command(suite, methods, budget, out, size=size, limit=limit, force=force, device=device,
-                             threads=threads, seed=seed)
-    except UserError as e:
-        _fail(str(e))
+    path = bench_command(suite, methods, budget, out, size=size, limit=limit, force=force, device=device,
+                         threads=threads, seed=seed)
     typer.echo(f"wrote {path}")
 
 
@@ -562,7 +552,7 @@ OPTIONAL_PARTS = (
 )
 
 
-@app.command()
+@_command()
 def doctor() -> None:
     """What this installation has: versions, optional parts, threads and devices (paste it into a bug report)."""
     import importlib.metadata
