@@ -23,12 +23,13 @@ import torch
 
 from matforge.devices import resolve_device
 from matforge.errors import UserError
-from matforge.threads import ThreadPolicy
 from matforge.io import outdir
+from matforge.io.images import check_bits
 from matforge.io.jsonfile import to_jsonable, write_json
+from matforge.materials.maps import NORMAL_CONVENTIONS
+from matforge.threads import ThreadPolicy
 
 #: Where a GAN capture's training writes its curves (``OUT/model/``).
-CURVES_NAME = "training_curves.png"
 
 
 class Interrupted(UserError):
@@ -109,9 +110,8 @@ class CaptureOptions:
         if self.output_size is not None and not MIN_OUTPUT_SIZE <= self.output_size <= MAX_OUTPUT_SIZE:
             raise UserError(f"--output-size must be between {MIN_OUTPUT_SIZE} and {MAX_OUTPUT_SIZE} pixels, "
                             f"got {self.output_size}")
-        if self.bits not in (8, 16):
-            raise UserError(f"--bits must be 8 or 16, got {self.bits}")
-        if self.normal_convention not in ("opengl", "directx"):
+        check_bits(self.bits, "--bits")
+        if self.normal_convention not in NORMAL_CONVENTIONS:
             raise UserError(f"--normal must be opengl or directx, got {self.normal_convention!r}")
         if self.discard_border is not None and not 0.0 <= self.discard_border < 0.9:
             raise UserError(f"--discard-border must be in [0, 0.9), got {self.discard_border}")
@@ -286,9 +286,14 @@ def _capture_into(stage: Path, out: Path, opts: CaptureOptions, linear, prepared
     timings["export_s"] = time.perf_counter() - t
     files.append(add_viewer(stage, maps, settings, photo=prepared, tiling=2 if opts.tileable else 1))
     timings["total_s"] = time.perf_counter() - t0
-    curves = stage / "model" / CURVES_NAME
+    curves = None
+    if opts.method == "gan":
+        from matforge.methods.egsr2020.training import CURVES_NAME
+
+        curves = stage / "model" / CURVES_NAME
     write_report(stage, photo=linear, prepared=prepared, maps=_at_most(maps, VIEWER_MAX_SIDE), renders=renders,
-                 curves_png=curves if curves.is_file() else None, timings=timings, config=record)
+                 curves_png=curves if curves is not None and curves.is_file() else None, timings=timings,
+                 config=record)
     write_json(stage / "timings.json", timings)
     outdir.commit(stage, out)
     return {"out": str(out), "files": [str(f) for f in files], "timings": timings, "size": list(maps.shape[1:]),

@@ -407,6 +407,7 @@ def export_cmd(
 ) -> None:
     """Convert a map folder to other formats (map set, glTF 2.0 / GLB, USD) and engine presets."""
     from matforge.export import check_request, export_all
+    from matforge.io.images import check_bits
     from matforge.io import outdir
     from matforge.io.mapset import read_map_set
     from matforge.pipeline import MAX_OUTPUT_SIZE, MIN_OUTPUT_SIZE, add_viewer
@@ -415,8 +416,7 @@ def export_cmd(
     fmts = _formats(format)
     presets = _formats(preset_export or "")
     check_request(fmts, name, presets, displacement)
-    if bits not in (8, 16):
-        raise UserError(f"--bits must be 8 or 16, got {bits}")
+    check_bits(bits, "--bits")
     if output_size is not None and not MIN_OUTPUT_SIZE <= output_size <= MAX_OUTPUT_SIZE:
         raise UserError(f"--output-size must be between {MIN_OUTPUT_SIZE} and {MAX_OUTPUT_SIZE} pixels, "
                         f"got {output_size}")

@@ -35,16 +35,15 @@ import torch
 
 from matforge.errors import UserError
 from matforge.io.atomic import ensure_absent
-from matforge.io.images import write_all, write_exr, write_jpeg, write_png, write_tiff
+from matforge.io.images import check_bits, write_all, write_exr, write_jpeg, write_png, write_tiff
 from matforge.materials.derived import EngineMaps, engine_maps
-from matforge.materials.maps import (MaterialMaps, convert_normal_convention, encode_normal, linear_to_srgb)
+from matforge.materials.maps import (NORMAL_CONVENTIONS, MaterialMaps, convert_normal_convention, encode_normal,
+                                     linear_to_srgb)
 
 #: Formats :func:`write_png_set` writes, and their file extensions.
 SET_FORMATS = ("png", "exr", "tiff", "jpeg")
 EXTENSION = {"png": "png", "exr": "exr", "tiff": "tif", "jpeg": "jpg"}
 
-#: Normal-map conventions, as in :func:`matforge.materials.maps.convert_normal_convention`.
-NORMAL_CONVENTIONS = ("opengl", "directx")
 
 #: Maps of the set in file order: (map, sRGB-encoded in 8/16-bit files).
 _SET_MAPS = (("diffuse", True), ("specular", True), ("roughness", False), ("normal", False), ("height", False),
@@ -73,8 +72,7 @@ def _hwc(t: torch.Tensor) -> np.ndarray:
 
 def check_options(bits: int, normal_convention: str, formats=SET_FORMATS) -> None:
     """Raise :class:`UserError` for an unknown bit depth, normal convention or format."""
-    if bits not in (8, 16):
-        raise UserError(f"bit depth must be 8 or 16, got {bits}")
+    check_bits(bits)
     if normal_convention not in NORMAL_CONVENTIONS:
         raise UserError(f"normal convention must be opengl or directx, got {normal_convention!r}")
     unknown = [f for f in formats if f not in SET_FORMATS]

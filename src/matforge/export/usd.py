@@ -34,7 +34,7 @@ from matforge._version import __version__
 from matforge.errors import UserError
 from matforge.export.pngset import check_single_material
 from matforge.io.atomic import atomic_write_text, ensure_absent
-from matforge.io.images import write_png
+from matforge.io.images import check_bits, write_png
 from matforge.materials.derived import EngineMaps, material_ambient_occlusion
 from matforge.materials.maps import MaterialMaps, encode_normal, linear_to_srgb
 
@@ -180,8 +180,7 @@ def write_usd(maps: MaterialMaps, path: str | os.PathLike, *, bits: int = 16, di
         :func:`matforge.export.pngset.write_png_set`). ``height`` is always 16-bit.
     """
     check_single_material(maps)
-    if bits not in (8, 16):
-        raise UserError(f"bit depth must be 8 or 16, got {bits}")
+    check_bits(bits)
     if displacement is not None and not (0.0 < displacement <= 1.0):
         raise UserError(f"displacement is a depth in metres on the 1 m quad, in (0, 1]; got {displacement}")
     _pxr()  # before any texture is written

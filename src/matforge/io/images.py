@@ -335,9 +335,18 @@ def _to_hwc(image: np.ndarray | torch.Tensor) -> np.ndarray:
     return array
 
 
+#: Bit depths of integer image files.
+BIT_DEPTHS = (8, 16)
+
+
+def check_bits(bits: int, what: str = "bit depth") -> None:
+    """:class:`UserError` unless ``bits`` is one of :data:`BIT_DEPTHS`."""
+    if bits not in BIT_DEPTHS:
+        raise UserError(f"{what} must be 8 or 16, got {bits!r}")
+
+
 def _quantise(image: np.ndarray | torch.Tensor, bits: int, fmt: str) -> np.ndarray:
-    if bits not in (8, 16):
-        raise UserError(f"{fmt} bit depth must be 8 or 16, got {bits}")
+    check_bits(bits, f"{fmt} bit depth")
     dtype = np.uint8 if bits == 8 else np.uint16
     return np.round(np.clip(_to_hwc(image), 0.0, 1.0) * np.iinfo(dtype).max).astype(dtype)
 

@@ -171,10 +171,15 @@ def opengl_to_directx(n: torch.Tensor) -> torch.Tensor:
 directx_to_opengl = opengl_to_directx
 
 
+#: Tangent-space normal map conventions: +Y up the image (OpenGL: glTF, Blender, Unity, Godot) or down
+#: (DirectX: Unreal, Substance).
+NORMAL_CONVENTIONS = ("opengl", "directx")
+
+
 def convert_normal_convention(n: torch.Tensor, source: str, target: str) -> torch.Tensor:
     """Convert normals between ``"opengl"`` and ``"directx"``."""
     for c in (source, target):
-        if c not in ("opengl", "directx"):
+        if c not in NORMAL_CONVENTIONS:
             raise MapError(f"unknown normal convention {c!r}; use opengl or directx")
     return n if source == target else opengl_to_directx(n)
 

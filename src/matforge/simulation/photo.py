@@ -20,6 +20,7 @@ import numpy as np
 import torch
 
 from matforge.errors import UserError
+from matforge.io.images import check_bits
 from matforge.materials.maps import MaterialMaps, decode_photo, encode_photo
 from matforge.render.flash import PAPER, RenderSettings, render, surface_points
 
@@ -99,8 +100,7 @@ def auto_exposure(maps: MaterialMaps, settings: RenderSettings = PAPER, *,
 
 def quantise(encoded: torch.Tensor, bits: int) -> np.ndarray:
     """Encoded values ``(1, 3, H, W)`` in [0, 1] to an ``H x W x 3`` (RGB) uint8 or uint16 array."""
-    if bits not in (8, 16):
-        raise UserError(f"bits must be 8 or 16, got {bits!r}")
+    check_bits(bits, "bits")
     top = (1 << bits) - 1
     q = torch.round(encoded.clamp(0.0, 1.0) * top)[0].permute(1, 2, 0).numpy()
     return q.astype(np.uint8 if bits == 8 else np.uint16)
@@ -135,8 +135,7 @@ def flash_photo(maps: MaterialMaps, settings: RenderSettings = PAPER, *, noise_s
     _check_single(maps)
     if not noise_std >= 0.0:
         raise UserError(f"noise_std must be >= 0, got {noise_std!r}")
-    if bits not in (8, 16):
-        raise UserError(f"bits must be 8 or 16, got {bits!r}")
+    check_bits(bits, "bits")
     clean = render(maps, settings)
     if auto_expose:
         # The render is linear in 2^exposure, so scaling it equals rendering with auto_exposure's settings.
