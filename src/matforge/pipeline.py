@@ -247,7 +247,6 @@ def _capture_into(stage: Path, out: Path, opts: CaptureOptions, linear, prepared
     from matforge import sizing
     from matforge.eval.metrics import imprint_scores, seam_scores
     from matforge.export import export_all
-    from matforge.viewer.report import write_report
 
     mode = enlarge_mode(opts)
     scores: dict = {}
@@ -284,16 +283,14 @@ def _capture_into(stage: Path, out: Path, opts: CaptureOptions, linear, prepared
                          displacement=opts.displacement, periodic=opts.tileable, overwrite=True)
     files = [p for paths in written.values() for p in paths]
     timings["export_s"] = time.perf_counter() - t
-    files.append(add_viewer(stage, maps, settings, photo=prepared, tiling=2 if opts.tileable else 1))
     timings["total_s"] = time.perf_counter() - t0
     curves = None
     if opts.method == "gan":
         from matforge.methods.egsr2020.training import CURVES_NAME
 
         curves = stage / "model" / CURVES_NAME
-    write_report(stage, photo=linear, prepared=prepared, maps=_at_most(maps, VIEWER_MAX_SIDE), renders=renders,
-                 curves_png=curves if curves is not None and curves.is_file() else None, timings=timings,
-                 config=record)
+    files += finish_result(stage, maps, settings, config=record, photo=linear, prepared=prepared, renders=renders,
+                           timings=timings, curves=curves, tiling=2 if opts.tileable else 1)
     write_json(stage / "timings.json", timings)
     outdir.commit(stage, out)
     return {"out": str(out), "files": [str(f) for f in files], "timings": timings, "size": list(maps.shape[1:]),
@@ -326,18 +323,29 @@ def _recover(prepared: torch.Tensor, settings, opts: CaptureOptions, record: dic
     return maps
 
 
-def add_viewer(stage: Path, maps, settings=None, *, photo=None, tiling: int = 1,
-               title: str = "matforge material") -> Path:
-    """``viewer.html`` for a result folder (every command writes one, so ``matforge view`` opens any result).
+def finish_result(stage: Path, maps, settings=None, *, config: dict, photo=None, prepared=None, renders=None,
+                  timings: dict | None = None, curves: Path | None = None, tiling: int = 1,
+                  title: str = "matforge material") -> list[Path]:
+    """The files every result folder has besides its maps and manifest: ``viewer.html`` and ``report.html``.
 
+    Every command calls it, so ``matforge view`` opens any result and every result has its report.
     ``settings`` are the renderer the maps were made for (default: the EGSR 2020 flash, also for scans,
     whose viewer relights the reflection); maps larger than :data:`VIEWER_MAX_SIDE` are subsampled.
     """
     from matforge.render.flash import PAPER
     from matforge.viewer.html import write_viewer
+    from matforge.viewer.report import write_report
 
-    return write_viewer(stage, _at_most(maps, VIEWER_MAX_SIDE), settings or PAPER, photo=photo,
-                        normal_convention="opengl", title=title, tiling=tiling)
+    settings = settings or PAPER
+    small = _at_most(maps, VIEWER_MAX_SIDE)
+    viewer = write_viewer(stage, small, settings, photo=prepared, normal_convention="opengl", title=title,
+                          tiling=tiling)
+    if renders is None:
+        renders = preview_renders(_at_most(maps, PREVIEW_MAX_SIDE), settings)
+    report = write_report(stage, photo=photo, prepared=prepared, maps=small, renders=renders,
+                          curves_png=curves if curves is not None and curves.is_file() else None,
+                          timings=timings or {}, config=config)
+    return [viewer, report]
 
 
 def _at_most(maps, max_side: int):
@@ -470,6 +478,7 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
                config={"model": model_record, "tta": tta, "tile": tile, "precision": precision,
                        "device": str(dev), "estimator": model.configs["estimator"].to_dict()["network"]},
                extra={"scan": info, "auxiliary": aux}, overwrite=True)
-    add_viewer(stage, maps, title="matforge scan")
+    finish_result(stage, maps, config={"model": model_record, "tta": tta, "tile": tile, "precision": precision},
+                  title="matforge scan")
     outdir.commit(stage, out)
     return out

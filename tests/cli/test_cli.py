@@ -262,7 +262,7 @@ def test_gan_capture_writes_2x_maps_and_a_reusable_model(gan_result, tmp_path):
     assert r.exit_code == 0, r.output
     side = np.asarray(Image.open(tmp_path / "x4" / "diffuse.png")).shape[:2]
     assert side == (4 * 320, 4 * 320)
-    assert (tmp_path / "x4" / "viewer.html").is_file()  # `matforge view` opens an expansion too
+    assert (tmp_path / "x4" / "viewer.html").is_file() and (tmp_path / "x4" / "report.html").is_file()
 
 
 def test_gan_photo_too_small_for_the_tiles(example, tmp_path):
@@ -437,8 +437,8 @@ def test_export_command_squares_and_presets_an_existing_result(heuristic_result,
 
 
 def test_every_command_result_opens_in_the_viewer(heuristic_result, example, tmp_path):
-    """capture, export, scan (and expand, in the GAN test) all leave a manifest and viewer.html, so `matforge view` opens
-    any result folder; the viewer's server accepts each."""
+    """capture, export, scan (and expand, in the GAN test) all leave a manifest, viewer.html and report.html, so
+    `matforge view` opens any result folder; the viewer's server accepts each."""
     from matforge.viewer.server import make_server
 
     scan_png = tmp_path / "scan.png"
@@ -448,6 +448,6 @@ def test_every_command_result_opens_in_the_viewer(heuristic_result, example, tmp
     r = invoke("export", heuristic_result, "-o", tmp_path / "exported", "--format", "png")
     assert r.exit_code == 0, r.output
     for folder in (heuristic_result, tmp_path / "exported", tmp_path / "scanned"):
-        assert (folder / "manifest.json").is_file() and (folder / "viewer.html").is_file(), folder
+        assert all((folder / f).is_file() for f in ("manifest.json", "viewer.html", "report.html")), folder
         server = make_server(folder)
         server.server_close()

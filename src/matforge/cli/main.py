@@ -302,7 +302,7 @@ def expand(
     from matforge.methods.egsr2020.inference import expand as run_expand
     from matforge.methods.egsr2020.model_io import load_generator
     from matforge.export import check_request
-    from matforge.pipeline import SCALES, add_viewer, resolve_device, synthesis_progress
+    from matforge.pipeline import SCALES, finish_result, resolve_device, synthesis_progress
 
     check_request(_formats(formats), name, _formats(preset_export or ""))
     if scale not in SCALES[1:]:
@@ -322,7 +322,7 @@ def expand(
                config={"model": str(model), "photo": {"path": str(photo), **info}, "scale": scale},
                renderer_settings=settings.to_dict(), name=name, presets=_formats(preset_export or ""),
                overwrite=True)
-    add_viewer(stage, maps.to("cpu"), settings)
+    finish_result(stage, maps.to("cpu"), settings, config={"model": str(model), "scale": scale}, photo=linear)
     outdir.commit(stage, out)
     typer.echo(f"wrote {out}")
 
@@ -410,7 +410,7 @@ def export_cmd(
     from matforge.io.images import check_bits
     from matforge.io import outdir
     from matforge.io.mapset import read_map_set
-    from matforge.pipeline import MAX_OUTPUT_SIZE, MIN_OUTPUT_SIZE, add_viewer
+    from matforge.pipeline import MAX_OUTPUT_SIZE, MIN_OUTPUT_SIZE, finish_result
     from matforge.sizing import square
 
     fmts = _formats(format)
@@ -432,7 +432,8 @@ def export_cmd(
     export_all(maps, stage, formats=list(fmts), bits=bits, normal_convention=normal, config=config,
                renderer_settings=manifest.get("renderer", {}), name=name, presets=presets,
                displacement=displacement, periodic=tileable and output_size is None, overwrite=True)
-    add_viewer(stage, maps, _renderer_of(manifest), tiling=2 if tileable and output_size is None else 1)
+    finish_result(stage, maps, _renderer_of(manifest), config=config,
+                  tiling=2 if tileable and output_size is None else 1)
     outdir.commit(stage, out)
     typer.echo(f"wrote {out}")
 
