@@ -34,11 +34,11 @@ import time
 from pathlib import Path
 
 import torch
-import torch.nn.functional as F
 
-from matforge.eval.metrics import rmse
-from matforge.materials.maps import MaterialMaps, linear_to_srgb, normalize
-from matforge.simulation.photo import auto_exposure, flash_photo, novel_lights, render_condition, to_linear
+from matforge.eval.bench import area_downsample_maps
+from matforge.eval.metrics import novel_light_rmse as novel_rmse
+from matforge.materials.maps import MaterialMaps
+from matforge.simulation.photo import auto_exposure, flash_photo, to_linear
 from matforge.materials.procedural import preset as material
 from matforge.methods.egsr2020.config import FAST, PAPER, TrainConfig
 from matforge.methods.egsr2020.inference import synthesize
@@ -114,30 +114,11 @@ CANDIDATES: dict[str, TrainConfig] = {
 }
 
 
-def downsample_maps(maps: MaterialMaps) -> MaterialMaps:
-    """Area-average 2x: maps averaged over 2x2 blocks, normals averaged then renormalised."""
-    pool = lambda t: F.avg_pool2d(t, 2)  # noqa: E731
-    return MaterialMaps(diffuse=pool(maps.diffuse), specular=pool(maps.specular), roughness=pool(maps.roughness),
-                        height=pool(maps.height), normal=normalize(pool(maps.normal)))
-
-
-def novel_rmse(pred: MaterialMaps, pred_settings: RenderSettings, true: MaterialMaps,
-               true_settings: RenderSettings) -> float:
-    """Mean over the novel conditions of the sRGB RMSE between renders (clamped to [0, 1])."""
-    errors = []
-    with torch.no_grad():
-        for c in novel_lights():
-            a = linear_to_srgb(render_condition(pred, c, pred_settings))
-            b = linear_to_srgb(render_condition(true, c, true_settings))
-            errors.append(float(rmse(a, b).mean()))
-    return sum(errors) / len(errors)
-
-
 def gan_rmse(generator: Generator, photo: torch.Tensor, cfg: TrainConfig, true: MaterialMaps,
              exposed: RenderSettings) -> float:
     maps = synthesize(generator, photo, settings=cfg.render_settings())
     if not cfg.network.pixel_aligned:
-        maps = downsample_maps(maps)
+        maps = area_downsample_maps(maps)
     return novel_rmse(maps, cfg.render_settings(), true, exposed)
 
 

@@ -21,8 +21,9 @@ import argparse
 
 import torch
 
-from bench_fast_preset import novel_rmse
-from matforge.materials.maps import MaterialMaps, height_to_normal, linear_to_srgb, normalize
+from matforge.eval.metrics import cross_position_statistic as cross_statistic
+from matforge.eval.metrics import novel_light_rmse as novel_rmse
+from matforge.materials.maps import MaterialMaps, height_to_normal, normalize
 from matforge.simulation.photo import auto_exposure, flash_photo, to_linear
 from matforge.materials.procedural import PRESETS, preset
 from matforge.methods.heuristic import HEIGHT_RELIEF, heuristic_maps
@@ -54,30 +55,6 @@ def refine(h: MaterialMaps, photo: torch.Tensor, lam: float, steps: int = 200) -
     with torch.no_grad():
         d, s, r, n = maps()
         return MaterialMaps(diffuse=d, specular=s, roughness=r, normal=n)
-
-
-def mean_std(srgb: torch.Tensor) -> torch.Tensor:
-    """Per-channel mean and standard deviation of ``(B, 3, H, W)``, ``(B, 6)``."""
-    return torch.cat([srgb.mean((-2, -1)), srgb.std((-2, -1))], 1)
-
-
-def cross_statistic(maps: MaterialMaps, photo: torch.Tensor, tile: int = 64, pairs: int = 150,
-                    stats=mean_std) -> float:
-    """Mean over random tile pairs (A, B) of |stats(A's maps rendered at B's view) − stats(photo's B)|,
-    both clamped to [0, 1] and sRGB-encoded."""
-    size = photo.shape[-1]
-    pts = surface_points(*photo.shape[-2:], pixel_centers=PAPER.pixel_centers)
-    g = torch.Generator().manual_seed(0)
-    total = 0.0
-    with torch.no_grad():
-        for _ in range(pairs):
-            ra, ca, rb, cb = torch.randint(0, size - tile, (4,), generator=g).tolist()
-            a = (Ellipsis, slice(ra, ra + tile), slice(ca, ca + tile))
-            b = (Ellipsis, slice(rb, rb + tile), slice(cb, cb + tile))
-            fake = shade(maps.diffuse[a], maps.specular[a], maps.roughness[a], maps.normal[a], pts[b], PAPER)
-            total += float((stats(linear_to_srgb(fake.clamp(0, 1))) - stats(linear_to_srgb(photo[b].clamp(0, 1))))
-                           .abs().mean())
-    return total / pairs
 
 
 def main() -> None:

@@ -25,8 +25,8 @@ import argparse
 
 import torch
 
-from bench_fast_preset import novel_rmse
-from bench_heuristic_limits import cross_statistic
+from matforge.eval.metrics import cross_position_statistic as cross_statistic
+from matforge.eval.metrics import novel_light_rmse as novel_rmse
 from matforge.materials.maps import height_to_normal, luminance
 from matforge.simulation.photo import auto_exposure, flash_photo, to_linear
 from matforge.materials.procedural import PRESETS, preset

@@ -277,3 +277,22 @@ def test_imprint_scores_cover_four_maps():
     with pytest.raises(UserError):
         from matforge.eval.metrics import flash_imprint
         flash_imprint(torch.zeros(1, 3, 64, 64))
+
+
+def test_novel_light_rmse_and_the_cross_position_statistic():
+    """novel_light_rmse with one settings object is render_errors' mean RMSE; the cross-position statistic of a
+    uniform plane's own maps against its photo is zero, and positive for maps of another material."""
+    from matforge.eval.metrics import cross_position_statistic, novel_light_rmse, render_errors
+    from matforge.materials import procedural
+    from matforge.render.flash import PAPER, render
+
+    true = procedural.preset("denim", 96)
+    pred = procedural.preset("linen", 96)
+    assert novel_light_rmse(pred, PAPER, true, PAPER) == pytest.approx(
+        render_errors(pred, true, PAPER, lpips_net=None)["mean/rmse_srgb"], rel=1e-6)
+    flat = MaterialMaps(diffuse=torch.full((1, 3, 96, 96), 0.4), specular=torch.full((1, 1, 96, 96), 0.04),
+                        roughness=torch.full((1, 1, 96, 96), 0.5), normal=torch.tensor([0.0, 0, 1]).view(1, 3, 1, 1)
+                        .expand(1, 3, 96, 96).contiguous())
+    photo = render(flat, PAPER)
+    assert cross_position_statistic(flat, photo, tile=32, pairs=20) < 1e-6
+    assert cross_position_statistic(pred, photo, tile=32, pairs=20) > 0.01

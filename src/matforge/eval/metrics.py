@@ -101,6 +101,43 @@ def lpips(a: torch.Tensor, b: torch.Tensor, net: str = "alex") -> torch.Tensor:
         return model(a, b, normalize=True)
 
 
+def novel_light_rmse(pred: MaterialMaps, pred_settings: RenderSettings, true: MaterialMaps,
+                     true_settings: RenderSettings) -> float:
+    """Mean over the novel conditions of the sRGB RMSE between renders (clamped to [0, 1]), each set of maps
+    with its own settings (a method's renderer beside the photo's exposed one)."""
+    with torch.no_grad():
+        rp, rt = render_novel(pred, pred_settings), render_novel(true, true_settings)
+    errors = [float(rmse(linear_to_srgb(rp[k]), linear_to_srgb(rt[k])).mean()) for k in rp]
+    return sum(errors) / len(errors)
+
+
+def _mean_std(srgb: torch.Tensor) -> torch.Tensor:
+    """Per-channel mean and standard deviation of ``(B, 3, H, W)``, ``(B, 6)``."""
+    return torch.cat([srgb.mean((-2, -1)), srgb.std((-2, -1))], 1)
+
+
+def cross_position_statistic(maps: MaterialMaps, photo: torch.Tensor, settings: RenderSettings = PAPER, *,
+                             tile: int = 64, pairs: int = 150, stats=_mean_std) -> float:
+    """Mean over random tile pairs (A, B) of |stats(A's maps rendered at B's view and light) − stats(the
+    photo's B)|, both clamped to [0, 1] and sRGB-encoded (a stationary material's maps should render
+    anywhere as the photo looks there)."""
+    from matforge.render.flash import shade, surface_points
+
+    size = photo.shape[-1]
+    pts = surface_points(*photo.shape[-2:], pixel_centers=settings.pixel_centers)
+    g = torch.Generator().manual_seed(0)
+    total = 0.0
+    with torch.no_grad():
+        for _ in range(pairs):
+            ra, ca, rb, cb = torch.randint(0, size - tile, (4,), generator=g).tolist()
+            a = (Ellipsis, slice(ra, ra + tile), slice(ca, ca + tile))
+            b = (Ellipsis, slice(rb, rb + tile), slice(cb, cb + tile))
+            fake = shade(maps.diffuse[a], maps.specular[a], maps.roughness[a], maps.normal[a], pts[b], settings)
+            total += float((stats(linear_to_srgb(fake.clamp(0, 1))) - stats(linear_to_srgb(photo[b].clamp(0, 1))))
+                           .abs().mean())
+    return total / pairs
+
+
 def render_errors(pred: MaterialMaps, true: MaterialMaps, settings: RenderSettings = PAPER, *,
                   conditions: tuple[Condition, ...] = NOVEL_CONDITIONS,
                   lpips_net: str | None = "alex") -> dict[str, float]:
