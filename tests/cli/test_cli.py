@@ -152,6 +152,7 @@ def test_bad_photos_get_one_line(case, tmp_path):
     (["--name", "../escape"], "--name"),
     (["--displacement", "0.01", "--formats", "png,gltf"], "add usd"),
     (["--devices", "cuda:0"], "CUDA GPU"),
+    (["--threads", "0"], "--threads"),
     (["--displacement", "3", "--formats", "png,usd"], "(0, 1]"),
 ])
 def test_wrong_arguments(args, fragment, example, tmp_path):

@@ -384,8 +384,7 @@ def _renderer_of(manifest: dict):
     if not isinstance(recorded, dict):
         return None
     try:
-        fields = {k: tuple(v) if isinstance(v, list) else v for k, v in recorded.items()}
-        return RenderSettings(**fields)
+        return RenderSettings.from_dict(recorded)
     except (TypeError, ValueError):
         return None
 

@@ -142,7 +142,8 @@ def export_all(maps: MaterialMaps, out_dir: str | os.PathLike, formats=("png",),
         targets.append(out_dir / PREVIEW_NAME)
     ensure_absent(targets, overwrite)
 
-    engine = engine_maps(maps, periodic=periodic)
+    needs_engine = set_formats or presets or any(f in formats for f in ("gltf", "glb", "usd"))
+    engine = engine_maps(maps, periodic=periodic) if needs_engine else None
     written: dict[str, list[Path]] = {}
     entries: list[dict] = []
     if set_formats:

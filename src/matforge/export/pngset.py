@@ -142,6 +142,9 @@ def write_png_set(maps: MaterialMaps, out_dir: str | os.PathLike, *, bits: int =
                   overwrite)
     written, jobs = [], []
     files = _map_files(maps, normal_convention, name, engine or engine_maps(maps, periodic=periodic))
+    # sRGB-encoded once per map, whatever number of integer formats is written
+    encoded = {m.stem: linear_to_srgb(torch.from_numpy(m.data)).numpy() if m.srgb else m.data
+               for m in files} if any(f != "exr" for f in formats) else {}
     for fmt in formats:
         for m in files:
             path = out_dir / f"{m.stem}.{EXTENSION[fmt]}"
@@ -149,7 +152,7 @@ def write_png_set(maps: MaterialMaps, out_dir: str | os.PathLike, *, bits: int =
                 jobs.append(lambda path=path, data=m.data: write_exr(path, data, overwrite=overwrite))
                 depth, color_space = 32, "linear"
             else:
-                data = linear_to_srgb(torch.from_numpy(m.data)).numpy() if m.srgb else m.data
+                data = encoded[m.stem]
                 depth = 8 if fmt == "jpeg" else (16 if m.map == "height" else bits)
                 if fmt == "png":
                     jobs.append(lambda path=path, data=data, depth=depth: write_png(path, data, depth,

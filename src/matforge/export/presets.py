@@ -145,8 +145,8 @@ def write_preset(maps: MaterialMaps, out_dir: str | os.PathLike, preset: str, en
     spec = PRESETS[preset]
     if spec.gltf:
         written = []
-        for suffix, gltf_bits in ((".glb", 8), (".gltf", 8)):
-            for e in write_gltf(maps, folder / f"{name}{suffix}", bits=gltf_bits, periodic=periodic, engine=engine,
+        for suffix in (".glb", ".gltf"):
+            for e in write_gltf(maps, folder / f"{name}{suffix}", periodic=periodic, engine=engine,
                                 overwrite=overwrite):
                 e.update(file=f"{preset}/{e['file']}", preset=preset)
                 written.append(e)

@@ -47,7 +47,7 @@ def acquire(out: Path) -> Path:
     lock = lock_path(out)
     lock.parent.mkdir(parents=True, exist_ok=True)
     me = {"pid": os.getpid(), "host": socket.gethostname()}
-    for _ in range(2):
+    for attempt in range(2):
         try:
             fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
         except FileExistsError:
@@ -62,6 +62,8 @@ def acquire(out: Path) -> Path:
                 where = f"process {pid}" + ("" if host == me["host"] else f" on {host}")
                 raise UserError(f"output folder {out} is in use by another matforge run ({where}); wait for it to "
                                 f"finish or choose another -o (delete {lock.name} if that run is gone)") from None
+            if attempt:  # taken over once already and re-created meanwhile: another run got there first
+                raise UserError(f"output folder {out} is in use by another matforge run; choose another -o") from None
             print(f"warning: taking over {lock}, left by a run that is gone (process {pid})", file=sys.stderr)
             lock.unlink(missing_ok=True)
             continue

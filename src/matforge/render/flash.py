@@ -73,6 +73,15 @@ class RenderSettings:
     def replace(self, **changes) -> "RenderSettings":
         return dataclasses.replace(self, **changes)
 
+    @classmethod
+    def from_dict(cls, d: dict) -> "RenderSettings":
+        """The settings :meth:`to_dict` wrote (JSON lists back to tuples); ``ValueError`` for bad values."""
+        d = dict(d)
+        for k in ("light_position", "light_direction"):
+            if k in d:
+                d[k] = tuple(d[k])
+        return cls(**d)
+
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 

@@ -57,13 +57,6 @@ def save_generator(generator: Generator, path: str | Path, config: TrainConfig) 
     return path
 
 
-def _settings_from_dict(d: dict) -> RenderSettings:
-    d = dict(d)
-    for k in ("light_position", "light_direction"):
-        if k in d:
-            d[k] = tuple(d[k])
-    return RenderSettings(**d)
-
 
 def load_generator(path: str | Path, device: str | torch.device = "cpu") -> tuple[Generator, dict]:
     """Load a saved generator; ``path`` is ``model.safetensors`` or the folder holding it.
@@ -99,5 +92,5 @@ def load_generator(path: str | Path, device: str | torch.device = "cpu") -> tupl
     except RuntimeError as e:
         raise UserError(f"the weights in {path} do not match its model.json ({str(e).splitlines()[0]})") from e
     generator.requires_grad_(False).eval().to(device)
-    meta = {**meta, "network": network, "settings": _settings_from_dict(meta["renderer"]["settings"])}
+    meta = {**meta, "network": network, "settings": RenderSettings.from_dict(meta["renderer"]["settings"])}
     return generator, meta
