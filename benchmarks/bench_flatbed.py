@@ -36,7 +36,8 @@ from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps
 from matforge.eval.flatbed import KINDS, SCALAR_MAPS, render_metrics, scanner_spread
 from matforge.methods.flatbed.families import ALL_FAMILIES, generate_material
-from matforge.methods.flatbed.infer import estimate, file_sha256, load_model
+from matforge.methods.flatbed.infer import estimate
+from matforge.methods.flatbed.model_io import file_sha256, load_model
 from matforge.methods.flatbed.scanners import SCANNERS, directional_scan, random_scanner
 
 

@@ -12,7 +12,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "matforge"
 #: Lowest first; a unit is a top-level module or package, or a sub-package of materials and methods.
 LAYERS = [
     ["_version", "errors", "_callable"],
-    ["devices", "threads"],
+    ["devices", "threads", "progress"],
     ["materials.maps"],
     ["materials.procedural", "materials.derived", "imaging", "quilting", "perceptual"],
     ["render"],

@@ -88,7 +88,8 @@ def scan(image: str | os.PathLike | torch.Tensor, model: str | os.PathLike | Non
         tta: average over the 8 flips and rotations.
         tile: tile side for large scans (default: the estimator's).
     """
-    from matforge.methods.flatbed.infer import DEFAULT_TILE, estimate, load_model, read_scan
+    from matforge.methods.flatbed.infer import DEFAULT_TILE, estimate, read_scan
+    from matforge.methods.flatbed.model_io import load_model
 
     flatbed = load_model(model)
     if not isinstance(image, torch.Tensor):

@@ -444,8 +444,8 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
     from matforge.export import export_all
     from matforge.io.images import write_png
     from matforge.methods.flatbed.ddp import resolve_device
-    from matforge.methods.flatbed.infer import (DEFAULT_TILE, MIN_TILE, PRECISIONS, SHIPPED_MODEL, estimate,
-                                                 file_sha256, load_model, read_scan, resolve_model_path)
+    from matforge.methods.flatbed.infer import DEFAULT_TILE, MIN_TILE, PRECISIONS, estimate, read_scan
+    from matforge.methods.flatbed.model_io import SHIPPED_MODEL, file_sha256, load_model, resolve_model_path
 
     out = Path(out_dir)
     tile = DEFAULT_TILE if tile is None else tile

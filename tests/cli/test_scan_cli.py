@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 from matforge.cli.main import app
 from matforge.io.images import read_image, write_png
 from matforge.methods.flatbed.families import generate_material
-from matforge.methods.flatbed.infer import SHIPPED_MODEL
+from matforge.methods.flatbed.model_io import SHIPPED_MODEL
 from matforge.methods.flatbed.scanners import directional_scan, random_scanner
 
 runner = CliRunner()

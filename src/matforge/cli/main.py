@@ -517,13 +517,19 @@ _command("train-scan")(train_scan)
 _command("train-flatbed", hidden=True)(train_scan)
 
 
+#: The photo methods `matforge bench` runs by default.
+DEFAULT_BENCH_METHODS = "flat,heuristic,stationary-base,stationary,fast"
+
+
 @_command()
 def bench(
-    suite: str = typer.Option(..., help="procedural, supertuxkart, glmark2 or photos."),
-    methods: str = typer.Option("flat,heuristic,stationary-base,stationary,fast",
+    suite: str = typer.Option(..., help="Photo suites: procedural, supertuxkart, glmark2, photos; scan suites "
+                                         "(flatbed 2025): scans-procedural, scans-supertuxkart, scans-lace."),
+    methods: str = typer.Option(DEFAULT_BENCH_METHODS,
                                 help="Comma-separated: flat, heuristic, stationary (the default capture), "
                                      "stationary-base (its base alone), stationary-tileable, fast, paper, "
-                                     "pixel-aligned, brute-force, joint-quilt, ablation-*."),
+                                     "pixel-aligned, brute-force, joint-quilt, ablation-*. On scan suites: raw, "
+                                     "classical, constant, suite-constant, flatbed, flatbed-ship."),
     budget: str = typer.Option("120", help="Wall-clock seconds per learned capture; several: 60,120."),
     out: Path = typer.Option(..., "-o", "--out", help="Output folder (results.json, report.md, figures)."),
     size: Optional[int] = typer.Option(None, help="Side of the suite's photos."),
@@ -533,10 +539,20 @@ def bench(
     device: str = typer.Option("auto", help="cpu, cuda or auto."),
     threads: Optional[int] = typer.Option(None, help="torch CPU threads during the run."),
     force: bool = typer.Option(False, help="Replace existing results."),
+    model: Optional[Path] = typer.Option(None, help="Flatbed model for the `flatbed` method on scan suites "
+                                                    "(default: the shipped one)."),
 ) -> None:
     """Benchmark methods on a suite with ground truth: metrics, report and figures."""
     from matforge.eval.bench import bench_command
+    from matforge.eval.scans import SCAN_SUITES, scan_bench_command
 
+    if suite in SCAN_SUITES:
+        if methods == DEFAULT_BENCH_METHODS:
+            methods = "raw,classical,constant,suite-constant,flatbed"
+        path = scan_bench_command(suite, methods, out, size=size, limit=limit, force=force, model=model,
+                                  threads=threads)
+        typer.echo(f"wrote {path}")
+        return
     path = bench_command(suite, methods, budget, out, size=size, limit=limit, force=force, device=device,
                          threads=threads, seed=seed)
     typer.echo(f"wrote {path}")

@@ -37,7 +37,8 @@ from matforge.errors import UserError
 from matforge.eval.metrics import angular_error_deg, lpips, rmse
 from matforge.perceptual.weights import FETCH_HINT, weight_path
 from matforge.materials.maps import MaterialMaps, linear_to_srgb, normalize
-from matforge.methods.flatbed.infer import FlatbedModel, estimate
+from matforge.methods.flatbed.infer import estimate
+from matforge.methods.flatbed.model_io import FlatbedModel
 from matforge.methods.flatbed.scanners import Scanner, directional_scan
 from matforge.render.flash import SCANNER
 from matforge.render.thin_layer import thin_layer_reflection, thin_layer_transmission

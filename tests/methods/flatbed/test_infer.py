@@ -16,15 +16,15 @@ from matforge.io.images import write_png
 from matforge.io.mapset import read_map_set
 from matforge.materials.maps import height_to_normal
 from matforge.methods.flatbed import config as config_mod
-from matforge.methods.flatbed import infer
 from matforge.methods.flatbed.config import SHIP
 from matforge.methods.flatbed.data import ScanDataset
 from matforge.methods.flatbed.estimator import build_estimator
 from matforge.methods.flatbed.families import generate_material
 from matforge.methods.flatbed.generators import ImageGenerator
-from matforge.methods.flatbed.infer import (DIHEDRAL, MODEL_NAME, SHIPPED_MODEL, FlatbedModel, blend_weights, estimate,
-                                            inverse_image, inverse_normals, load_model, tile_windows,
-                                            transform_image, transform_normals)
+from matforge.methods.flatbed import model_io
+from matforge.methods.flatbed.infer import (DIHEDRAL, blend_weights, estimate, inverse_image, inverse_normals,
+                                            tile_windows, transform_image, transform_normals)
+from matforge.methods.flatbed.model_io import MODEL_NAME, SHIPPED_MODEL, FlatbedModel, load_model
 from matforge.methods.flatbed.scanners import directional_scan, random_scanner
 from matforge.methods.flatbed.train import train_command
 
@@ -83,7 +83,7 @@ def test_missing_model_says_how_to_train(tmp_path, monkeypatch):
     bad.write_bytes(b"not a model")
     with pytest.raises(UserError, match="matforge train-scan"):
         scan_command(tmp_path / "scan.png", tmp_path / "out", bad)
-    monkeypatch.setattr(infer, "SHIPPED_MODEL", tmp_path / "absent.safetensors")
+    monkeypatch.setattr(model_io, "SHIPPED_MODEL", tmp_path / "absent.safetensors")
     with pytest.raises(UserError, match="no shipped model.*matforge train-scan"):
         load_model()
 

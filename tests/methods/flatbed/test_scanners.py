@@ -9,9 +9,9 @@ import torch
 
 from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps
-from matforge.methods.flatbed.scanners import (DIFFUSE_REFERENCE, SCANNERS, Scanner, backlit_scan, blackbody_tint,
-                                               diffuse_scan, directional_scan, hemisphere_directions, random_scanner,
-                                               simulate_scans)
+from matforge.methods.flatbed.scanners import (DIFFUSE_REFERENCE, LID_ALBEDO, SCANNERS, Scanner, backlit_scan,
+                                               blackbody_tint, diffuse_scan, directional_scan, hemisphere_directions,
+                                               random_scanner, simulate_scans)
 
 
 def _flat(albedo: float = 0.5, specular: float = 0.0, roughness: float = 0.5, opacity: float = 1.0,
@@ -95,6 +95,10 @@ def test_random_scanners_span_the_ranges():
     assert all(min(abs(s.azimuth_deg - 90), abs(s.azimuth_deg - 270)) <= 10 for s in scanners)
     assert {s.azimuth_deg < 180 for s in scanners} == {True, False}
     assert len({round(s.gamma, 3) for s in scanners}) > 50
+    assert {s.lid for s in scanners} == {"white", "black", None}
+    assert {s.tone for s in scanners} == {"gamma", "srgb"}
+    assert 20 < sum(s.jpeg_quality > 0 for s in scanners) < 80
+    assert all(0 <= s.lamp_spread_deg <= 70 and 0 <= s.glass_reflectance <= 0.1 for s in scanners)
     with pytest.raises(UserError):
         Scanner("bad", elevation_deg=0.0)
 
@@ -105,3 +109,72 @@ def test_simulate_scans_gives_all_three():
     out = simulate_scans(_flat(0.5, transmittance=0.3), SCANNERS["ccd_photo"], samples=(2, 4))
     assert set(out) == {"scan", "backlit_scan", "diffuse_scan"}
     assert all(v.shape == (1, 3, 8, 8) and 0 <= float(v.min()) and float(v.max()) <= 1 for v in out.values())
+
+
+@pytest.mark.parametrize("lid", ["white", "black"])
+def test_uniform_thin_sheet_matches_the_closed_form(lid):
+    """A uniform, flat, matte thin sheet (opacity O, transmittance T, albedo A) on the glass under a linear lamp,
+    lid L behind it: the sensor reads E · sin e · (O · A + L · τ²) · (1 + R · O · A), τ = (1 − O) + O · T · A —
+    the lamp's reflection, the lid seen through the sheet, the glass's glare (module docstring)."""
+    el, refl, o, t, a = 50.0, 0.08, 0.7, 0.4, 0.6
+    s = Scanner("t", elevation_deg=el, lamp_spread_deg=40.0, gamma=1.0, glass_reflectance=refl, lid=lid,
+                lid_gap_px=3.0)
+    img = directional_scan(_flat(a, opacity=o, transmittance=t, size=32), s)
+    tau = (1 - o) + o * t * a
+    closed = math.sin(math.radians(el)) * (o * a + LID_ALBEDO[lid] * tau ** 2) * (1 + refl * o * a)
+    assert torch.allclose(img, torch.full_like(img, closed), rtol=1e-4)
+
+
+def test_lid_is_seen_through_holes_and_shadowed_by_the_gap():
+    """Through a narrow slot in an opaque sheet the sensor sees the white lid lit (gap 0); with the lid a few
+    pixels behind, the lamp's light through the slot lands beside it, in the sheet's shadow, so the slot looks
+    dark — and a black lid, or none, keeps the slot dark either way."""
+    maps = _flat(0.3, size=48)
+    maps.opacity[..., 22:26, :] = 0.0                              # a 4-row slot across the scan axis
+    lit = Scanner("t", elevation_deg=50.0, gamma=1.0, lid="white", lid_gap_px=0.0)
+    slot = directional_scan(maps, lit)[..., 23:25, :].mean().item()
+    assert slot == pytest.approx(LID_ALBEDO["white"] * math.sin(math.radians(50.0)), rel=1e-3)
+    shadowed = directional_scan(maps, lit.replace(lid_gap_px=12.0))[..., 23:25, :].mean().item()
+    assert shadowed < 0.05 * slot
+    for lid in ("black", None):
+        assert directional_scan(maps, lit.replace(lid=lid))[..., 23:25, :].mean().item() < 0.04
+
+
+def test_linear_lamp_keeps_flat_irradiance_and_widens_highlights():
+    """A linear lamp lights a flat Lambertian layer as its central direction does, but a shiny facet tilted along
+    the lamp's axis (away from the mirror direction of a single lamp) catches its highlight."""
+    s = Scanner("t", elevation_deg=55.0, gamma=1.0)
+    wide = s.replace(lamp_spread_deg=60.0, lamp_samples=9)
+    assert torch.allclose(directional_scan(_flat(0.5), wide), directional_scan(_flat(0.5), s), rtol=1e-5)
+    t = math.radians(18)
+    shiny = _flat(0.0, specular=0.5, roughness=0.12, normal=(math.sin(t), math.sin(math.radians(17)), 1.0))
+    assert directional_scan(shiny, wide).mean() > 3 * directional_scan(shiny, s).mean()
+    assert len(wide.lamp()) == 9 and all(abs(math.hypot(*d) - 1) < 1e-9 for d, _ in wide.lamp())
+
+
+def test_processing_sharpens_adds_seeded_noise_and_jpeg():
+    """Sharpening raises an edge's contrast; noise is reproducible with a seeded generator and differs between
+    seeds; JPEG changes the scan a little (quantised to 8 bits) but keeps it close."""
+    maps = _flat(0.5, size=32)
+    maps.diffuse[..., :, 16:] = 0.1
+    plain = directional_scan(maps, Scanner("s"))
+    sharp = directional_scan(maps, Scanner("s", sharpen=1.0))
+    assert sharp[..., 15].mean() > plain[..., 15].mean() and sharp[..., 16].mean() < plain[..., 16].mean()
+    noisy = Scanner("s", noise=0.01)
+    a = directional_scan(maps, noisy, torch.Generator().manual_seed(1))
+    b = directional_scan(maps, noisy, torch.Generator().manual_seed(1))
+    c = directional_scan(maps, noisy, torch.Generator().manual_seed(2))
+    assert torch.equal(a, b) and not torch.equal(a, c)
+    assert 0.002 < (a - plain).abs().mean() < 0.02
+    jpeg = directional_scan(maps, Scanner("s", jpeg_quality=70))
+    assert torch.equal(jpeg, torch.round(jpeg * 255) / 255)
+    assert 0 < (jpeg - plain).abs().mean() < 0.02
+
+
+def test_scanner_round_trips_through_a_dict():
+    s = SCANNERS["cis_office"]
+    assert Scanner.from_dict(s.to_dict()) == s
+    with pytest.raises(UserError):
+        Scanner("bad", lid="grey")
+    with pytest.raises(UserError):
+        Scanner("bad", jpeg_quality=120)

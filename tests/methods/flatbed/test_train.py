@@ -11,6 +11,7 @@ from safetensors import safe_open
 from matforge.errors import UserError
 from matforge.methods.flatbed import train as train_mod
 from matforge.methods.flatbed.ddp import DistContext
+from matforge.methods.flatbed.model_io import load_delighting
 from matforge.methods.flatbed.train import STATE_NAME, WEIGHTS_NAME, EstimatorStage, cosine_schedule, train
 
 from .helpers import tiny_config
@@ -93,3 +94,38 @@ def test_cosine_schedule():
         opt.step()
         sched.step()
     assert lrs[0] == pytest.approx(8e-4) and lrs[5] == pytest.approx(8e-4 * 0.55) and lrs[10] == pytest.approx(8e-5)
+
+
+def test_estimator_trains_on_the_delighting_models_outputs(tiny_data, tmp_path):
+    """With albedo_input "delit" the estimator's albedo image is the frozen M_D's output on the scan, as at
+    inference; without delighting weights it refuses, and a resume with other delighting weights refuses."""
+    train(tiny_config("delighting", steps=2), tiny_data, tmp_path / "delighting", ctx=CPU)
+    cfg = tiny_config(steps=2, albedo_input="delit")
+    with pytest.raises(UserError, match="delighting stage first"):
+        train(cfg, tiny_data, tmp_path / "est0", ctx=CPU)
+    net = load_delighting(tmp_path / "delighting")
+    assert not any(p.requires_grad for p in net.parameters())
+    stage = train_mod.EstimatorStage(cfg, CPU, net)
+    scan, sim = torch.rand(1, 3, 32, 32), torch.rand(1, 3, 32, 32)
+    with torch.no_grad():
+        expected = net(scan).clamp(0, 1)
+    assert torch.allclose(stage.albedo_image(scan, sim), expected)
+    result = train(cfg, tiny_data, tmp_path / "est", ctx=CPU, delighting=tmp_path / "delighting")
+    assert result.step == 2
+    train(tiny_config("delighting", steps=2, seed=1), tiny_data, tmp_path / "other", ctx=CPU)
+    with pytest.raises(UserError, match="another delighting model"):
+        train(cfg.replace(steps=3), tiny_data, tmp_path / "est", ctx=CPU, resume=True, delighting=tmp_path / "other")
+
+
+def test_runs_write_curves_and_validation_figures(tiny_data, tmp_path):
+    """Every checkpoint and the end redraw curves.png and validation.png and record held-out errors."""
+    from PIL import Image
+
+    result = train(tiny_config("delighting", steps=2, checkpoint_every=1), tiny_data, tmp_path, ctx=CPU)
+    assert [v["step"] for v in result.validation] == [1, 2]
+    assert {"val_delit_mae", "val_raw_scan_mae"} <= set(result.validation[-1])
+    for name in (train_mod.CURVES_FIGURE, train_mod.VALIDATION_FIGURE):
+        with Image.open(tmp_path / name) as im:
+            assert im.size[0] > 100 and im.size[1] > 100
+    est = train(tiny_config(steps=1), tiny_data, tmp_path / "est", ctx=CPU)
+    assert 0 <= est.validation[-1]["val_angular_deg"] <= 90

@@ -48,6 +48,10 @@ STAGES = ("delighting", "estimator")
 #: How the simulated diffuse scan is made (see :func:`matforge.methods.flatbed.scanners.diffuse_scan`).
 DIFFUSE_MODES = ("hemisphere", "analytic")
 
+#: The albedo image the estimator stage is fed: the trained delighting model's output on the scan (what
+#: inference gives it) or the simulated diffuse scan (exact, but never seen at inference).
+ALBEDO_INPUTS = ("delit", "simulated")
+
 
 @dataclass(frozen=True)
 class NetworkConfig:
@@ -200,6 +204,10 @@ class TrainConfig:
         seed: seeds the weights (the same on every rank), the data order and every augmentation.
         workers: DataLoader worker processes per rank.
         log_every, checkpoint_every: steps between loss records and checkpoints (0 = only at the end).
+        albedo_input: the estimator's albedo image, one of :data:`ALBEDO_INPUTS` (ours: ``"delit"``, so
+            the estimator trains on what inference feeds it; the supplementary does not say).
+        validate_every: steps between validation figures and errors on held-out materials (0 = only at
+            checkpoints and the end).
     """
 
     stage: str = "estimator"
@@ -220,8 +228,12 @@ class TrainConfig:
     workers: int = 4
     log_every: int = 50
     checkpoint_every: int = 1000
+    albedo_input: str = "delit"
+    validate_every: int = 0
 
     def __post_init__(self) -> None:
+        if self.albedo_input not in ALBEDO_INPUTS:
+            raise UserError(f"albedo_input must be one of {', '.join(ALBEDO_INPUTS)}, got {self.albedo_input!r}")
         if self.stage not in STAGES:
             raise UserError(f"stage must be one of {', '.join(STAGES)}, got {self.stage!r}")
         if self.batch < 1 or self.steps < 1:
@@ -287,9 +299,9 @@ SHIP = TrainConfig(
     discriminator=DiscriminatorConfig(widths=(16, 32, 64), cbam_reduction=4, patch_width=16, patch_layers=4),
     losses=LossWeights(style=0.0, paired=1.0),
     augment=AugmentConfig(crop=64, cutmix_warmup=200),
-    data=DataConfig(materials=384, size=128, scanners_per_material=2, shard_size=64),
+    data=DataConfig(materials=768, size=128, scanners_per_material=2, diffuse_mode="analytic", shard_size=64),
     batch=4,
-    steps=800,
+    steps=2000,
     min_lr_ratio=0.05,
     workers=0,
     log_every=10,

@@ -151,8 +151,8 @@ def _render(maps: MaterialMaps, index: int, cfg: DataConfig) -> tuple[dict[str, 
     gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + index)
     scanners = [random_scanner(gen, f"random_{index}_{k}") for k in range(cfg.scanners_per_material)]
     out = {
-        "scan": torch.cat([directional_scan(maps, s) for s in scanners]),
-        "backlit_scan": torch.cat([backlit_scan(maps, s) for s in scanners]),
+        "scan": torch.cat([directional_scan(maps, s, gen) for s in scanners]),
+        "backlit_scan": torch.cat([backlit_scan(maps, s, gen) for s in scanners]),
         "diffuse_scan": diffuse_scan(maps, mode=cfg.diffuse_mode, samples=cfg.hemisphere_samples)[0],
     }
     for name in MAP_NAMES:

@@ -1,23 +1,48 @@
 """Simulated flatbed scanners: directional, diffuse and back-lit scans of thin-layer materials.
 
 A scanner (``flatbed.md``, "Scanner geometry") looks straight down (orthographic) and lights the
-sample with one directional lamp at elevation 45°-65° whose azimuth lies along the scan axis (the
-image's y axis, the lamp ahead of or behind the sensor), give or take a few degrees. Models differ in
-lamp elevation and azimuth, colour temperature (a white balance calibrated for another illuminant),
-exposure, tone curve (a gamma) and optical blur.
+sample with a lamp at elevation 45°-65° whose azimuth lies along the scan axis (the image's y axis,
+the lamp ahead of or behind the sensor), give or take a few degrees. The model below adds what a real
+flatbed puts between the material and the file:
+
+- **A linear lamp.** The lamp is a tube across the bed (along x for a lamp on the y axis) that moves
+  with the sensor, so every row is lit from the same offset. Seen from a point of the sample it spans
+  the angles α ∈ [−``lamp_spread_deg``, +``lamp_spread_deg``] along its axis; a tube element at α
+  subtends a solid angle ∝ cos α dα, so the lamp is a cos α-weighted sum of directional lamps
+  l(α) = cos α · u + sin α · a (u the lamp's direction across the tube, a its axis), normalised so
+  that a flat white Lambertian layer reads the same as under the single lamp u (spread 0).
+- **The glass plate.** The sample lies on it; a parallel plate changes no direction (it shifts rays
+  sideways, which a translation-invariant lamp and an orthographic sensor do not show), so its visible
+  effect is the light the sample scatters back toward the sensor that the plate reflects onto the
+  sample again: ``glass_reflectance`` (both surfaces, ≈ 0.08 for float glass) times the sample's
+  albedo times that light spread over ``glass_glare_px`` (Gaussian σ, a few glass thicknesses).
+- **The lid** behind the sample, ``"white"`` or ``"black"`` (albedos :data:`LID_ALBEDO`) or None (an
+  open lid over a dark room). Light passes the sample where it has holes (1 − O) and through the
+  material (O · T · A, diffusely), lands on the lid ``lid_gap_px`` behind it — the holes' light
+  shifted by gap · l_xy / l_z away from the lamp, the transmitted light spread over the gap — and the
+  sensor sees the lid through the sample again: L · E · l_z · τ_lid · τ with τ = (1 − O) + O · T · A.
+  A uniform sheet thus scans as E · l_z · (O · A + L · τ²) (``tests``: the closed form).
+- **Processing**: white-balance tint, optical blur, clipping, the tone curve (``"gamma"``: x^(1/γ),
+  or ``"srgb"``), unsharp-mask sharpening, sensor noise (σ · √x, shot-noise-like, in encoded units),
+  8-bit quantisation and JPEG compression at ``jpeg_quality`` (0 = lossless).
+
+Functions:
 
 - :func:`directional_scan`: :func:`~matforge.render.thin_layer.thin_layer_reflection` under the
-  scanner's lamp (a :data:`~matforge.render.flash.SCANNER` variant).
+  scanner's lamp (a :data:`~matforge.render.flash.SCANNER` variant per lamp direction), plus glass
+  and lid, through the processing.
 - :func:`diffuse_scan`: a uniform hemisphere of light of radiance 1 ("diffuse" high-end scanners,
   the delighting target), either sampled — twice the mean of the directional renders over K stratified
   directions uniform in solid angle, a quadrature of ∫ f (n·l) dω that keeps the specular haze and the
   darkening of tilted facets that see less of the sky — or ``analytic``: O · A, a flat Lambertian
-  layer's exact value. Rendered by the neutral :data:`DIFFUSE_REFERENCE` scanner, so the target of
-  delighting is the same whichever scanner made the directional scan.
+  layer's exact value. Rendered by the neutral :data:`DIFFUSE_REFERENCE` scanner (no lid, no glass,
+  no processing), so the target of delighting is the same whichever scanner made the directional scan.
 - :func:`backlit_scan`: :func:`~matforge.render.thin_layer.thin_layer_transmission` with the light
-  below the sample, E · (O · T · A · |n·l| + (1 − O)).
+  below the sample (a transparency unit in the lid), E · (O · T · A · |n·l| + (1 − O)), through the
+  same processing.
 
-Scans are ``(B, 3, H, W)`` in [0, 1], encoded with the scanner's curve x^(1/γ).
+Scans are ``(B, 3, H, W)`` in [0, 1], encoded with the scanner's tone curve. Noise and JPEG make a
+scan depend on a generator (``gen``); without one it is seeded from the scanner's name.
 """
 
 from __future__ import annotations
@@ -30,7 +55,7 @@ import kornia
 import torch
 
 from matforge.errors import UserError
-from matforge.materials.maps import MaterialMaps
+from matforge.materials.maps import MaterialMaps, linear_to_srgb
 from matforge.render.flash import SCANNER, RenderSettings
 from matforge.render.thin_layer import thin_layer_reflection, thin_layer_transmission
 
@@ -62,60 +87,130 @@ def blackbody_tint(kelvin: float) -> tuple[float, float, float]:
     return tuple(c / r for c, r in zip(rgb(kelvin), ref))  # type: ignore[return-value]
 
 
+#: Albedo of the lids a scanner can have behind the sample (a white lid's diffuse reflectance, a black one's).
+LID_ALBEDO = {"white": 0.85, "black": 0.03}
+#: Tone curves of :func:`finish`.
+TONES = ("gamma", "srgb")
+
+
 @dataclass(frozen=True)
 class Scanner:
-    """One scanner model.
+    """One scanner model (module docstring). The defaults are an ideal one: a directional lamp, no glass,
+    no lid, no processing beyond the tone curve.
 
     Attributes:
         name: a label recorded with the data.
         elevation_deg: lamp elevation above the glass (45°-65° for common scanners).
         azimuth_deg: lamp azimuth in the sample plane, counter-clockwise from +x (image right); 90 = up
             the image (+y, the scan axis), 270 = down.
+        lamp_spread_deg: half the angle the linear lamp spans along its axis, seen from the sample
+            (0 = a directional lamp).
+        lamp_samples: directional lamps in the quadrature of a linear one.
         kelvin: colour temperature of the lamp as the white balance leaves it.
         exposure: exposure in stops.
-        gamma: the tone curve x^(1/γ).
+        gamma: the tone curve x^(1/γ) (``tone="gamma"``).
+        tone: ``"gamma"`` or ``"srgb"`` (the sRGB curve; ``gamma`` is then unused).
         blur_sigma: optical blur, Gaussian σ in pixels (0 = none).
+        glass_reflectance: fraction of the sample's light the glass sends back onto it (0 = no glass).
+        glass_glare_px: spread of that light over the sample, Gaussian σ in pixels.
+        lid: ``"white"``, ``"black"`` or None (no lid).
+        lid_gap_px: distance from the sample to the lid in pixels (the material's thickness).
+        sharpen: unsharp-mask amount on the encoded scan (σ 1 px; 0 = none).
+        noise: sensor noise σ · √x in encoded units (0 = none).
+        jpeg_quality: JPEG quality of the file (0 = lossless, no quantisation).
     """
 
     name: str
     elevation_deg: float = 55.0
     azimuth_deg: float = 90.0
+    lamp_spread_deg: float = 0.0
+    lamp_samples: int = 7
     kelvin: float = NEUTRAL_KELVIN
     exposure: float = 0.0
     gamma: float = 2.2
+    tone: str = "gamma"
     blur_sigma: float = 0.0
+    glass_reflectance: float = 0.0
+    glass_glare_px: float = 24.0
+    lid: str | None = None
+    lid_gap_px: float = 0.0
+    sharpen: float = 0.0
+    noise: float = 0.0
+    jpeg_quality: int = 0
 
     def __post_init__(self) -> None:
         if not 0.0 < self.elevation_deg <= 90.0:
             raise UserError(f"lamp elevation must be in (0, 90] degrees, got {self.elevation_deg}")
         if self.gamma <= 0 or self.blur_sigma < 0:
             raise UserError(f"gamma must be positive and blur non-negative, got {self.gamma}, {self.blur_sigma}")
+        if not 0.0 <= self.lamp_spread_deg < 90.0 or self.lamp_samples < 1:
+            raise UserError(f"the lamp spread must be in [0, 90) degrees with at least one sample, got "
+                            f"{self.lamp_spread_deg}, {self.lamp_samples}")
+        if self.tone not in TONES:
+            raise UserError(f"tone curve must be one of {', '.join(TONES)}, got {self.tone!r}")
+        if self.lid is not None and self.lid not in LID_ALBEDO:
+            raise UserError(f"lid must be {', '.join(LID_ALBEDO)} or None, got {self.lid!r}")
+        if not 0.0 <= self.glass_reflectance < 1.0 or self.glass_glare_px <= 0 or self.lid_gap_px < 0:
+            raise UserError("glass reflectance must be in [0, 1), the glare spread positive and the lid gap "
+                            "non-negative")
+        if self.sharpen < 0 or self.noise < 0 or not (self.jpeg_quality == 0 or 1 <= self.jpeg_quality <= 100):
+            raise UserError(f"sharpening and noise must be non-negative and JPEG quality 0 (off) or 1-100, got "
+                            f"{self.sharpen}, {self.noise}, {self.jpeg_quality}")
         blackbody_tint(self.kelvin)
 
     @property
     def light_direction(self) -> tuple[float, float, float]:
-        """Unit direction toward the lamp (x right, y up, z out of the glass)."""
+        """Unit direction toward the lamp (x right, y up, z out of the glass), across the tube."""
         el, az = math.radians(self.elevation_deg), math.radians(self.azimuth_deg)
         return (math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el))
 
+    def lamp(self) -> list[tuple[tuple[float, float, float], float]]:
+        """The linear lamp as (direction, weight) pairs: l(α) = cos α · u + sin α · a, weights ∝ cos α with
+        Σ w cos α = 1, so a flat layer receives the irradiance of the single lamp u."""
+        u = self.light_direction
+        if self.lamp_spread_deg == 0.0 or self.lamp_samples == 1:
+            return [(u, 1.0)]
+        az = math.radians(self.azimuth_deg)
+        a = (-math.sin(az), math.cos(az), 0.0)
+        spread, k = math.radians(self.lamp_spread_deg), self.lamp_samples
+        alphas = [spread * (2.0 * (i + 0.5) / k - 1.0) for i in range(k)]
+        norm = sum(math.cos(x) ** 2 for x in alphas)
+        return [(tuple(math.cos(x) * ui + math.sin(x) * ai for ui, ai in zip(u, a)), math.cos(x) / norm)
+                for x in alphas]
+
     def settings(self) -> RenderSettings:
-        """The renderer settings: :data:`~matforge.render.flash.SCANNER` with this lamp and exposure."""
+        """The renderer settings: :data:`~matforge.render.flash.SCANNER` with the lamp's central direction
+        and this exposure."""
         return SCANNER.replace(light_direction=self.light_direction, exposure=self.exposure)
+
+    def replace(self, **changes) -> "Scanner":
+        return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
+    @classmethod
+    def from_dict(cls, d: dict) -> "Scanner":
+        return cls(**{k: v for k, v in d.items() if k in {f.name for f in dataclasses.fields(cls)}})
 
-#: A few scanner models spanning the variations of the text (lamp 45°-65° ahead of or behind the sensor).
+
+#: Named scanner models spanning the variations of the text (lamp 45°-65° ahead of or behind the sensor),
+#: with the lamps, glass, lids and processing of common office, photo and portable scanners.
 SCANNERS: dict[str, Scanner] = {
-    "cis_office": Scanner("cis_office", elevation_deg=45.0, azimuth_deg=90.0, kelvin=5200.0, gamma=2.2),
-    "ccd_photo": Scanner("ccd_photo", elevation_deg=55.0, azimuth_deg=270.0, kelvin=6500.0, gamma=2.2,
-                         blur_sigma=0.4),
-    "ccd_document": Scanner("ccd_document", elevation_deg=65.0, azimuth_deg=90.0, kelvin=4300.0, exposure=0.2,
-                            gamma=1.8),
-    "cis_portable": Scanner("cis_portable", elevation_deg=50.0, azimuth_deg=275.0, kelvin=7200.0, exposure=-0.2,
-                            gamma=2.4, blur_sigma=0.8),
-    "ccd_archive": Scanner("ccd_archive", elevation_deg=60.0, azimuth_deg=85.0, kelvin=5800.0, gamma=2.0),
+    "cis_office": Scanner("cis_office", elevation_deg=45.0, azimuth_deg=90.0, lamp_spread_deg=50.0, kelvin=5200.0,
+                          tone="srgb", glass_reflectance=0.08, lid="white", lid_gap_px=3.0, sharpen=0.6,
+                          noise=0.006, jpeg_quality=85),
+    "ccd_photo": Scanner("ccd_photo", elevation_deg=55.0, azimuth_deg=270.0, lamp_spread_deg=65.0, kelvin=6500.0,
+                         gamma=2.2, blur_sigma=0.4, glass_reflectance=0.08, lid="white", lid_gap_px=6.0,
+                         noise=0.003),
+    "ccd_document": Scanner("ccd_document", elevation_deg=65.0, azimuth_deg=90.0, lamp_spread_deg=60.0,
+                            kelvin=4300.0, exposure=0.2, gamma=1.8, glass_reflectance=0.08, lid="black",
+                            lid_gap_px=4.0, sharpen=1.0, noise=0.004, jpeg_quality=75),
+    "cis_portable": Scanner("cis_portable", elevation_deg=50.0, azimuth_deg=275.0, lamp_spread_deg=40.0,
+                            kelvin=7200.0, exposure=-0.2, gamma=2.4, blur_sigma=0.8, glass_reflectance=0.08,
+                            noise=0.01, jpeg_quality=80),
+    "ccd_archive": Scanner("ccd_archive", elevation_deg=60.0, azimuth_deg=85.0, lamp_spread_deg=70.0, kelvin=5800.0,
+                           tone="srgb", glass_reflectance=0.08, lid="black", lid_gap_px=2.0, noise=0.002),
 }
 
 #: The neutral "diffuse" scanner whose scans are the delighting target.
@@ -124,27 +219,120 @@ DIFFUSE_REFERENCE = Scanner("diffuse_reference", elevation_deg=90.0, azimuth_deg
 
 def random_scanner(gen: torch.Generator, name: str = "random") -> Scanner:
     """A scanner drawn from the ranges of :data:`SCANNERS`: elevation U(45°, 65°), azimuth 90° or 270°
-    ± U(−10°, 10°), U(4000, 7500) K, exposure U(−0.3, 0.3) stops, γ U(1.8, 2.4), blur σ U(0, 1) px."""
-    r = torch.rand(7, generator=gen).tolist()
-    return Scanner(name, elevation_deg=45.0 + 20.0 * r[0], azimuth_deg=(90.0 if r[1] < 0.5 else 270.0) + 20.0 * r[2] - 10.0,
-                   kelvin=4000.0 + 3500.0 * r[3], exposure=0.6 * r[4] - 0.3, gamma=1.8 + 0.6 * r[5],
-                   blur_sigma=r[6])
+    ± U(−10°, 10°), a linear lamp spanning ±U(0°, 70°), U(4000, 7500) K, exposure U(−0.3, 0.3) stops,
+    γ U(1.8, 2.4) or the sRGB curve (one in three), blur σ U(0, 1) px, glass reflectance U(0, 0.1),
+    lid white, black or none (equally likely) U(0, 8) px behind, sharpening U(0, 1) half the time, noise
+    σ U(0, 0.012), JPEG at quality U(60, 95) half the time."""
+    r = torch.rand(18, generator=gen).tolist()
+    lid = ("white", "black", None)[min(2, int(3 * r[11]))]
+    return Scanner(name, elevation_deg=45.0 + 20.0 * r[0],
+                   azimuth_deg=(90.0 if r[1] < 0.5 else 270.0) + 20.0 * r[2] - 10.0,
+                   lamp_spread_deg=70.0 * r[7], kelvin=4000.0 + 3500.0 * r[3], exposure=0.6 * r[4] - 0.3,
+                   gamma=1.8 + 0.6 * r[5], tone="srgb" if r[8] < 1.0 / 3.0 else "gamma", blur_sigma=r[6],
+                   glass_reflectance=0.1 * r[9], glass_glare_px=12.0 + 36.0 * r[10], lid=lid,
+                   lid_gap_px=8.0 * r[12], sharpen=r[13] if r[14] < 0.5 else 0.0, noise=0.012 * r[15],
+                   jpeg_quality=int(60 + 35 * r[16]) if r[17] < 0.5 else 0)
 
 
-def finish(linear: torch.Tensor, scanner: Scanner) -> torch.Tensor:
-    """A linear render through the scanner: white-balance tint, blur, clip to [0, 1], x^(1/γ)."""
+def _blur(img: torch.Tensor, sigma: float) -> torch.Tensor:
+    if sigma <= 0:
+        return img
+    k = 2 * math.ceil(3.0 * sigma) + 1
+    if k >= min(img.shape[-2:]):
+        k = max(3, (min(img.shape[-2:]) - 1) | 1)
+    return kornia.filters.gaussian_blur2d(img, (k, k), (sigma, sigma), border_type="reflect")
+
+
+def _shift(img: torch.Tensor, dx: float, dy: float) -> torch.Tensor:
+    """``img`` sampled at (x + dx, y + dy) pixels (x right, y *up* the image), bilinear, reflected borders."""
+    if dx == 0.0 and dy == 0.0:
+        return img
+    b, _, h, w = img.shape
+    ys = torch.linspace(-1.0, 1.0, h, dtype=img.dtype, device=img.device) - 2.0 * dy / max(h - 1, 1)
+    xs = torch.linspace(-1.0, 1.0, w, dtype=img.dtype, device=img.device) + 2.0 * dx / max(w - 1, 1)
+    gy, gx = torch.meshgrid(ys, xs, indexing="ij")
+    grid = torch.stack([gx, gy], dim=-1).unsqueeze(0).expand(b, h, w, 2)
+    return torch.nn.functional.grid_sample(img, grid, mode="bilinear", padding_mode="reflection", align_corners=True)
+
+
+def _generator(scanner: Scanner, gen: torch.Generator | None) -> torch.Generator:
+    if gen is not None:
+        return gen
+    seed = int.from_bytes(scanner.name.encode()[:8].ljust(8, b"\0"), "little") % 2**63
+    return torch.Generator().manual_seed(seed)
+
+
+def _jpeg(img: torch.Tensor, quality: int) -> torch.Tensor:
+    """An 8-bit JPEG round trip (4:2:0 chroma, as scanner software writes), per image of the batch."""
+    import cv2
+    import numpy as np
+
+    out = []
+    for x in img:
+        rgb = (x.permute(1, 2, 0).clamp(0, 1).cpu().numpy() * 255.0 + 0.5).astype(np.uint8)
+        ok, buf = cv2.imencode(".jpg", rgb[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+        if not ok:
+            raise RuntimeError("OpenCV could not encode a JPEG")
+        back = cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1].astype(np.float32) / 255.0
+        out.append(torch.from_numpy(back.copy()).permute(2, 0, 1))
+    return torch.stack(out).to(img)
+
+
+def finish(linear: torch.Tensor, scanner: Scanner, gen: torch.Generator | None = None) -> torch.Tensor:
+    """A linear render through the scanner's processing: white-balance tint, optical blur, clipping, the tone
+    curve, sharpening, noise, 8-bit quantisation and JPEG (the last three only when the scanner has them)."""
     tint = linear.new_tensor(blackbody_tint(scanner.kelvin)).view(1, 3, 1, 1)
-    img = linear * tint
-    if scanner.blur_sigma > 0:
-        k = 2 * math.ceil(3.0 * scanner.blur_sigma) + 1
-        s = scanner.blur_sigma
-        img = kornia.filters.gaussian_blur2d(img, (k, k), (s, s), border_type="reflect")
-    return img.clamp(0.0, 1.0) ** (1.0 / scanner.gamma)
+    img = _blur(linear * tint, scanner.blur_sigma).clamp(0.0, 1.0)
+    img = linear_to_srgb(img) if scanner.tone == "srgb" else img ** (1.0 / scanner.gamma)
+    if scanner.sharpen > 0:
+        img = img + scanner.sharpen * (img - _blur(img, 1.0))
+    if scanner.noise > 0:
+        g = _generator(scanner, gen)
+        noise = torch.randn(img.shape, generator=g, dtype=img.dtype).to(img.device)
+        img = img + scanner.noise * img.clamp_min(0.0).sqrt() * noise
+    img = img.clamp(0.0, 1.0)
+    if scanner.jpeg_quality:
+        img = _jpeg(img, scanner.jpeg_quality)
+    elif scanner.noise > 0 or scanner.sharpen > 0:
+        img = torch.round(img * 255.0) / 255.0
+    return img
 
 
-def directional_scan(maps: MaterialMaps, scanner: Scanner) -> torch.Tensor:
+def lid_light(maps: MaterialMaps, scanner: Scanner) -> torch.Tensor:
+    """What the sensor sees of the lid through the sample, linear ``(B, 3, H, W)``: L · E · Σ_k w_k l_z,k ·
+    τ_lid,k · τ (module docstring), 0 without a lid."""
+    if scanner.lid is None:
+        return torch.zeros_like(maps.diffuse)
+    opacity = maps.opacity if maps.opacity is not None else torch.ones_like(maps.roughness)
+    trans = maps.transmittance if maps.transmittance is not None else torch.zeros_like(maps.roughness)
+    holes = (1.0 - opacity).expand_as(maps.diffuse)
+    through = opacity * trans * maps.diffuse
+    diffused = _blur(through, scanner.lid_gap_px)
+    e = scanner.settings().intensity * 2.0 ** scanner.exposure
+    total = torch.zeros_like(maps.diffuse)
+    for (lx, ly, lz), w in scanner.lamp():
+        g = scanner.lid_gap_px / max(lz, 1e-3)
+        total = total + w * lz * (_shift(holes, lx * g, ly * g) + diffused)
+    return LID_ALBEDO[scanner.lid] * e * total * (holes + through)
+
+
+def front_light(maps: MaterialMaps, scanner: Scanner) -> torch.Tensor:
+    """The linear light of a directional scan before processing: the linear lamp's reflection, the glass's
+    glare and the lid seen through the sample."""
+    base = scanner.settings()
+    linear = torch.zeros_like(maps.diffuse)
+    for direction, w in scanner.lamp():
+        linear = linear + w * thin_layer_reflection(maps, base.replace(light_direction=direction))
+    linear = linear + lid_light(maps, scanner)
+    if scanner.glass_reflectance > 0:
+        opacity = maps.opacity if maps.opacity is not None else torch.ones_like(maps.roughness)
+        linear = linear + scanner.glass_reflectance * opacity * maps.diffuse * _blur(linear, scanner.glass_glare_px)
+    return linear
+
+
+def directional_scan(maps: MaterialMaps, scanner: Scanner, gen: torch.Generator | None = None) -> torch.Tensor:
     """The scan under the scanner's lamp, ``(B, 3, H, W)`` encoded."""
-    return finish(thin_layer_reflection(maps, scanner.settings()), scanner)
+    return finish(front_light(maps, scanner), scanner, gen)
 
 
 def hemisphere_directions(n_theta: int, n_phi: int) -> list[tuple[float, float, float]]:
@@ -189,13 +377,13 @@ def diffuse_scan(maps: MaterialMaps, scanner: Scanner = DIFFUSE_REFERENCE, mode:
     return finish(linear, scanner)
 
 
-def backlit_scan(maps: MaterialMaps, scanner: Scanner) -> torch.Tensor:
+def backlit_scan(maps: MaterialMaps, scanner: Scanner, gen: torch.Generator | None = None) -> torch.Tensor:
     """The scan with the light behind the sample (transmittance and holes), ``(B, 3, H, W)`` encoded."""
-    return finish(thin_layer_transmission(maps, scanner.settings()), scanner)
+    return finish(thin_layer_transmission(maps, scanner.settings()), scanner, gen)
 
 
 def simulate_scans(maps: MaterialMaps, scanner: Scanner, diffuse_mode: str = "hemisphere",
-                   samples: tuple[int, int] = (4, 8)) -> dict[str, torch.Tensor]:
+                   samples: tuple[int, int] = (4, 8), gen: torch.Generator | None = None) -> dict[str, torch.Tensor]:
     """``scan`` (directional), ``backlit_scan`` by ``scanner`` and ``diffuse_scan`` by the reference."""
-    return {"scan": directional_scan(maps, scanner), "backlit_scan": backlit_scan(maps, scanner),
+    return {"scan": directional_scan(maps, scanner, gen), "backlit_scan": backlit_scan(maps, scanner, gen),
             "diffuse_scan": diffuse_scan(maps, DIFFUSE_REFERENCE, diffuse_mode, samples)}

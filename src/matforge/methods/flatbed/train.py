@@ -36,10 +36,10 @@ from pathlib import Path
 
 import torch
 import torch.nn as nn
-from safetensors.torch import save_file
 
 from matforge.errors import UserError
 from matforge.io.atomic import atomic_path
+from matforge.io.figures import image_grid, write_curves, write_png
 from matforge.methods.flatbed import ddp
 from matforge.methods.flatbed.augment import cutmix_coin, cutmix_masks
 from matforge.methods.flatbed.config import STAGES, WEIGHTS_NAME, TrainConfig, preset
@@ -50,12 +50,16 @@ from matforge.methods.flatbed.estimator import (DISCRIMINATOR_CHANNELS, build_es
                                                 estimator_input)
 from matforge.methods.flatbed.generators import build_cycle_gan, cycle_discriminator_loss, cycle_generator_loss
 from matforge.methods.flatbed.losses import PREDICTED_MAPS, estimator_loss, load_style_network
+from matforge.methods.flatbed.model_io import MODEL_NAME, file_sha256, load_delighting, package_model, save_weights
+from matforge.methods.flatbed.validation import validation_batch
+from matforge.progress import progress_bar
 
 STATE_NAME = "state.pt"
 STATE_FORMAT = "matforge.flatbed.state/1"
-WEIGHTS_FORMAT = "matforge.flatbed.weights/1"
 #: Options that may change when a run is resumed (length and logging); all others must match.
-RESUMABLE_CHANGES = ("steps", "log_every", "checkpoint_every", "workers")
+RESUMABLE_CHANGES = ("steps", "log_every", "checkpoint_every", "workers", "validate_every")
+#: Figures a run writes beside its checkpoints.
+CURVES_FIGURE, VALIDATION_FIGURE = "curves.png", "validation.png"
 
 
 def cosine_schedule(optimizer: torch.optim.Optimizer, steps: int, min_ratio: float) -> torch.optim.lr_scheduler.LambdaLR:
@@ -125,10 +129,18 @@ class _Stage:
 
 
 class EstimatorStage(_Stage):
-    """The SVBSDF estimator and its U-Net discriminator (module docstring)."""
+    """The SVBSDF estimator and its U-Net discriminator (module docstring).
 
-    def __init__(self, cfg: TrainConfig, ctx: ddp.DistContext) -> None:
+    With ``cfg.albedo_input == "delit"`` the estimator's albedo image is the frozen delighting model's
+    output on the scan (``delighting``), as at inference; with ``"simulated"``, the simulated diffuse scan.
+    """
+
+    def __init__(self, cfg: TrainConfig, ctx: ddp.DistContext, delighting: nn.Module | None = None) -> None:
         self.cfg, self.ctx = cfg, ctx
+        if cfg.albedo_input == "delit" and delighting is None:
+            raise UserError("the estimator trains on the delighting model's outputs: train the delighting stage "
+                            "first (stage all does both) or give its weights")
+        self.delighting = delighting if cfg.albedo_input == "delit" else None
         torch.manual_seed(cfg.seed)
         self.g = ddp.wrap(build_estimator(cfg.network), ctx)
         self.d = ddp.wrap(build_discriminator(DISCRIMINATOR_CHANNELS, cfg.discriminator), ctx)
@@ -137,12 +149,45 @@ class EstimatorStage(_Stage):
     def inference_modules(self) -> dict[str, nn.Module]:
         return {"estimator": ddp.unwrap(self.g)}
 
+    def albedo_image(self, scan: torch.Tensor, diffuse_scan: torch.Tensor) -> torch.Tensor:
+        """The estimator's albedo input: M_D(scan) (no gradient) or the simulated diffuse scan."""
+        if self.delighting is None:
+            return diffuse_scan
+        with torch.no_grad(), self.autocast():
+            return self.delighting(scan).float().clamp(0.0, 1.0)
+
+    @torch.no_grad()
+    def validate(self, batch: dict[str, torch.Tensor]) -> tuple[dict[str, float], list[list[torch.Tensor]]]:
+        """Errors on the validation batch (mean angle, map MAEs) and figure rows: scan, albedo input, then each
+        predicted map beside the true one."""
+        g = ddp.unwrap(self.g)
+        g.eval()
+        try:
+            albedo = self.albedo_image(batch["scan"], batch["diffuse_scan"])
+            with self.autocast():
+                pred = {k: v.float() for k, v in g(estimator_input(batch["scan"], albedo)).items()}
+        finally:
+            g.train()
+        cos = (pred["normal"] * batch["normal"]).sum(1).clamp(-1.0, 1.0)
+        errors = {"val_angular_deg": float(torch.rad2deg(torch.acos(cos)).mean())}
+        for k in ("roughness", "opacity", "transmittance"):
+            errors[f"val_{k}_mae"] = float((pred[k] - batch[k]).abs().mean())
+        rows = []
+        for i in range(batch["scan"].shape[0]):
+            row = [batch["scan"][i], albedo[i]]
+            row += [0.5 * pred["normal"][i] + 0.5, 0.5 * batch["normal"][i] + 0.5]
+            for k in ("roughness", "opacity"):
+                row += [pred[k][i], batch[k][i]]
+            rows.append(row)
+        return errors, rows
+
     def step(self, batch: dict[str, torch.Tensor], step: int) -> dict[str, torch.Tensor]:
         cfg, w = self.cfg, self.cfg.losses
         scan = batch["scan"]
         target = {k: batch[k] for k in PREDICTED_MAPS}
+        albedo = self.albedo_image(scan, batch["diffuse_scan"])
         with self.autocast():
-            pred = self.g(estimator_input(scan, batch["diffuse_scan"]))
+            pred = self.g(estimator_input(scan, albedo))
         pred = {k: v.float() for k, v in pred.items()}
         real, fake = discriminator_input(scan, target), discriminator_input(scan, pred)
 
@@ -173,7 +218,7 @@ class EstimatorStage(_Stage):
 class DelightingStage(_Stage):
     """M_D and M_R as a CycleGAN between directional and diffuse scans (:mod:`~.generators`)."""
 
-    def __init__(self, cfg: TrainConfig, ctx: ddp.DistContext) -> None:
+    def __init__(self, cfg: TrainConfig, ctx: ddp.DistContext, delighting: nn.Module | None = None) -> None:
         self.cfg, self.ctx = cfg, ctx
         torch.manual_seed(cfg.seed)
         gens, discs = build_cycle_gan(cfg.network, cfg.discriminator)
@@ -183,6 +228,24 @@ class DelightingStage(_Stage):
     def inference_modules(self) -> dict[str, nn.Module]:
         gens = ddp.unwrap(self.g)
         return {"delighting": gens.delight, "relighting": gens.relight}
+
+    @torch.no_grad()
+    def validate(self, batch: dict[str, torch.Tensor]) -> tuple[dict[str, float], list[list[torch.Tensor]]]:
+        """Errors on the validation batch (delit and relit against their targets, and the raw scan's as the
+        do-nothing reference) and figure rows: scan, M_D(scan), target, M_R(target)."""
+        gens = ddp.unwrap(self.g)
+        gens.eval()
+        try:
+            with self.autocast():
+                delit = gens.delight(batch["scan"]).float().clamp(0.0, 1.0)
+                relit = gens.relight(batch["diffuse_scan"]).float().clamp(0.0, 1.0)
+        finally:
+            gens.train()
+        errors = {"val_delit_mae": float((delit - batch["diffuse_scan"]).abs().mean()),
+                  "val_raw_scan_mae": float((batch["scan"] - batch["diffuse_scan"]).abs().mean()),
+                  "val_relit_mae": float((relit - batch["scan"]).abs().mean())}
+        rows = [[batch["scan"][i], delit[i], batch["diffuse_scan"][i], relit[i]] for i in range(delit.shape[0])]
+        return errors, rows
 
     def step(self, batch: dict[str, torch.Tensor], step: int) -> dict[str, torch.Tensor]:
         w = self.cfg.losses
@@ -209,11 +272,12 @@ STAGE_CLASSES = {"estimator": EstimatorStage, "delighting": DelightingStage}
 @dataclass
 class TrainResult:
     """What :func:`train` returns on every rank: the (unwrapped) trained models, the step reached and,
-    on rank 0, the loss history."""
+    on rank 0, the loss history and the validation errors."""
 
     models: dict[str, nn.Module]
     step: int
     history: list[dict] = field(default_factory=list)
+    validation: list[dict] = field(default_factory=list)
 
 
 def _step_seed(seed: int, step: int, rank: int) -> int:
@@ -228,35 +292,47 @@ def _check_resume(saved: dict, cfg: TrainConfig) -> None:
                         "or start a new run in another folder")
 
 
-def save_weights(path: Path, modules: dict[str, nn.Module], cfg: TrainConfig) -> None:
-    """The inference networks as safetensors (``<name>.<param>``) with the config in the metadata."""
-    tensors = {f"{name}.{k}": v.detach().to("cpu").contiguous() for name, m in modules.items()
-               for k, v in m.state_dict().items()}
-    with atomic_path(path, overwrite=True) as tmp:
-        save_file(tensors, str(tmp), metadata={"format": WEIGHTS_FORMAT, "stage": cfg.stage,
-                                               "config": json.dumps(cfg.to_dict())})
-
-
-def _save(out: Path, stage, cfg: TrainConfig, step: int, history: list[dict]) -> None:
+def _save(out: Path, stage, cfg: TrainConfig, step: int, history: list[dict], validation: list[dict],
+          delighting_sha: str | None) -> None:
     state = {"format": STATE_FORMAT, "config": cfg.to_dict(), "step": step, "history": history,
-             "stage": stage.state_dict()}
+             "validation": validation, "delighting_sha256": delighting_sha, "stage": stage.state_dict()}
     with atomic_path(out / STATE_NAME, overwrite=True) as tmp:
         torch.save(state, tmp)
     save_weights(out / WEIGHTS_NAME, stage.inference_modules(), cfg)
 
 
+def _validate(out: Path, stage, cfg: TrainConfig, step: int, batch: dict[str, torch.Tensor] | None,
+              history: list[dict], validation: list[dict]) -> dict[str, float]:
+    """Score the stage on the validation batch, append to ``validation`` and redraw both figures."""
+    errors: dict[str, float] = {}
+    if batch is not None:
+        errors, rows = stage.validate(batch)
+        validation.append({"step": step, **errors})
+        write_png(out / VALIDATION_FIGURE, image_grid(rows))
+    if history:
+        keys = [k for k in history[-1] if k != "step"]
+        write_curves(out / CURVES_FIGURE, history + validation, keys + [k for k in errors if k not in keys],
+                     title=f"flatbed {cfg.stage}: losses and validation errors")
+    return errors
+
+
 def _log_line(cfg: TrainConfig, step: int, logs: dict[str, float], seconds: float) -> str:
-    keys = [k for k in ("loss_g", "loss_d", "angular", "cycle", "adv") if k in logs]
+    keys = [k for k in ("loss_g", "loss_d", "angular", "cycle", "paired", "adv") if k in logs]
     parts = " ".join(f"{k} {logs[k]:.4f}" for k in keys)
     return f"{cfg.stage} step {step}/{cfg.steps} {parts} ({seconds:.2f} s/step)"
 
 
 def train(cfg: TrainConfig, data_dir: str | os.PathLike, out_dir: str | os.PathLike, *, resume: bool = False,
-          ctx: ddp.DistContext | None = None, device: str = "auto", verbose: bool = False) -> TrainResult:
+          ctx: ddp.DistContext | None = None, device: str = "auto", verbose: bool = False,
+          delighting: str | os.PathLike | None = None) -> TrainResult:
     """Train one stage on the data in ``data_dir``, writing checkpoints to ``out_dir`` (module docstring).
 
     With ``ctx`` None the process joins the group its environment describes (torchrun,
-    :func:`~.ddp.launch_local`) or runs alone, and leaves it at the end.
+    :func:`~.ddp.launch_local`) or runs alone, and leaves it at the end. ``delighting``: the delighting
+    stage's weights (file or folder), needed by the estimator stage when ``cfg.albedo_input`` is ``"delit"``.
+    ``verbose`` shows a progress bar with ETA and prints the losses every ``log_every`` steps. Rank 0
+    writes ``curves.png`` and ``validation.png`` (:mod:`~.validation`) at every checkpoint, every
+    ``validate_every`` steps and at the end.
     """
     own = ctx is None
     ctx = ddp.init_distributed(device) if own else ctx
@@ -266,9 +342,18 @@ def train(cfg: TrainConfig, data_dir: str | os.PathLike, out_dir: str | os.PathL
         per_rank = cfg.batch // ctx.world_size
         dataset = ScanDataset(data_dir, cfg.augment, cfg.seed)
         loader, sampler = make_loader(dataset, per_rank, ctx.rank, ctx.world_size, cfg.seed, cfg.workers)
-        stage = STAGE_CLASSES[cfg.stage](cfg, ctx)
+        needs_delighting = cfg.stage == "estimator" and cfg.albedo_input == "delit"
+        delight_net, delight_sha = None, None
+        if needs_delighting:
+            if delighting is None:
+                raise UserError("the estimator trains on the delighting model's outputs: train the delighting "
+                                "stage first (stage all does both) or give its weights")
+            delight_net = load_delighting(delighting, ctx.device)
+            delight_path = Path(delighting)
+            delight_sha = file_sha256(delight_path / WEIGHTS_NAME if delight_path.is_dir() else delight_path)
+        stage = STAGE_CLASSES[cfg.stage](cfg, ctx, delight_net)
         out = Path(out_dir)
-        step, history = 0, []
+        step, history, validation = 0, [], []
         if resume:
             if not (out / STATE_NAME).is_file():
                 raise UserError(f"nothing to resume in {out} (no {STATE_NAME}); start without resume")
@@ -276,42 +361,66 @@ def train(cfg: TrainConfig, data_dir: str | os.PathLike, out_dir: str | os.PathL
             if state.get("format") != STATE_FORMAT:
                 raise UserError(f"{out / STATE_NAME} is not a flatbed training state; start a new run")
             _check_resume(state["config"], cfg)
+            if state.get("delighting_sha256") != delight_sha:
+                raise UserError("cannot resume: the estimator was trained on another delighting model's outputs; "
+                                "resume with the same delighting weights or start a new run")
             stage.load_state_dict(state["stage"])
             step, history = int(state["step"]), list(state["history"])
+            validation = list(state.get("validation", []))
         elif (out / STATE_NAME).exists():
             raise UserError(f"{out} already holds a training run; resume it or choose another folder")
         out.mkdir(parents=True, exist_ok=True)
+        val_batch = None
+        if ctx.is_main:
+            size = dataset.index["size"] - dataset.index["size"] % cfg.network.multiple
+            val_batch = {k: v.to(ctx.device) for k, v in validation_batch(size).items()}
+
+        def checkpoint_figures() -> None:
+            errors = _validate(out, stage, cfg, step, val_batch, history, validation)
+            if verbose and errors:
+                bar.console.print(f"{cfg.stage} step {step} validation: "
+                                  + " ".join(f"{k} {v:.4f}" for k, v in errors.items()))
 
         per_epoch = len(sampler.base) // per_rank
         tick, last = time.perf_counter(), step
-        while step < cfg.steps:
-            epoch, done = divmod(step, per_epoch)
-            dataset.set_epoch(epoch)
-            sampler.set_epoch(epoch, done * per_rank)
-            for batch in loader:
-                torch.manual_seed(_step_seed(cfg.seed, step, ctx.rank))
-                # Indices stay on the CPU: they only seed the CutMix boxes.
-                batch = {k: v if k == "index" else v.to(ctx.device, non_blocking=True) for k, v in batch.items()}
-                logs = stage.step(batch, step)
-                step += 1
-                if step % cfg.log_every == 0 or step == cfg.steps:
-                    logs = ddp.mean_over_ranks({k: float(v) for k, v in logs.items()}, ctx)
-                    if ctx.is_main:
-                        history.append({"step": step, **logs})
-                        if verbose:
+        with progress_bar(f"train {cfg.stage}", enabled=verbose and ctx.is_main, fields=("losses",)) as bar:
+            task = bar.add_task("", total=cfg.steps, completed=step, losses="")
+            while step < cfg.steps:
+                epoch, done = divmod(step, per_epoch)
+                dataset.set_epoch(epoch)
+                sampler.set_epoch(epoch, done * per_rank)
+                for batch in loader:
+                    torch.manual_seed(_step_seed(cfg.seed, step, ctx.rank))
+                    # Indices stay on the CPU: they only seed the CutMix boxes.
+                    batch = {k: v if k == "index" else v.to(ctx.device, non_blocking=True) for k, v in batch.items()}
+                    logs = stage.step(batch, step)
+                    step += 1
+                    bar.update(task, completed=step)
+                    if step % cfg.log_every == 0 or step == cfg.steps:
+                        logs = ddp.mean_over_ranks({k: float(v) for k, v in logs.items()}, ctx)
+                        if ctx.is_main:
+                            history.append({"step": step, **logs})
                             now = time.perf_counter()
-                            print(_log_line(cfg, step, logs, (now - tick) / max(1, step - last)), flush=True)
+                            line = _log_line(cfg, step, logs, (now - tick) / max(1, step - last))
+                            bar.update(task, losses=line.split(" ", 3)[-1])
+                            if verbose:
+                                bar.console.print(line)
                             tick, last = now, step
-                if cfg.checkpoint_every and step % cfg.checkpoint_every == 0 and step < cfg.steps:
-                    if ctx.is_main:
-                        _save(out, stage, cfg, step, history)
-                    ddp.barrier(ctx)
-                if step >= cfg.steps:
-                    break
-        if ctx.is_main:
-            _save(out, stage, cfg, step, history)
+                    at_checkpoint = cfg.checkpoint_every and step % cfg.checkpoint_every == 0 and step < cfg.steps
+                    if ctx.is_main and (at_checkpoint or (cfg.validate_every and step % cfg.validate_every == 0)):
+                        checkpoint_figures()
+                    if at_checkpoint:
+                        if ctx.is_main:
+                            _save(out, stage, cfg, step, history, validation, delight_sha)
+                        ddp.barrier(ctx)
+                    if step >= cfg.steps:
+                        break
+            if ctx.is_main:
+                if not validation or validation[-1]["step"] != step:
+                    checkpoint_figures()
+                _save(out, stage, cfg, step, history, validation, delight_sha)
         ddp.barrier(ctx)
-        return TrainResult({k: m for k, m in stage.modules().items()}, step, history)
+        return TrainResult({k: m for k, m in stage.modules().items()}, step, history, validation)
     finally:
         if own:
             ddp.shutdown(ctx)
@@ -320,9 +429,10 @@ def train(cfg: TrainConfig, data_dir: str | os.PathLike, out_dir: str | os.PathL
 # ---------------------------------------------------------------------------------------------
 # the command
 # ---------------------------------------------------------------------------------------------
-def _stage_worker(cfg_dict: dict, data_dir: str, out_dir: str, resume: bool, device: str) -> None:
+def _stage_worker(cfg_dict: dict, data_dir: str, out_dir: str, resume: bool, device: str, delighting: str) -> None:
     """One rank of a :func:`~.ddp.launch_local` run (module level, so spawned processes can import it)."""
-    train(TrainConfig.from_dict(cfg_dict), data_dir, out_dir, resume=resume, device=device, verbose=True)
+    train(TrainConfig.from_dict(cfg_dict), data_dir, out_dir, resume=resume, device=device, verbose=True,
+          delighting=delighting)
 
 
 def _generate(data_dir: Path, cfg: TrainConfig, matsynth: str | None) -> None:
@@ -353,8 +463,7 @@ def train_command(out_dir: str | os.PathLike, data_dir: str | os.PathLike | None
 
     Returns the path of ``model.safetensors`` (written once both stages have weights).
     """
-    from matforge.methods.flatbed.infer import MODEL_NAME, package_model
-
+    
     stages = STAGES if stage == "all" else (stage,)
     if any(s not in STAGES for s in stages):
         raise UserError(f"stage must be all, {' or '.join(STAGES)}, got {stage!r}")
@@ -381,7 +490,7 @@ def train_command(out_dir: str | os.PathLike, data_dir: str | os.PathLike | None
                 _generate(data, first, matsynth)
             ddp.barrier(ctx)
             for s in stages:
-                train(cfgs[s], data, out / s, resume=resume, ctx=ctx, verbose=True)
+                train(cfgs[s], data, out / s, resume=resume, ctx=ctx, verbose=True, delighting=out / "delighting")
         finally:
             ddp.shutdown(ctx)
         if ctx.rank != 0:
@@ -392,9 +501,10 @@ def train_command(out_dir: str | os.PathLike, data_dir: str | os.PathLike | None
         read_index(data)
         for s in stages:
             if nproc > 1:
-                ddp.launch_local(_stage_worker, nproc, cfgs[s].to_dict(), str(data), str(out / s), resume, device)
+                ddp.launch_local(_stage_worker, nproc, cfgs[s].to_dict(), str(data), str(out / s), resume, device,
+                                 str(out / "delighting"))
             else:
-                train(cfgs[s], data, out / s, resume=resume, device=device, verbose=True)
+                train(cfgs[s], data, out / s, resume=resume, device=device, verbose=True, delighting=out / "delighting")
     path = package_model(out)
     if path is None:
         print(f"trained {', '.join(stages)}; train the other stage too to get {out / MODEL_NAME}", flush=True)

@@ -1,0 +1,156 @@
+"""Model files of the flatbed method (flatbed 2025): a stage's weights and the packaged model.
+
+- A training stage writes ``weights.safetensors`` (:func:`save_weights`): its inference networks as
+  ``<name>.<param>`` tensors, with the stage and its :class:`~.config.TrainConfig` in the metadata.
+  :func:`load_delighting` rebuilds M_D from one (the estimator stage trains on its outputs).
+- :func:`package_model` joins the two stages' weights into ``model.safetensors``, which
+  :func:`load_model` reads into a :class:`FlatbedModel` (the delighting model, the estimator, the
+  reference scanner's γ). matforge ships one (:data:`SHIPPED_MODEL`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+import torch.nn as nn
+from safetensors import SafetensorError, safe_open
+from safetensors.torch import load_file, save_file
+
+from matforge.errors import UserError
+from matforge.io.atomic import atomic_path
+from matforge.methods.flatbed.config import WEIGHTS_NAME, TrainConfig
+from matforge.methods.flatbed.estimator import SVBSDFEstimator
+from matforge.methods.flatbed.generators import ImageGenerator
+from matforge.methods.flatbed.scanners import DIFFUSE_REFERENCE
+
+WEIGHTS_FORMAT = "matforge.flatbed.weights/1"
+
+MODEL_NAME = "model.safetensors"
+MODEL_FORMAT = "matforge.flatbed.model/1"
+#: The model shipped with matforge (package data), trained by ``matforge train-scan --preset ship``.
+SHIPPED_MODEL = Path(__file__).parent / "weights" / "ship.safetensors"
+TRAIN_HINT = ("train one with `matforge train-scan --out runs/flatbed` (--preset small trains on a CPU in a few "
+              "minutes), then pass --model runs/flatbed/model.safetensors")
+
+
+
+# ---------------------------------------------------------------------------------------------
+# model files
+# ---------------------------------------------------------------------------------------------
+def package_model(run_dir: str | os.PathLike) -> Path | None:
+    """Combine ``run_dir/{delighting,estimator}/weights.safetensors`` into ``run_dir/model.safetensors``.
+
+    Returns its path, or None while a stage has no weights yet.
+    """
+
+    run = Path(run_dir)
+    parts = {s: run / s / WEIGHTS_NAME for s in ("delighting", "estimator")}
+    if not all(p.is_file() for p in parts.values()):
+        return None
+    tensors, meta = {}, {"format": MODEL_FORMAT, "reference_gamma": str(DIFFUSE_REFERENCE.gamma)}
+    for stage, path in parts.items():
+        tensors.update(load_file(str(path)))
+        with safe_open(str(path), framework="pt") as f:
+            meta[f"{stage}_config"] = f.metadata()["config"]
+    with atomic_path(run / MODEL_NAME, overwrite=True) as tmp:
+        save_file(tensors, str(tmp), metadata=meta)
+    return run / MODEL_NAME
+
+
+@dataclass
+class FlatbedModel:
+    """The trained networks (eval mode), the reference scanner's γ and the file they came from."""
+
+    delighting: ImageGenerator
+    estimator: SVBSDFEstimator
+    gamma: float
+    configs: dict[str, TrainConfig]
+    path: Path
+
+    @property
+    def multiple(self) -> int:
+        """Tile sides are multiples of this (both networks pad their inputs to a multiple of it)."""
+        return math.lcm(*(c.network.multiple for c in self.configs.values()))
+
+
+def _sub_state(tensors: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:
+    return {k[len(prefix) + 1:]: v for k, v in tensors.items() if k.startswith(prefix + ".")}
+
+
+def resolve_model_path(path: str | os.PathLike | None) -> Path:
+    """``path`` (a model file or the run folder holding one), or the shipped model when None."""
+    if path is None:
+        if not SHIPPED_MODEL.is_file():
+            raise UserError(f"no flatbed model given and this installation has no shipped model; {TRAIN_HINT}")
+        return SHIPPED_MODEL
+    path = Path(path)
+    return path / MODEL_NAME if path.is_dir() else path
+
+
+def load_model(path: str | os.PathLike | None = None, device: torch.device | str = "cpu") -> FlatbedModel:
+    """Load a ``model.safetensors`` (the shipped model when ``path`` is None); :class:`UserError` (saying
+    how to train one) if absent or invalid. Tensors stored in half precision are loaded as float32."""
+    path = resolve_model_path(path)
+    if not path.is_file():
+        raise UserError(f"no trained flatbed model at {path}; {TRAIN_HINT}")
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            meta = f.metadata() or {}
+        tensors = {k: v.float() for k, v in load_file(str(path)).items()}
+    except (SafetensorError, OSError) as e:
+        raise UserError(f"{path} is not a safetensors model file ({e}); {TRAIN_HINT}") from None
+    if meta.get("format") != MODEL_FORMAT:
+        raise UserError(f"{path} is not a flatbed model ({meta.get('format', 'no format')}); {TRAIN_HINT}")
+    configs = {s: TrainConfig.from_dict(json.loads(meta[f"{s}_config"])) for s in ("delighting", "estimator")}
+    delighting = ImageGenerator(configs["delighting"].network)
+    estimator = SVBSDFEstimator(configs["estimator"].network)
+    delighting.load_state_dict(_sub_state(tensors, "delighting"))
+    estimator.load_state_dict(_sub_state(tensors, "estimator"))
+    return FlatbedModel(delighting.to(device).eval(), estimator.to(device).eval(), float(meta["reference_gamma"]),
+                        configs, path)
+
+
+def save_weights(path: Path, modules: dict[str, nn.Module], cfg: TrainConfig) -> None:
+    """The inference networks as safetensors (``<name>.<param>``) with the config in the metadata."""
+    tensors = {f"{name}.{k}": v.detach().to("cpu").contiguous() for name, m in modules.items()
+               for k, v in m.state_dict().items()}
+    with atomic_path(path, overwrite=True) as tmp:
+        save_file(tensors, str(tmp), metadata={"format": WEIGHTS_FORMAT, "stage": cfg.stage,
+                                               "config": json.dumps(cfg.to_dict())})
+
+
+def load_delighting(path: str | os.PathLike, device: torch.device | str = "cpu") -> ImageGenerator:
+    """M_D from a delighting stage's ``weights.safetensors`` (or the folder holding one), eval mode, frozen."""
+    path = Path(path)
+    path = path / WEIGHTS_NAME if path.is_dir() else path
+    if not path.is_file():
+        raise UserError(f"no delighting weights at {path}; train the delighting stage first "
+                        "(`matforge train-scan --stage delighting`) or give its folder")
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            meta = f.metadata() or {}
+        tensors = {k: v.float() for k, v in load_file(str(path)).items()}
+    except (SafetensorError, OSError) as e:
+        raise UserError(f"{path} is not a safetensors weights file ({e}); train the delighting stage again") from None
+    if meta.get("format") != WEIGHTS_FORMAT or meta.get("stage") != "delighting":
+        raise UserError(f"{path} holds no delighting weights ({meta.get('stage', 'no stage')}); give the "
+                        "delighting stage's weights")
+    net = ImageGenerator(TrainConfig.from_dict(json.loads(meta["config"])).network)
+    net.load_state_dict(_sub_state(tensors, "delighting"))
+    net.requires_grad_(False)
+    return net.to(device).eval()
+
+
+def file_sha256(path: Path) -> str:
+    """SHA-256 of a file, read in 1 MiB blocks (recorded with results made by a model file)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
