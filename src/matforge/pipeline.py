@@ -369,15 +369,12 @@ def preview_renders(maps, settings) -> dict[str, torch.Tensor]:
 
 
 def synthesis_progress(enabled: bool):
-    """A rich progress display for the expansion passes and their tiles (a null context when disabled)."""
+    """The progress display of the expansion passes and their tiles (a null context when disabled)."""
     import contextlib
 
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    from matforge.progress import progress_bar
 
-    if not enabled:
-        return contextlib.nullcontext(None)
-    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                    TextColumn("ETA"), TimeRemainingColumn())
+    return progress_bar("synthesis") if enabled else contextlib.nullcontext(None)
 
 
 def gan_config(opts: CaptureOptions):

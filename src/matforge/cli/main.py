@@ -225,7 +225,6 @@ def _batch(photos: list[Path], out: Path, opts, jobs: int = 1, device_list: list
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
     from rich.table import Table
 
     if not photos:
@@ -252,8 +251,9 @@ def _batch(photos: list[Path], out: Path, opts, jobs: int = 1, device_list: list
             rows.append((p.name, "skipped", "already done"))
         else:
             todo.append(p)
-    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-                  TimeElapsedColumn(), TimeRemainingColumn(), console=console) as bar:
+    from matforge.progress import progress_bar
+
+    with progress_bar("batch", console=console) as bar:
         task = bar.add_task("batch", total=len(photos), completed=len(rows))
         if len(devices) == 1:
             for p in todo:

@@ -507,8 +507,7 @@ def run_bench(cases: list[Case], methods: list[str], budgets: list[float | None]
     records, results)`` is called after each case with its records and its results keyed by
     ``"method"`` or ``"method @ 120 s"`` (for figures; the maps are then dropped).
     """
-    from rich.progress import (BarColumn, Progress, TaskProgressColumn, TextColumn, TimeElapsedColumn,
-                               TimeRemainingColumn)
+    from matforge.progress import progress_bar
 
     from matforge.devices import resolve_device
 
@@ -516,9 +515,7 @@ def run_bench(cases: list[Case], methods: list[str], budgets: list[float | None]
     specs = [METHODS[m] for m in methods]
     total = len(cases) * sum(_job_weight(s, budgets) for s in specs)
     records: list[dict] = []
-    columns = (TextColumn("[bold]bench"), BarColumn(), TaskProgressColumn(), TimeElapsedColumn(), TextColumn("ETA"),
-               TimeRemainingColumn(), TextColumn("{task.description}"))
-    with Progress(*columns, disable=not progress) as bar:
+    with progress_bar("bench", enabled=progress) as bar:
         task = bar.add_task("", total=total)
         done = 0.0
         for i, case in enumerate(cases):

@@ -38,6 +38,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import kornia
 import torch
@@ -282,11 +283,10 @@ def _figure(path, case: ScanCase, done: dict[str, dict]) -> None:
 
 
 def scan_bench_command(suite: str, methods: str, out_dir, size: int | None = None, limit: int | None = None,
-                       force: bool = False, *, model=None, device: str = "cpu", threads: int | None = None) -> "Path":
+                       force: bool = False, *, model=None, device: str = "cpu", threads: int | None = None) -> Path:
     """``matforge bench`` on a scan suite: results.json (records, means, command), report.md (the table) and one
     figure per case (rows: the truth, then each method; columns: scan, albedo, normal, roughness)."""
     import sys
-    from pathlib import Path
 
     from matforge.io import outdir
     from matforge.io.jsonfile import write_json

@@ -62,6 +62,7 @@ from matforge.methods.egsr2020.model_io import save_generator
 from matforge.methods.egsr2020.networks import Generator, PatchDiscriminator, init_weights
 from matforge.methods.egsr2020.residual import combine, enlarge as enlarge_base, heuristic_base
 from matforge.render.flash import RenderSettings, shade, surface_points
+from matforge.progress import progress_bar
 
 PREVIEW_NAME = "preview.png"
 CURVES_NAME = "training_curves.png"
@@ -524,20 +525,6 @@ class TrainResult:
     base: torch.Tensor | None = None
 
 
-def _progress(enabled: bool):
-    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn,
-                               TimeElapsedColumn, TimeRemainingColumn)
-    from rich.text import Text
-
-    class Rate(ProgressColumn):
-        def render(self, task) -> Text:
-            return Text(f"{task.speed:.2f} it/s" if task.speed else "-- it/s")
-
-    return Progress(TextColumn("[bold]training"), BarColumn(), MofNCompleteColumn(), Rate(),
-                    TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
-                    TextColumn("{task.fields[losses]}"), disable=not enabled, transient=False)
-
-
 def train(photo_linear: torch.Tensor, config: TrainConfig, *, out_dir: str | Path | None = None,
           progress: bool = True, resume: bool = False, device: str | torch.device = "cpu",
           callback: Callable[[int, Trainer], bool | None] | None = None) -> TrainResult:
@@ -599,8 +586,8 @@ def train(photo_linear: torch.Tensor, config: TrainConfig, *, out_dir: str | Pat
     first = state.iteration
     timer = time.perf_counter()
     last_save = timer
-    with _stop_signals(stop), _progress(progress) as bar:
-        task = bar.add_task("train", total=config.iterations, completed=state.iteration, losses="")
+    with _stop_signals(stop), progress_bar("training", enabled=progress, fields=("losses",)) as bar:
+        task = bar.add_task("", total=config.iterations, completed=state.iteration, losses="")
         while state.iteration < config.iterations:
             pending.append(trainer.iteration())
             if state.iteration - first == 1:

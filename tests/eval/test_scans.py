@@ -1,0 +1,102 @@
+"""Scoring flatbed scans: suites, baselines, measures and `matforge bench` on a scan suite."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from matforge.cli.main import app
+from matforge.errors import UserError
+from matforge.eval.scans import (classical_maps, constant_maps, gain_aligned_rmse, raw_maps, scan_errors,
+                                 scan_methods, scan_suite, summarise)
+from matforge.materials.maps import MaterialMaps, normalize
+from matforge.methods.flatbed.scanners import Scanner, directional_scan
+
+
+def _maps(size: int = 32, albedo: float = 0.4, roughness: float = 0.5, opacity: float = 1.0) -> MaterialMaps:
+    one = torch.ones(1, 1, size, size)
+    flat = torch.cat([0 * one, 0 * one, one], dim=1)
+    return MaterialMaps(diffuse=albedo * one.repeat(1, 3, 1, 1), specular=0.04 * one, roughness=roughness * one,
+                        normal=flat, opacity=opacity * one, transmittance=0 * one)
+
+
+def test_gain_aligned_rmse_ignores_exposure_and_masks():
+    """A scaled copy has zero error; pixels outside the mask do not count."""
+    t = torch.rand(1, 3, 8, 8) + 0.1
+    mask = torch.ones(1, 1, 8, 8, dtype=torch.bool)
+    assert gain_aligned_rmse(3.0 * t, t, mask) == pytest.approx(0.0, abs=1e-6)
+    p = t.clone()
+    p[..., :4] = 5.0
+    mask[..., :4] = False
+    assert gain_aligned_rmse(p, t, mask) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_scan_errors_of_the_truth_and_of_a_flat_normal():
+    truth = _maps()
+    t = math.radians(10)
+    truth.normal = normalize(torch.tensor([math.sin(t), 0, math.cos(t)]).view(1, 3, 1, 1).expand(1, 3, 32, 32).clone())
+    e = scan_errors(truth, truth)
+    assert e["albedo_rmse"] < 1e-6 and e["normal_deg"] < 0.05 and e["roughness_mae"] == 0
+    assert scan_errors(_maps(), truth)["normal_deg"] == pytest.approx(10.0, abs=0.05)
+
+
+def test_opacity_in_holes_and_on_threads():
+    """Where the truth has holes and threads, the estimate's mean opacity in each is reported."""
+    truth = _maps()
+    truth.opacity[..., :16] = 0.0
+    pred = _maps(opacity=0.5)
+    e = scan_errors(pred, truth)
+    assert e["opacity_holes"] == pytest.approx(0.5) and e["opacity_threads"] == pytest.approx(0.5)
+    assert "opacity_holes" not in scan_errors(pred, _maps())
+
+
+def test_baselines():
+    """raw decodes the scan with γ 2.2; constant takes each map's median (one material or a whole suite); the
+    classical normal tilts toward the lamp where the scan is brighter than its surroundings."""
+    scan = torch.full((1, 3, 32, 32), 0.5)
+    assert torch.allclose(raw_maps(scan).diffuse, torch.full_like(scan, 0.5 ** 2.2))
+    a, b = _maps(roughness=0.2), _maps(roughness=0.8)
+    b.roughness[..., :20] = 0.3
+    assert float(constant_maps(scan, a).roughness.mean()) == pytest.approx(0.2)
+    assert float(constant_maps(scan, [a, b, b]).roughness.mean()) == pytest.approx(0.3)
+    lamp = Scanner("t", elevation_deg=50, azimuth_deg=90)
+    bright = scan.clone()
+    bright[..., 14:18, :] = 0.6
+    n = classical_maps(bright, lamp).normal
+    assert float(n[0, 1, 15, 16]) > 0.01 and abs(float(n[0, 0, 15, 16])) < 1e-6
+
+
+def test_scan_suites_and_methods():
+    """The lace suite has a white- and a black-lid scan of each lace; photo methods are refused on scans."""
+    cases = scan_suite("scans-lace", size=64)
+    assert [c.scanner.lid for c in cases] == ["white", "black", "white", "black"]
+    assert all(c.scan.shape == (1, 3, 64, 64) for c in cases)
+    assert torch.allclose(cases[0].scan, directional_scan(cases[0].maps, cases[0].scanner,
+                                                          torch.Generator().manual_seed(10**6 + 50)))
+    with pytest.raises(UserError, match="unknown scan suite"):
+        scan_suite("scans-nope")
+    with pytest.raises(UserError, match="photo methods"):
+        scan_methods(["heuristic"], cases)
+    fns = scan_methods(["raw", "suite-constant"], cases)
+    records = [{"case": c.name, "method": n, **scan_errors(f(c), c.maps)} for c in cases for n, f in fns.items()]
+    means = summarise(records)
+    assert set(means) == {"raw", "suite-constant"} and means["raw"]["opacity_holes"] == pytest.approx(1.0)
+
+
+def test_bench_command_on_a_scan_suite(tmp_path):
+    """`matforge bench --suite scans-lace` writes results.json, report.md and figures; a photo method exits 2."""
+    runner = CliRunner()
+    out = tmp_path / "b"
+    r = runner.invoke(app, ["bench", "--suite", "scans-lace", "--methods", "raw,constant,flatbed-ship", "--size", "64",
+                            "--limit", "2", "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    data = json.loads((out / "results.json").read_text())
+    assert {r["method"] for r in data["records"]} == {"raw", "constant", "flatbed-ship"}
+    assert "| flatbed-ship |" in (out / "report.md").read_text()
+    assert len(list((out / "figures").glob("*.png"))) == 2
+    r = runner.invoke(app, ["bench", "--suite", "scans-lace", "--methods", "heuristic", "-o", str(tmp_path / "c")])
+    assert r.exit_code == 2 and "photo methods" in r.output
