@@ -301,3 +301,21 @@ def test_gamma_encoding_keeps_black_and_has_finite_gradients():
     assert float(y[0].detach()) == 0.0
     y.sum().backward()
     assert bool(torch.isfinite(x.grad).all())
+
+
+def test_value_checks_can_be_switched_off_for_hot_loops():
+    """unchecked_maps() skips the value checks (which read the tensors back) but never the structural ones, and
+    only inside its block."""
+    from matforge.materials.maps import unchecked_maps
+
+    one = torch.ones(1, 1, 4, 4)
+    bad = dict(diffuse=2.0 * one.repeat(1, 3, 1, 1), specular=one, roughness=one,
+               normal=torch.cat([one, one, one], dim=1))
+    with pytest.raises(MapError):
+        MaterialMaps(**bad)
+    with unchecked_maps():
+        MaterialMaps(**bad)
+        with pytest.raises(MapError, match="channels"):
+            MaterialMaps(**{**bad, "roughness": one.repeat(1, 2, 1, 1)})
+    with pytest.raises(MapError):
+        MaterialMaps(**bad)

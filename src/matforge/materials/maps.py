@@ -20,6 +20,8 @@ Convention
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import dataclasses
 from dataclasses import dataclass, field
 from typing import Iterator
@@ -187,6 +189,22 @@ def convert_normal_convention(n: torch.Tensor, source: str, target: str) -> torc
 # ---------------------------------------------------------------------------------------------
 # the container
 # ---------------------------------------------------------------------------------------------
+#: Whether :class:`MaterialMaps` checks its values (finite, in range, unit normals) on construction. Those
+#: checks read the tensors back (a device synchronisation each), so hot loops switch them off with
+#: :func:`unchecked_maps`; the structural checks (shapes, channels, dtypes) always run.
+_CHECK_VALUES: contextvars.ContextVar[bool] = contextvars.ContextVar("matforge_check_map_values", default=True)
+
+
+@contextlib.contextmanager
+def unchecked_maps() -> Iterator[None]:
+    """Inside this block, :class:`MaterialMaps` skips its value checks (for training loops)."""
+    token = _CHECK_VALUES.set(False)
+    try:
+        yield
+    finally:
+        _CHECK_VALUES.reset(token)
+
+
 @dataclass
 class MaterialMaps:
     """A set of named material maps, validated on construction (see the module docstring).
@@ -224,12 +242,16 @@ class MaterialMaps:
                 shape = (b, h, w)
             elif (b, h, w) != shape:
                 raise MapError(f"map {name!r} has batch/size {(b, h, w)}, the others {shape}")
+            if not _CHECK_VALUES.get():
+                continue
             if not bool(torch.isfinite(t).all()):
                 raise MapError(f"map {name!r} has NaN or infinite values")
             if name != "normal":
                 lo, hi = float(t.min()), float(t.max())
                 if lo < -1e-4 or hi > 1 + 1e-4:
                     raise MapError(f"map {name!r} must lie in [0, 1], got [{lo:.4g}, {hi:.4g}]")
+        if not _CHECK_VALUES.get():
+            return
         n_len = self.normal.norm(dim=1)
         if float((n_len - 1).abs().max()) > 1e-3:
             raise MapError("normal map must hold unit vectors; decode colour values with decode_normal")

@@ -129,3 +129,21 @@ def test_runs_write_curves_and_validation_figures(tiny_data, tmp_path):
             assert im.size[0] > 100 and im.size[1] > 100
     est = train(tiny_config(steps=1), tiny_data, tmp_path / "est", ctx=CPU)
     assert 0 <= est.validation[-1]["val_angular_deg"] <= 90
+
+
+def test_both_stages_learn_in_a_few_cpu_steps(tiny_data, tmp_path):
+    """The real pipeline on CPU: 30 steps of the delighting stage bring M_D's paired error down, and 30 steps of
+    the estimator on its outputs bring the map losses down (means of the first and last five steps; seeded, so
+    the figures are the same on every run)."""
+    def falls(history, key):
+        first = sum(h[key] for h in history[:5]) / 5
+        last = sum(h[key] for h in history[-5:]) / 5
+        return last < 0.8 * first, (first, last)
+
+    d = train(tiny_config("delighting", steps=30, checkpoint_every=0), tiny_data, tmp_path / "delighting", ctx=CPU)
+    ok, figures = falls(d.history, "paired")
+    assert ok, figures
+    e = train(tiny_config(steps=30, checkpoint_every=0, albedo_input="delit"), tiny_data, tmp_path / "estimator",
+              ctx=CPU, delighting=tmp_path / "delighting")
+    ok, figures = falls(e.history, "loss_g")
+    assert ok, figures

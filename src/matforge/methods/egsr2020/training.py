@@ -52,7 +52,7 @@ import torch.nn.functional as F
 from matforge.devices import resolve_device
 from matforge.errors import UserError
 from matforge.io.atomic import atomic_path
-from matforge.materials.maps import PAPER_HEIGHT_SCALE, encode_normal, encode_photo, height_to_normal
+from matforge.materials.maps import PAPER_HEIGHT_SCALE, MaterialMaps, encode_normal, encode_photo, unchecked_maps
 from matforge.methods.egsr2020.checkpoint import (CHECKPOINT_NAME, TrainingState, load_checkpoint,
                                                   photo_fingerprint, save_checkpoint)
 from matforge.methods.egsr2020.config import TrainConfig
@@ -104,16 +104,12 @@ def check_photo(photo: torch.Tensor, config: TrainConfig) -> None:
 
 def maps_from_outputs(height_rough: torch.Tensor, diffuse_spec: torch.Tensor
                       ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Decoder tanh outputs to ``(diffuse, specular, roughness, normal)`` in float32.
-
-    The same conversion as :meth:`MaterialMaps.from_generator_outputs` without its validation
-    (which would synchronise the device several times per step): (t + 1) / 2, and the normal from
-    the height by the paper's forward differences, x32.
-    """
-    hr = (height_rough.float() + 1.0) * 0.5
-    ds = (diffuse_spec.float() + 1.0) * 0.5
-    normal = height_to_normal(hr[:, 0:1], PAPER_HEIGHT_SCALE)
-    return ds[:, 0:3], ds[:, 3:4], hr[:, 1:2], normal
+    """Decoder tanh outputs to ``(diffuse, specular, roughness, normal)`` in float32:
+    :meth:`MaterialMaps.from_generator_outputs` with its value checks off (:func:`unchecked_maps`), which
+    would synchronise the device several times per step."""
+    with unchecked_maps():
+        m = MaterialMaps.from_generator_outputs(height_rough.float(), diffuse_spec.float(), PAPER_HEIGHT_SCALE)
+    return m.diffuse, m.specular, m.roughness, m.normal
 
 
 def centre_crop(x: torch.Tensor, size: int) -> torch.Tensor:

@@ -14,16 +14,14 @@ names three of them:
 - ``small``: the same model and losses at tiny widths, 64 px crops and batch 2, so that both stages
   train on a CPU in about a minute. Its style loss is off (λ_style = 0) so it needs no pretrained
   weights; the ``paper`` preset needs them (``matforge weights fetch``).
-- ``ship``: the model shipped with matforge (``matforge scan`` uses it when no ``--model`` is given):
-  the largest that trains both stages on a 2-core CPU with one thread in about 35 minutes. Measured
-  (one thread, 64 px crops, batch 4): widths 16-32 at 0.46 s per estimator step, 16-32-64 at 0.67 s,
-  24-48-96 at 0.87 s (1.2 s per delighting step); with the other jobs on the machine a 16-32-64 step
-  took 1.1-1.7 s — so 16-32-64, 800 steps per stage (about 0.7 s per step alone), on 384
-  procedural 128 px materials x 2 scanners (data seeds 0-383; the held-out benchmark,
-  ``benchmarks/bench_flatbed.py``, draws its materials from seed 10^6 on, so the two never meet).
-  Style loss off, as ``small``; dropout off (ours: an 800-step run underfits, dropout only slows it).
-  The shipped run took 31 min 24 s wall clock (1,114 s of CPU) and gave 9.97 MB of float32 weights
-  (``benchmarks/results/flatbed_ship_train.json``; its evaluation: ``flatbed_ship_eval.json``).
+- ``ship``: the model shipped with matforge (``matforge scan`` uses it when no ``--model`` is given),
+  sized to train both stages on a 2-core CPU in about an hour: widths 16-32-64, 64 px crops, batch 4,
+  2000 steps per stage, 768 procedural 128 px materials x 2 random scanners (data seeds below 10^6;
+  the scan suites of :mod:`matforge.eval.scans` start at 10^6), the analytic diffuse target O · A (so
+  that delighting aims at the albedo itself), a paired delighting loss of weight 10 (the simulated
+  scans come in pairs) and the estimator trained on the delighting model's outputs. Style loss off,
+  as ``small``; dropout off. Its measurements and the reasons for these choices are in
+  ``benchmarks/results/notes/flatbed.md``.
 
 What the paper does not state, we decide (``shared/spec/flatbed.md``) and mark "ours" below: the
 encoder widths and depth, the number of training steps, the pooled token count of the linear
@@ -297,7 +295,7 @@ SHIP = TrainConfig(
     network=NetworkConfig(widths=(16, 32, 64), groups=8, heads=2, dim_head=16, attn_tokens=4, vit_dim=48,
                           vit_layers=2, vit_heads=2, mlp_hidden=16, dropout=0.0),
     discriminator=DiscriminatorConfig(widths=(16, 32, 64), cbam_reduction=4, patch_width=16, patch_layers=4),
-    losses=LossWeights(style=0.0, paired=1.0),
+    losses=LossWeights(style=0.0, paired=10.0),
     augment=AugmentConfig(crop=64, cutmix_warmup=200),
     data=DataConfig(materials=768, size=128, scanners_per_material=2, diffuse_mode="analytic", shard_size=64),
     batch=4,

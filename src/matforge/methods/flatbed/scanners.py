@@ -106,7 +106,8 @@ class Scanner:
         lamp_spread_deg: half the angle the linear lamp spans along its axis, seen from the sample
             (0 = a directional lamp).
         lamp_samples: directional lamps in the quadrature of a linear one.
-        kelvin: colour temperature of the lamp as the white balance leaves it.
+        kelvin: colour temperature of the lamp as the white balance leaves it. Flatbeds calibrate against a
+            white strip under the lid before each scan, so what remains is a small cast (5500-7500 K).
         exposure: exposure in stops.
         gamma: the tone curve x^(1/γ) (``tone="gamma"``).
         tone: ``"gamma"`` or ``"srgb"`` (the sRGB curve; ``gamma`` is then unused).
@@ -197,14 +198,14 @@ class Scanner:
 #: Named scanner models spanning the variations of the text (lamp 45°-65° ahead of or behind the sensor),
 #: with the lamps, glass, lids and processing of common office, photo and portable scanners.
 SCANNERS: dict[str, Scanner] = {
-    "cis_office": Scanner("cis_office", elevation_deg=45.0, azimuth_deg=90.0, lamp_spread_deg=50.0, kelvin=5200.0,
+    "cis_office": Scanner("cis_office", elevation_deg=45.0, azimuth_deg=90.0, lamp_spread_deg=50.0, kelvin=5900.0,
                           tone="srgb", glass_reflectance=0.08, lid="white", lid_gap_px=3.0, sharpen=0.6,
                           noise=0.006, jpeg_quality=85),
     "ccd_photo": Scanner("ccd_photo", elevation_deg=55.0, azimuth_deg=270.0, lamp_spread_deg=65.0, kelvin=6500.0,
                          gamma=2.2, blur_sigma=0.4, glass_reflectance=0.08, lid="white", lid_gap_px=6.0,
                          noise=0.003),
     "ccd_document": Scanner("ccd_document", elevation_deg=65.0, azimuth_deg=90.0, lamp_spread_deg=60.0,
-                            kelvin=4300.0, exposure=0.2, gamma=1.8, glass_reflectance=0.08, lid="black",
+                            kelvin=5600.0, exposure=0.2, gamma=1.8, glass_reflectance=0.08, lid="black",
                             lid_gap_px=4.0, sharpen=1.0, noise=0.004, jpeg_quality=75),
     "cis_portable": Scanner("cis_portable", elevation_deg=50.0, azimuth_deg=275.0, lamp_spread_deg=40.0,
                             kelvin=7200.0, exposure=-0.2, gamma=2.4, blur_sigma=0.8, glass_reflectance=0.08,
@@ -219,7 +220,7 @@ DIFFUSE_REFERENCE = Scanner("diffuse_reference", elevation_deg=90.0, azimuth_deg
 
 def random_scanner(gen: torch.Generator, name: str = "random") -> Scanner:
     """A scanner drawn from the ranges of :data:`SCANNERS`: elevation U(45°, 65°), azimuth 90° or 270°
-    ± U(−10°, 10°), a linear lamp spanning ±U(0°, 70°), U(4000, 7500) K, exposure U(−0.3, 0.3) stops,
+    ± U(−10°, 10°), a linear lamp spanning ±U(0°, 70°), a residual cast of U(5500, 7500) K, exposure U(−0.3, 0.3) stops,
     γ U(1.8, 2.4) or the sRGB curve (one in three), blur σ U(0, 1) px, glass reflectance U(0, 0.1),
     lid white, black or none (equally likely) U(0, 8) px behind, sharpening U(0, 1) half the time, noise
     σ U(0, 0.012), JPEG at quality U(60, 95) half the time."""
@@ -227,7 +228,7 @@ def random_scanner(gen: torch.Generator, name: str = "random") -> Scanner:
     lid = ("white", "black", None)[min(2, int(3 * r[11]))]
     return Scanner(name, elevation_deg=45.0 + 20.0 * r[0],
                    azimuth_deg=(90.0 if r[1] < 0.5 else 270.0) + 20.0 * r[2] - 10.0,
-                   lamp_spread_deg=70.0 * r[7], kelvin=4000.0 + 3500.0 * r[3], exposure=0.6 * r[4] - 0.3,
+                   lamp_spread_deg=70.0 * r[7], kelvin=5500.0 + 2000.0 * r[3], exposure=0.6 * r[4] - 0.3,
                    gamma=1.8 + 0.6 * r[5], tone="srgb" if r[8] < 1.0 / 3.0 else "gamma", blur_sigma=r[6],
                    glass_reflectance=0.1 * r[9], glass_glare_px=12.0 + 36.0 * r[10], lid=lid,
                    lid_gap_px=8.0 * r[12], sharpen=r[13] if r[14] < 0.5 else 0.0, noise=0.012 * r[15],
