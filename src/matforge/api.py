@@ -100,9 +100,6 @@ def scan(image: str | os.PathLike | torch.Tensor, model: str | os.PathLike | Non
 
 def simulate_photo(maps: MaterialMaps, path: str | os.PathLike, *, seed: int = 0) -> Path:
     """Write an 8-bit sRGB flash photo of ``maps`` (the EGSR 2020 flash, auto-exposed, sensor noise) to ``path``."""
-    from matforge.io.images import write_png
-    from matforge.simulation.photo import flash_photo
-    from matforge.render.flash import PAPER
+    from matforge.simulation.photo import save_flash_photo
 
-    encoded, _ = flash_photo(maps, PAPER, seed=seed)
-    return write_png(path, encoded.astype("float32") / 255.0, bits=8)
+    return save_flash_photo(maps, path, seed=seed)

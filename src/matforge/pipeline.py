@@ -479,3 +479,128 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
                   title="matforge scan")
     outdir.commit(stage, out)
     return out
+
+
+# ---------------------------------------------------------------------------------------------
+# the other commands: one function each, options in, a result out (cli/main.py only parses)
+# ---------------------------------------------------------------------------------------------
+def renderer_of(manifest: dict):
+    """The renderer settings a result folder records (None when it records none usable)."""
+    from matforge.render.flash import RenderSettings
+
+    recorded = manifest.get("renderer")
+    if not isinstance(recorded, dict):
+        return None
+    try:
+        return RenderSettings.from_dict(recorded)
+    except (TypeError, ValueError):
+        return None
+
+
+def expand_command(model: Path, photo: Path, out: Path, *, scale: int = 4, curve: str = "auto",
+                   normal_convention: str = "opengl", bits: int = 16, formats: tuple[str, ...] = ("png",),
+                   name: str | None = None, presets: tuple[str, ...] = (), device: str = "auto",
+                   force: bool = False, progress: bool = True) -> Path:
+    """``matforge expand``: a trained EGSR 2020 model's iterative 2x expansion of ``photo``, without retraining."""
+    from matforge.export import check_request, export_all
+    from matforge.io.images import read_photo_tensor
+    from matforge.methods.egsr2020.inference import expand as run_expand
+    from matforge.methods.egsr2020.model_io import load_generator
+
+    check_request(formats, name, presets)
+    if scale not in SCALES[1:]:
+        raise UserError(f"--scale must be 2, 4, 8 or 16, got {scale}")
+    dev = resolve_device(device)
+    model = Path(model)
+    if (model / "model" / "model.safetensors").is_file():
+        model = model / "model"  # the folder of a capture
+    generator, meta = load_generator(model)
+    settings = meta["settings"]
+    if curve == "auto":
+        curve = meta.get("training", {}).get("photo_curve", "auto")  # as the model was trained
+    stage = outdir.begin(out, force)
+    linear, info = read_photo_tensor(photo, curve=curve, min_side=16)
+    with synthesis_progress(progress) as bar:
+        maps = run_expand(generator.to(dev), linear, scale, settings=settings, device=dev, progress=bar)
+    export_all(maps.to("cpu"), stage, formats=list(formats), bits=bits, normal_convention=normal_convention,
+               config={"model": str(model), "photo": {"path": str(photo), **info}, "scale": scale},
+               renderer_settings=settings.to_dict(), name=name, presets=presets, overwrite=True)
+    finish_result(stage, maps.to("cpu"), settings, config={"model": str(model), "scale": scale}, photo=linear)
+    return outdir.commit(stage, out)
+
+
+def render_command(maps_dir: Path, out: Path, *, light: str = "colocated", fov: float = 66.0, falloff: str = "none",
+                   intensity: float = 1.0, exposure: float = 0.0, force: bool = False) -> Path:
+    """``matforge render``: a map folder under a light, as an sRGB PNG or a linear EXR."""
+    from matforge.io.images import write_exr, write_png
+    from matforge.io.mapset import read_map_set
+    from matforge.materials.maps import linear_to_srgb
+    from matforge.render.flash import PAPER, parse_vector, render as run_render
+
+    out = Path(out)
+    if out.exists() and not force:
+        raise UserError(f"{out} exists; pass --force to replace it")
+    if out.suffix.lower() not in (".exr", ".png"):
+        raise UserError(f"cannot write {out.suffix!r} images; use .png or .exr")
+    maps, _ = read_map_set(maps_dir)
+    try:
+        settings = PAPER.replace(fov_deg=fov, falloff=falloff, intensity=intensity, exposure=exposure)
+        if light != "colocated":
+            settings = settings.replace(light="point", light_position=parse_vector(light))
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    img = run_render(maps, settings)
+    if out.suffix.lower() == ".exr":
+        return write_exr(out, img[0].permute(1, 2, 0).numpy())
+    return write_png(out, linear_to_srgb(img)[0].permute(1, 2, 0).numpy(), bits=8)
+
+
+def export_command(maps_dir: Path, out: Path, *, formats: tuple[str, ...] = ("gltf",), normal_convention: str = "opengl",
+                   bits: int = 16, name: str | None = None, presets: tuple[str, ...] = (),
+                   displacement: float | None = None, output_size: int | None = None, force: bool = False) -> Path:
+    """``matforge export``: a map folder in other formats (map set, glTF / GLB, USD) and engine presets."""
+    from matforge.export import check_request, export_all
+    from matforge.io.mapset import read_map_set
+    from matforge.sizing import square
+
+    check_request(formats, name, presets, displacement)
+    check_bits(bits, "--bits")
+    if output_size is not None and not MIN_OUTPUT_SIZE <= output_size <= MAX_OUTPUT_SIZE:
+        raise UserError(f"--output-size must be between {MIN_OUTPUT_SIZE} and {MAX_OUTPUT_SIZE} pixels, "
+                        f"got {output_size}")
+    maps, manifest = read_map_set(maps_dir)
+    config = {"source": str(maps_dir), "source_config": manifest.get("config", {})}
+    if output_size is not None:
+        _, h, w = maps.shape
+        maps = square(maps, output_size)
+        config["output_size"] = {"size": output_size, "from": [h, w],
+                                 "how": "the largest centred square, resampled"}
+    tileable = bool(manifest.get("config", {}).get("options", {}).get("tileable", False))
+    stage = outdir.begin(out, force)
+    export_all(maps, stage, formats=list(formats), bits=bits, normal_convention=normal_convention, config=config,
+               renderer_settings=manifest.get("renderer", {}), name=name, presets=presets,
+               displacement=displacement, periodic=tileable and output_size is None, overwrite=True)
+    finish_result(stage, maps, renderer_of(manifest), config=config,
+                  tiling=2 if tileable and output_size is None else 1)
+    return outdir.commit(stage, out)
+
+
+def example_command(out: Path, *, family: str = "leather", size: int = 1024, seed: int = 0,
+                    force: bool = False) -> Path:
+    """``matforge example``: a procedural flash photo (``photo.png``) and its ground-truth maps (``truth/``)."""
+    from matforge.export import export_all
+    from matforge.materials.procedural import FAMILIES, generate
+    from matforge.render.flash import PAPER
+    from matforge.simulation.photo import save_flash_photo
+
+    if family not in FAMILIES:
+        raise UserError(f"unknown family {family!r}; use one of {', '.join(FAMILIES)}")
+    if not 64 <= size <= 8192:
+        raise UserError(f"--size must be between 64 and 8192, got {size}")
+    stage = outdir.begin(out, force)
+    maps = generate(family, size, seed)
+    save_flash_photo(maps, stage / "photo.png", seed=seed)
+    export_all(maps, stage / "truth", formats=["png"], bits=16, normal_convention="opengl",
+               config={"family": family, "size": size, "seed": seed}, renderer_settings=PAPER.to_dict(),
+               overwrite=True)
+    return outdir.commit(stage, out)

@@ -296,34 +296,11 @@ def expand(
     force: bool = typer.Option(False, help="Replace existing results."),
 ) -> None:
     """Reuse a trained model on any photo: iterative 2x expansion without retraining."""
-    from matforge.export import export_all
-    from matforge.io import outdir
-    from matforge.io.images import read_photo_tensor
-    from matforge.methods.egsr2020.inference import expand as run_expand
-    from matforge.methods.egsr2020.model_io import load_generator
-    from matforge.export import check_request
-    from matforge.pipeline import SCALES, finish_result, resolve_device, synthesis_progress
+    from matforge.pipeline import expand_command
 
-    check_request(_formats(formats), name, _formats(preset_export or ""))
-    if scale not in SCALES[1:]:
-        raise UserError(f"--scale must be 2, 4, 8 or 16, got {scale}")
-    dev = resolve_device(device)
-    if (model / "model" / "model.safetensors").is_file():
-        model = model / "model"  # the folder of a capture
-    generator, meta = load_generator(model)
-    settings = meta["settings"]
-    if curve == "auto":
-        curve = meta.get("training", {}).get("photo_curve", "auto")  # as the model was trained
-    stage = outdir.begin(out, force)
-    linear, info = read_photo_tensor(photo, curve=curve, min_side=16)
-    with synthesis_progress(True) as bar:
-        maps = run_expand(generator.to(dev), linear, scale, settings=settings, device=dev, progress=bar)
-    export_all(maps.to("cpu"), stage, formats=list(_formats(formats)), bits=bits, normal_convention=normal,
-               config={"model": str(model), "photo": {"path": str(photo), **info}, "scale": scale},
-               renderer_settings=settings.to_dict(), name=name, presets=_formats(preset_export or ""),
-               overwrite=True)
-    finish_result(stage, maps.to("cpu"), settings, config={"model": str(model), "scale": scale}, photo=linear)
-    outdir.commit(stage, out)
+    expand_command(model, photo, out, scale=scale, curve=curve, normal_convention=normal, bits=bits,
+                   formats=_formats(formats), name=name, presets=_formats(preset_export or ""), device=device,
+                   force=force)
     typer.echo(f"wrote {out}")
 
 
@@ -340,27 +317,10 @@ def render(
     force: bool = typer.Option(False, help="Replace an existing image."),
 ) -> None:
     """Render a map folder under a light (sRGB PNG, or linear EXR)."""
-    from matforge.io.images import write_exr, write_png
-    from matforge.io.mapset import read_map_set
-    from matforge.materials.maps import linear_to_srgb
-    from matforge.render.flash import PAPER, parse_vector, render as run_render
+    from matforge.pipeline import render_command
 
-    if out.exists() and not force:
-        raise UserError(f"{out} exists; pass --force to replace it")
-    maps, _ = read_map_set(maps_dir)
-    try:
-        settings = PAPER.replace(fov_deg=fov, falloff=falloff, intensity=intensity, exposure=exposure)
-        if light != "colocated":
-            settings = settings.replace(light="point", light_position=parse_vector(light))
-    except ValueError as e:
-        raise UserError(str(e)) from None
-    img = run_render(maps, settings)
-    if out.suffix.lower() == ".exr":
-        write_exr(out, img[0].permute(1, 2, 0).numpy())
-    elif out.suffix.lower() == ".png":
-        write_png(out, linear_to_srgb(img)[0].permute(1, 2, 0).numpy(), bits=8)
-    else:
-        raise UserError(f"cannot write {out.suffix!r} images; use .png or .exr")
+    render_command(maps_dir, out, light=light, fov=fov, falloff=falloff, intensity=intensity, exposure=exposure,
+                   force=force)
     typer.echo(f"wrote {out}")
 
 
@@ -374,19 +334,6 @@ def view(
     from matforge.viewer.server import view_command
 
     view_command(out, open_browser=not no_browser, port=port)
-
-
-def _renderer_of(manifest: dict):
-    """The renderer settings a result folder records (None when it records none usable)."""
-    from matforge.render.flash import RenderSettings
-
-    recorded = manifest.get("renderer")
-    if not isinstance(recorded, dict):
-        return None
-    try:
-        return RenderSettings.from_dict(recorded)
-    except (TypeError, ValueError):
-        return None
 
 
 @_command("export")
@@ -405,35 +352,11 @@ def export_cmd(
     force: bool = typer.Option(False, help="Replace existing results."),
 ) -> None:
     """Convert a map folder to other formats (map set, glTF 2.0 / GLB, USD) and engine presets."""
-    from matforge.export import check_request, export_all
-    from matforge.io.images import check_bits
-    from matforge.io import outdir
-    from matforge.io.mapset import read_map_set
-    from matforge.pipeline import MAX_OUTPUT_SIZE, MIN_OUTPUT_SIZE, finish_result
-    from matforge.sizing import square
+    from matforge.pipeline import export_command
 
-    fmts = _formats(format)
-    presets = _formats(preset_export or "")
-    check_request(fmts, name, presets, displacement)
-    check_bits(bits, "--bits")
-    if output_size is not None and not MIN_OUTPUT_SIZE <= output_size <= MAX_OUTPUT_SIZE:
-        raise UserError(f"--output-size must be between {MIN_OUTPUT_SIZE} and {MAX_OUTPUT_SIZE} pixels, "
-                        f"got {output_size}")
-    maps, manifest = read_map_set(maps_dir)
-    config = {"source": str(maps_dir), "source_config": manifest.get("config", {})}
-    if output_size is not None:
-        _, h, w = maps.shape
-        maps = square(maps, output_size)
-        config["output_size"] = {"size": output_size, "from": [h, w],
-                                 "how": "the largest centred square, resampled"}
-    tileable = bool(manifest.get("config", {}).get("options", {}).get("tileable", False))
-    stage = outdir.begin(out, force)
-    export_all(maps, stage, formats=list(fmts), bits=bits, normal_convention=normal, config=config,
-               renderer_settings=manifest.get("renderer", {}), name=name, presets=presets,
-               displacement=displacement, periodic=tileable and output_size is None, overwrite=True)
-    finish_result(stage, maps, _renderer_of(manifest), config=config,
-                  tiling=2 if tileable and output_size is None else 1)
-    outdir.commit(stage, out)
+    export_command(maps_dir, out, formats=_formats(format), normal_convention=normal, bits=bits, name=name,
+                   presets=_formats(preset_export or ""), displacement=displacement, output_size=output_size,
+                   force=force)
     typer.echo(f"wrote {out}")
 
 
@@ -446,23 +369,9 @@ def example(
     force: bool = typer.Option(False, help="Replace existing results."),
 ) -> None:
     """Write a procedural flash photo (photo.png) and its ground-truth maps (truth/)."""
-    from matforge.api import simulate_photo
-    from matforge.export import export_all
-    from matforge.io import outdir
-    from matforge.materials.procedural import FAMILIES, generate
-    from matforge.render.flash import PAPER
+    from matforge.pipeline import example_command
 
-    if family not in FAMILIES:
-        raise UserError(f"unknown family {family!r}; use one of {', '.join(FAMILIES)}")
-    if not 64 <= size <= 8192:
-        raise UserError(f"--size must be between 64 and 8192, got {size}")
-    stage = outdir.begin(out, force)
-    maps = generate(family, size, seed)
-    simulate_photo(maps, stage / "photo.png", seed=seed)
-    export_all(maps, stage / "truth", formats=["png"], bits=16, normal_convention="opengl",
-               config={"family": family, "size": size, "seed": seed}, renderer_settings=PAPER.to_dict(),
-               overwrite=True)
-    outdir.commit(stage, out)
+    example_command(out, family=family, size=size, seed=seed, force=force)
     typer.echo(f"wrote {out}/photo.png and its ground truth in {out}/truth")
 
 

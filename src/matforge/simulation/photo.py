@@ -172,3 +172,12 @@ def render_novel(maps: MaterialMaps, settings: RenderSettings = PAPER,
                  conditions: tuple[Condition, ...] = NOVEL_CONDITIONS) -> dict[str, torch.Tensor]:
     """Renders of ``maps`` under each evaluation condition, ``{name: (B, 3, H, W)}`` in order."""
     return {c.name: render_condition(maps, c, settings) for c in conditions}
+
+
+def save_flash_photo(maps: MaterialMaps, path, *, seed: int = 0):
+    """Write an 8-bit sRGB flash photo of ``maps`` (the EGSR 2020 flash, auto-exposed, sensor noise) to ``path``."""
+    from matforge.io.images import write_png
+    from matforge.render.flash import PAPER
+
+    encoded, _ = flash_photo(maps, PAPER, seed=seed)
+    return write_png(path, encoded.astype("float32") / 255.0, bits=8)
