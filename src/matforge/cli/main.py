@@ -10,7 +10,7 @@ import glob
 import os
 import sys
 from pathlib import Path
-from typing import Optional
+from typing import Annotated, Optional
 
 import typer
 
@@ -62,6 +62,17 @@ PRESET_HELP = ("Comma-separated engine presets, one sub-folder each, with the en
                "convention: unreal, unity-urp, unity-hdrp, godot, blender, gltf (see the README's table).")
 DISPLACEMENT_HELP = ("Wire the USD file's height to displacement with this total depth in metres on the 1 m quad "
                      "(e.g. 0.005); by default the height is not wired.")
+
+# Options several commands share, declared once.
+Force = Annotated[bool, typer.Option(help="Replace existing results.")]
+Device = Annotated[str, typer.Option(help="cpu, cuda or auto.")]
+OutDir = Annotated[Path, typer.Option("-o", "--out", help="Output folder.")]
+Normal = Annotated[str, typer.Option(help="Normal map convention: opengl or directx.")]
+Bits = Annotated[int, typer.Option(help="16 or 8.")]
+Name = Annotated[Optional[str], typer.Option(help=NAME_HELP)]
+PresetExport = Annotated[Optional[str], typer.Option("--preset-export", help=PRESET_HELP)]
+Displacement = Annotated[Optional[float], typer.Option(help=DISPLACEMENT_HELP)]
+MapsDir = Annotated[Path, typer.Argument(metavar="MAPS_DIR", help="A folder of maps written by matforge (with manifest.json).")]
 
 
 def _formats(text: str) -> tuple[str, ...]:
@@ -119,9 +130,9 @@ def capture(
     formats: Optional[str] = typer.Option(None, help="Comma-separated: png, exr, tiff, jpeg (the map set), gltf, glb, "
                                                      "usd (default: png,gltf,usd; usd only when usd-core is "
                                                      "installed, matforge[usd])."),
-    name: Optional[str] = typer.Option(None, help=NAME_HELP),
-    preset_export: Optional[str] = typer.Option(None, "--preset-export", help=PRESET_HELP),
-    displacement: Optional[float] = typer.Option(None, help=DISPLACEMENT_HELP),
+    name: Name = None,
+    preset_export: PresetExport = None,
+    displacement: Displacement = None,
     iterations: Optional[int] = typer.Option(None, help="Override the iterations (the stationary fit's steps, or the GAN preset's)."),
     seed: Optional[int] = typer.Option(None, help="Override the preset's random seed."),
     relief: Optional[float] = typer.Option(None, help="Relief of the normals read from the photo, relative to the "
@@ -132,7 +143,7 @@ def capture(
                                                      "fast preset, whose small work gains nothing from more; "
                                                      "MATFORGE_THREADS and OMP_NUM_THREADS also fix it)."),
     resume: bool = typer.Option(False, help="Continue an interrupted capture from its checkpoint."),
-    force: bool = typer.Option(False, help="Replace existing results."),
+    force: Force = False,
     jobs: int = typer.Option(1, help="Folder batches: captures in parallel, one process per CUDA GPU "
                                      "(on a CPU they run one at a time)."),
     devices: Optional[str] = typer.Option(None, help="Folder batches: the GPUs to spread the photos over, "
@@ -284,16 +295,16 @@ def _batch(photos: list[Path], out: Path, opts, jobs: int = 1, device_list: list
 def expand(
     model: Path = typer.Argument(..., help="A trained model (the model.safetensors of a capture, or its folder)."),
     photo: Path = typer.Argument(..., help="A photo to expand (any size)."),
-    out: Path = typer.Option(..., "-o", "--out", help="Output folder."),
+    out: OutDir = ...,
     scale: int = typer.Option(4, help="2, 4, 8 or 16."),
     curve: str = typer.Option("auto", help="Photo encoding: auto, srgb, gamma2.2 or linear."),
-    normal: str = typer.Option("opengl", help="Normal map convention: opengl or directx."),
-    bits: int = typer.Option(16, help="16 or 8."),
+    normal: Normal = "opengl",
+    bits: Bits = 16,
     formats: str = typer.Option("png", help="Comma-separated: png, exr, tiff, jpeg, gltf, glb, usd."),
-    name: Optional[str] = typer.Option(None, help=NAME_HELP),
-    preset_export: Optional[str] = typer.Option(None, "--preset-export", help=PRESET_HELP),
-    device: str = typer.Option("auto", help="cpu, cuda or auto."),
-    force: bool = typer.Option(False, help="Replace existing results."),
+    name: Name = None,
+    preset_export: PresetExport = None,
+    device: Device = "auto",
+    force: Force = False,
 ) -> None:
     """Reuse a trained model on any photo: iterative 2x expansion without retraining."""
     from matforge.pipeline import expand_command
@@ -306,7 +317,7 @@ def expand(
 
 @_command()
 def render(
-    maps_dir: Path = typer.Argument(..., help="A folder of maps written by matforge (with manifest.json)."),
+    maps_dir: MapsDir = ...,
     out: Path = typer.Option(..., "-o", "--out", help="Output image (.png or .exr)."),
     light: str = typer.Option("colocated", help="'colocated' or a point light X,Y,Z in sample units "
                                                 "(image width = 2, origin at the centre, z toward the camera)."),
@@ -338,18 +349,18 @@ def view(
 
 @_command("export")
 def export_cmd(
-    maps_dir: Path = typer.Argument(..., help="A folder of maps written by matforge (with manifest.json)."),
-    out: Path = typer.Option(..., "-o", "--out", help="Output folder."),
+    maps_dir: MapsDir = ...,
+    out: OutDir = ...,
     format: str = typer.Option("gltf", "--format", "--formats", help="Comma-separated: png, exr, tiff, jpeg (the map "
                                                                      "set), gltf, glb, usd."),
     normal: str = typer.Option("opengl", help="Normal map convention of the map set: opengl or directx."),
-    bits: int = typer.Option(16, help="16 or 8."),
-    name: Optional[str] = typer.Option(None, help=NAME_HELP),
-    preset_export: Optional[str] = typer.Option(None, "--preset-export", help=PRESET_HELP),
-    displacement: Optional[float] = typer.Option(None, help=DISPLACEMENT_HELP),
+    bits: Bits = 16,
+    name: Name = None,
+    preset_export: PresetExport = None,
+    displacement: Displacement = None,
     output_size: Optional[int] = typer.Option(None, "--output-size", help="Side of square maps in pixels: the "
                                               "largest centred square of the maps, resampled (the manifest says so)."),
-    force: bool = typer.Option(False, help="Replace existing results."),
+    force: Force = False,
 ) -> None:
     """Convert a map folder to other formats (map set, glTF 2.0 / GLB, USD) and engine presets."""
     from matforge.pipeline import export_command
@@ -362,11 +373,11 @@ def export_cmd(
 
 @_command()
 def example(
-    out: Path = typer.Option(..., "-o", "--out", help="Output folder."),
+    out: OutDir = ...,
     family: str = typer.Option("leather", help="bricks, leather, wood, fabric or stone."),
     size: int = typer.Option(1024, help="Side of the photo in pixels."),
     seed: int = typer.Option(0, help="Random seed."),
-    force: bool = typer.Option(False, help="Replace existing results."),
+    force: Force = False,
 ) -> None:
     """Write a procedural flash photo (photo.png) and its ground-truth maps (truth/)."""
     from matforge.pipeline import example_command
@@ -378,17 +389,17 @@ def example(
 @_command()
 def scan(
     scan_path: Path = typer.Argument(..., help="A flatbed scan (PNG, JPEG, TIFF or EXR)."),
-    out: Path = typer.Option(..., "-o", "--out", help="Output folder."),
+    out: OutDir = ...,
     model: Optional[Path] = typer.Option(None, help="A model.safetensors from `matforge train-scan` (or its folder); "
                                                     "default: the model shipped with matforge."),
     tta: bool = typer.Option(True, help="Average the 8 flips/rotations and write per-map uncertainty."),
     tile: int = typer.Option(512, help="Tile side in pixels for large scans (overlapping, blended); 0: no tiling."),
     precision: str = typer.Option("auto", help="auto (fp16 on CUDA, fp32 on CPU), fp32, fp16 or bf16."),
     formats: str = typer.Option("png", help="Comma-separated: png, exr, gltf, usd."),
-    bits: int = typer.Option(16, help="16 or 8."),
-    normal: str = typer.Option("opengl", help="Normal map convention: opengl or directx."),
-    device: str = typer.Option("auto", help="cpu, cuda or auto."),
-    force: bool = typer.Option(False, help="Replace existing results."),
+    bits: Bits = 16,
+    normal: Normal = "opengl",
+    device: Device = "auto",
+    force: Force = False,
 ) -> None:
     """Flatbed scan → albedo, normal, specular, roughness, opacity and transmittance (flatbed 2025)."""
     from matforge.pipeline import scan_command
@@ -410,7 +421,7 @@ def train_scan(
     matsynth: Optional[Path] = typer.Option(None, help="A folder of MatSynth-layout materials to add."),
     nproc: int = typer.Option(1, help="Data-parallel processes on this machine (DDP, gloo on CPU)."),
     resume: bool = typer.Option(False, help="Continue from the checkpoints."),
-    device: str = typer.Option("auto", help="cpu, cuda or auto."),
+    device: Device = "auto",
 ) -> None:
     """Train the flatbed-scan delighting and SVBSDF networks on simulated scans."""
     from matforge.methods.flatbed.train import train_command
@@ -445,9 +456,9 @@ def bench(
     limit: Optional[int] = typer.Option(None, help="At most this many materials."),
     seed: Optional[int] = typer.Option(None, help="Seed of the simulated suites: other procedural materials "
                                                   "and photo noise (default 0)."),
-    device: str = typer.Option("auto", help="cpu, cuda or auto."),
+    device: Device = "auto",
     threads: Optional[int] = typer.Option(None, help="torch CPU threads during the run."),
-    force: bool = typer.Option(False, help="Replace existing results."),
+    force: Force = False,
     model: Optional[Path] = typer.Option(None, help="Flatbed model for the `flatbed` method on scan suites "
                                                     "(default: the shipped one)."),
 ) -> None:
