@@ -4,7 +4,7 @@
    matrix products; elementwise work is not counted), on the meta device (no arithmetic is done):
    - naive: each of the 7 steps (5 on De_{n,α}, 1 on De_{ρd,ρs}, 1 on D) recomputes the encoder,
      both decoders, the render and D, and backpropagates into every trainable weight;
-   - as implemented (:class:`matforge.methods.egsr2020.training.Trainer`): the frozen encoder once,
+   - as implemented (:class:`matforge.methods.egsr2020.train.Trainer`): the frozen encoder once,
      the non-stepped decoder once without gradients per group of steps, no weight gradients for D
      in generator steps, and the D step on the last fake.
 2. Seconds per iteration on this machine for ``paper`` and ``fast`` (a few iterations after one
@@ -26,7 +26,7 @@ from torch.utils.flop_counter import FlopCounterMode
 from matforge.methods.egsr2020.config import FAST, PAPER, TrainConfig
 from matforge.methods.egsr2020.losses import discriminator_loss, generator_loss
 from matforge.methods.egsr2020.networks import Generator, PatchDiscriminator
-from matforge.methods.egsr2020.training import Trainer, centre_crop, maps_from_outputs
+from matforge.methods.egsr2020.train import Trainer, centre_crop, maps_from_outputs
 from matforge.render.flash import shade, surface_points
 
 

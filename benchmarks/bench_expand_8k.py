@@ -20,7 +20,7 @@ from rich.progress import Progress
 from matforge.simulation.photo import flash_photo, to_linear
 from matforge.materials.procedural import preset
 from matforge.methods.egsr2020.config import FAST
-from matforge.methods.egsr2020.inference import expand
+from matforge.methods.egsr2020.infer import expand
 from matforge.methods.egsr2020.networks import Generator, init_weights
 
 

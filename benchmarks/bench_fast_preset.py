@@ -11,7 +11,7 @@ photo is made (:func:`matforge.simulation.photo.flash_photo`: the paper's flash,
 Evaluation: novel-light render RMSE (sRGB, renders clamped to [0, 1]; the mean over the conditions of
 :func:`matforge.simulation.photo.novel_lights`, four point lights and one novel view) between the
 predicted and the true maps. The GAN outputs maps at 2x the photo: for a pixel-to-pixel comparison
-the generator runs on the whole photo (:func:`matforge.methods.egsr2020.inference.synthesize`) and its
+the generator runs on the whole photo (:func:`matforge.methods.egsr2020.infer.synthesize`) and its
 maps are area-averaged 2x back to the photo's size (diffuse, specular, roughness, height averaged;
 normals averaged and renormalised). The GAN's maps reproduce the photo under its training renderer
 (exposure 0), the heuristic's under the photo's exposed settings, so each is rendered with its own
@@ -41,9 +41,9 @@ from matforge.materials.maps import MaterialMaps
 from matforge.simulation.photo import auto_exposure, flash_photo, to_linear
 from matforge.materials.procedural import preset as material
 from matforge.methods.egsr2020.config import FAST, PAPER, TrainConfig
-from matforge.methods.egsr2020.inference import synthesize
+from matforge.methods.egsr2020.infer import synthesize
 from matforge.methods.egsr2020.networks import Generator, NetworkConfig, init_weights
-from matforge.methods.egsr2020.training import train
+from matforge.methods.egsr2020.train import train
 from matforge.methods.heuristic import flat_baseline, heuristic_maps
 from matforge.render.flash import PAPER as PAPER_RENDERER
 from matforge.render.flash import RenderSettings

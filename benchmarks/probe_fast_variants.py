@@ -25,8 +25,8 @@ from matforge.eval.bench import fitted_config, gan_result, load_cases
 from matforge.eval.metrics import render_errors
 from matforge.eval.suites import procedural
 from matforge.methods.egsr2020.config import FAST
-from matforge.methods.egsr2020.inference import synthesize
-from matforge.methods.egsr2020.training import train
+from matforge.methods.egsr2020.infer import synthesize
+from matforge.methods.egsr2020.train import train
 from matforge.methods.heuristic import heuristic_maps
 
 

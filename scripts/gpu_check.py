@@ -38,7 +38,7 @@ from matforge.simulation.photo import auto_exposure, flash_photo, to_linear
 from matforge.materials.procedural import preset as material
 from matforge.methods.egsr2020.config import PAPER, TrainConfig
 from matforge.methods.egsr2020.networks import NetworkConfig
-from matforge.methods.egsr2020.training import Trainer, centre_crop, maps_from_outputs, train
+from matforge.methods.egsr2020.train import Trainer, centre_crop, maps_from_outputs, train
 from matforge.methods.heuristic import heuristic_maps
 from matforge.render.flash import PAPER as PAPER_RENDERER
 

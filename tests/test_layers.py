@@ -33,7 +33,7 @@ LAYER = {unit: i for i, units in enumerate(LAYERS) for unit in units}
 
 
 def unit_of(module: str) -> str:
-    """``matforge.methods.egsr2020.training`` -> ``methods.egsr2020``; ``matforge`` -> ``""``."""
+    """``matforge.methods.egsr2020.train`` -> ``methods.egsr2020``; ``matforge`` -> ``""``."""
     parts = module.split(".")[1:]
     if parts[:1] in (["methods"], ["materials"]) and len(parts) >= 2:
         return ".".join(parts[:2])

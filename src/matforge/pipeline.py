@@ -286,7 +286,7 @@ def _capture_into(stage: Path, out: Path, opts: CaptureOptions, linear, prepared
     timings["total_s"] = time.perf_counter() - t0
     curves = None
     if opts.method == "gan":
-        from matforge.methods.egsr2020.training import CURVES_NAME
+        from matforge.methods.egsr2020.train import CURVES_NAME
 
         curves = stage / "model" / CURVES_NAME
     files += finish_result(stage, maps, settings, config=record, photo=linear, prepared=prepared, renders=renders,
@@ -399,8 +399,8 @@ def gan_config(opts: CaptureOptions):
 
 
 def _run_gan(prepared: torch.Tensor, stage: Path, opts: CaptureOptions, config):
-    from matforge.methods.egsr2020.inference import expand
-    from matforge.methods.egsr2020.training import train
+    from matforge.methods.egsr2020.infer import expand
+    from matforge.methods.egsr2020.train import train
 
     device = resolve_device(opts.device)
     t = time.perf_counter()
@@ -504,7 +504,7 @@ def expand_command(model: Path, photo: Path, out: Path, *, scale: int = 4, curve
     """``matforge expand``: a trained EGSR 2020 model's iterative 2x expansion of ``photo``, without retraining."""
     from matforge.export import check_request, export_all
     from matforge.io.images import read_photo_tensor
-    from matforge.methods.egsr2020.inference import expand as run_expand
+    from matforge.methods.egsr2020.infer import expand as run_expand
     from matforge.methods.egsr2020.model_io import load_generator
 
     check_request(formats, name, presets)

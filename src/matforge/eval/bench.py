@@ -27,7 +27,7 @@ Methods
 Budgets
 -------
 A learned method trains until its wall-clock budget (seconds per capture, from the start of
-:func:`~matforge.methods.egsr2020.training.train`, the guessed-diffuse set-up included) runs out, or
+:func:`~matforge.methods.egsr2020.train.train`, the guessed-diffuse set-up included) runs out, or
 until its preset's iteration count, whichever comes first; then it synthesises maps from the whole
 photo. With several budgets (``60,120``) one training run per capture serves them all: when the
 clock passes a budget the current generator's maps are taken (the time taken to synthesise them is
@@ -344,8 +344,8 @@ def run_gan(method: Method, case: Case, budgets: list[float | None], device: str
 
     ``tick(training_seconds, iteration)`` is called after every iteration (for a progress bar).
     """
-    from matforge.methods.egsr2020.inference import synthesize
-    from matforge.methods.egsr2020.training import train
+    from matforge.methods.egsr2020.infer import synthesize
+    from matforge.methods.egsr2020.train import train
 
     config = fitted_config(method.config, case.photo)
     photo = case.photo

@@ -28,8 +28,10 @@ Baselines (:data:`BASELINES`), each what a user could do without a learned model
 
 Measures (:func:`scan_errors`): albedo RMSE (linear) over the material's opaque pixels (true O > 0.5)
 after one least-squares gain per image (a scanner's absolute exposure is unknowable from one scan);
-the mean normal angle (degrees); MAEs of specular, roughness, opacity and transmittance; and, where
-the truth has holes and threads, the mean estimated opacity in the holes (O < 0.1) and on the threads
+the mean normal angle (degrees); MAEs of specular, roughness, opacity and transmittance; the
+supplementary's render errors (sRGB RMSE of the maps rendered under fixed front lamps, BRDF, and back
+lamps, BTDF, :func:`matforge.eval.flatbed.bsdf_renders`, the albedo at the same gain); and, where the
+truth has holes and threads, the mean estimated opacity in the holes (O < 0.1) and on the threads
 (O > 0.9).
 """
 
@@ -164,14 +166,22 @@ def constant_maps(scan: torch.Tensor, truth: MaterialMaps | list[MaterialMaps]) 
 # ---------------------------------------------------------------------------------------------
 # measures
 # ---------------------------------------------------------------------------------------------
-def gain_aligned_rmse(pred: torch.Tensor, true: torch.Tensor, mask: torch.Tensor) -> float:
-    """RMSE of ``g · pred`` against ``true`` over ``mask``, g the least-squares gain."""
+def least_squares_gain(pred: torch.Tensor, true: torch.Tensor, mask: torch.Tensor) -> float:
+    """The gain g minimising Σ (g · pred − true)² over ``mask`` (1 where the mask is empty)."""
     m = mask.expand_as(true)
     p, t = pred[m], true[m]
     if p.numel() == 0:
+        return 1.0
+    return float((p * t).sum() / (p * p).sum().clamp_min(1e-12))
+
+
+def gain_aligned_rmse(pred: torch.Tensor, true: torch.Tensor, mask: torch.Tensor) -> float:
+    """RMSE of ``g · pred`` against ``true`` over ``mask``, g the least-squares gain."""
+    m = mask.expand_as(true)
+    if not bool(m.any()):
         return math.nan
-    g = float((p * t).sum() / (p * p).sum().clamp_min(1e-12))
-    return float(((g * p - t) ** 2).mean().sqrt())
+    g = least_squares_gain(pred, true, mask)
+    return float(((g * pred[m] - true[m]) ** 2).mean().sqrt())
 
 
 def scan_errors(pred: MaterialMaps, truth: MaterialMaps) -> dict[str, float]:
@@ -184,6 +194,17 @@ def scan_errors(pred: MaterialMaps, truth: MaterialMaps) -> dict[str, float]:
            "normal_deg": float(angular_error_deg(p.normal, t.normal).mean())}
     for k in ("specular", "roughness", "opacity", "transmittance"):
         out[f"{k}_mae"] = float((getattr(p, k) - getattr(t, k)).abs().mean())
+    # The supplementary's render errors (eval.flatbed): the maps under fixed front (BRDF) and back (BTDF) lamps,
+    # the estimate's albedo at the gain the albedo measure uses.
+    from matforge.eval.flatbed import bsdf_renders
+    from matforge.eval.metrics import rmse
+
+    gained = MaterialMaps(diffuse=(least_squares_gain(p.diffuse, t.diffuse, opaque) * p.diffuse).clamp(0.0, 1.0),
+                          specular=p.specular, roughness=p.roughness, normal=p.normal, opacity=p.opacity,
+                          transmittance=p.transmittance)
+    rp, rt = bsdf_renders(gained), bsdf_renders(t)
+    for kind in ("brdf", "btdf"):
+        out[f"{kind}_rmse"] = float(rmse(rp[kind], rt[kind]).mean())
     holes, threads = t.opacity < 0.1, t.opacity > 0.9
     if holes.float().mean() > 0.02 and threads.float().mean() > 0.02:
         out["opacity_holes"] = float(p.opacity[holes].mean())
@@ -257,7 +278,8 @@ def summarise(records: list[dict]) -> dict[str, dict[str, float]]:
 #: The measures of the report table, in order, with their headers.
 TABLE = (("albedo_rmse", "albedo RMSE"), ("normal_deg", "normal °"), ("specular_mae", "specular MAE"),
          ("roughness_mae", "roughness MAE"), ("opacity_mae", "opacity MAE"), ("transmittance_mae", "transmittance MAE"),
-         ("opacity_holes", "O in holes"), ("opacity_threads", "O on threads"))
+         ("opacity_holes", "O in holes"), ("opacity_threads", "O on threads"), ("brdf_rmse", "BRDF render RMSE"),
+         ("btdf_rmse", "BTDF render RMSE"))
 
 
 def report_table(summary: dict[str, dict[str, float]]) -> str:

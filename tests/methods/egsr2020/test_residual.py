@@ -9,11 +9,11 @@ from matforge.materials.maps import PAPER_HEIGHT_SCALE, height_to_normal
 from matforge.simulation.photo import flash_photo, to_linear
 from matforge.materials.procedural import preset
 from matforge.methods.egsr2020.config import FAST, TrainConfig
-from matforge.methods.egsr2020.inference import expand, synthesize
+from matforge.methods.egsr2020.infer import expand, synthesize
 from matforge.methods.egsr2020.networks import Generator, NetworkConfig, init_weights
 from matforge.methods.egsr2020.residual import (base_from_maps, combine, combine_rows, enlarge, enlarge_rows,
                                                 heuristic_base)
-from matforge.methods.egsr2020.training import Trainer
+from matforge.methods.egsr2020.train import Trainer
 from matforge.methods.heuristic import HEIGHT_RELIEF, heuristic_maps
 from matforge.render.flash import PAPER
 
@@ -188,7 +188,7 @@ def test_a_base_needs_the_upsample_alignment_and_the_2x_network():
 def test_training_returns_its_base_and_expansion_reuses_it():
     """train() returns the base it trained on (the heuristic's of the photo, at the photo's size), and
     expanding with it gives the maps that recomputing it gives."""
-    from matforge.methods.egsr2020.training import train
+    from matforge.methods.egsr2020.train import train
 
     true = preset("red_bricks", 64, seed=0)
     photo = to_linear(flash_photo(true, PAPER, curve="srgb", bits=8, seed=0)[0], "srgb")

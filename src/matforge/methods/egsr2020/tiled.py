@@ -139,7 +139,7 @@ def plan_tiles(height: int, width: int, tile: int, halo: int) -> list[Tile]:
     for name, v in (("image height", height), ("image width", width), ("tile", tile), ("halo", halo)):
         if v % ALIGN or v < 0:
             raise UserError(f"{name} must be a non-negative multiple of {ALIGN}, got {v}; "
-                            "pad the photo with matforge.methods.egsr2020.inference.pad_to_multiple")
+                            "pad the photo with matforge.methods.egsr2020.infer.pad_to_multiple")
     if tile == 0 or height == 0 or width == 0:
         raise UserError(f"tile and image sides must be positive, got tile {tile} for a {height}x{width} image")
     tiles = []
@@ -214,7 +214,7 @@ def tiled_generate(generator: Generator, photo: torch.Tensor, write: TileWriter,
         generator: the (two- or one-stream) generator; it is used on its own device and left as
             found (its norms' ``fixed_stats`` and ``observer`` are reset on return).
         photo: ``(B, 3, H, W)`` linear input, H and W multiples of 4 (see
-            :func:`matforge.methods.egsr2020.inference.pad_to_multiple`); may live on the CPU.
+            :func:`matforge.methods.egsr2020.infer.pad_to_multiple`); may live on the CPU.
         write: receives each tile's outputs, see :data:`TileWriter`; tiles come in row-major order.
         tile: side of a tile in input pixels (a multiple of 4); memory grows with (tile + 2 halo)².
         halo: input pixels added around each tile (a multiple of 4); default and minimum

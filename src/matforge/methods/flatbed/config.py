@@ -19,7 +19,9 @@ names three of them:
   2000 steps per stage, 768 procedural 128 px materials x 2 random scanners (data seeds below 10^6;
   the scan suites of :mod:`matforge.eval.scans` start at 10^6), the analytic diffuse target O · A (so
   that delighting aims at the albedo itself), a paired delighting loss of weight 10 (the simulated
-  scans come in pairs) and the estimator trained on the delighting model's outputs. Style loss off,
+  scans come in pairs) with the cycle term at 1 and no identity term (a scan looks like a diffuse
+  scan, so the identity term holds M_D at the identity), and the estimator trained on the delighting
+  model's outputs. Style loss off,
   as ``small``; dropout off. Its measurements and the reasons for these choices are in
   ``benchmarks/results/notes/flatbed.md``.
 
@@ -295,7 +297,7 @@ SHIP = TrainConfig(
     network=NetworkConfig(widths=(16, 32, 64), groups=8, heads=2, dim_head=16, attn_tokens=4, vit_dim=48,
                           vit_layers=2, vit_heads=2, mlp_hidden=16, dropout=0.0),
     discriminator=DiscriminatorConfig(widths=(16, 32, 64), cbam_reduction=4, patch_width=16, patch_layers=4),
-    losses=LossWeights(style=0.0, paired=10.0),
+    losses=LossWeights(style=0.0, cycle=1.0, identity=0.0, paired=10.0),
     augment=AugmentConfig(crop=64, cutmix_warmup=200),
     data=DataConfig(materials=768, size=128, scanners_per_material=2, diffuse_mode="analytic", shard_size=64),
     batch=4,

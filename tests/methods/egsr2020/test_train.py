@@ -11,7 +11,7 @@ from matforge.methods.egsr2020.checkpoint import CHECKPOINT_NAME
 from matforge.methods.egsr2020.config import TrainConfig
 from matforge.methods.egsr2020.model_io import load_generator
 from matforge.methods.egsr2020.networks import NetworkConfig
-from matforge.methods.egsr2020.training import Trainer, loss_names, train
+from matforge.methods.egsr2020.train import Trainer, loss_names, train
 from matforge.render.flash import PAPER, render
 
 TINY = TrainConfig(network=NetworkConfig(width=0.125), tile=32, iterations=4, log_every=1, preview_every=2,
@@ -305,7 +305,7 @@ def test_upsample_alignment_targets_the_input_region():
     the surface points of its 2x output; with 'tile' they get the candidate tile."""
     import torch.nn.functional as F
 
-    from matforge.methods.egsr2020.training import centre_crop
+    from matforge.methods.egsr2020.train import centre_crop
 
     seen = {}
     for align in ("tile", "upsample", "area"):
@@ -346,7 +346,7 @@ def test_guide_options_are_validated():
 def test_training_prints_its_projected_time_and_checkpoints_by_the_clock(tmp_path, capsys, monkeypatch):
     """After a warm-up iteration and three timed ones, training prints the projected time of the rest; a checkpoint is
     also written whenever CHECKPOINT_S seconds have passed, whatever checkpoint_every says."""
-    from matforge.methods.egsr2020 import training
+    from matforge.methods.egsr2020 import train as training
 
     monkeypatch.setattr(training, "CHECKPOINT_S", 0.0)
     saved = []

@@ -6,7 +6,7 @@ from rich.progress import Progress
 
 from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps
-from matforge.methods.egsr2020.inference import expand, pad_to_multiple, render_rows, synthesize
+from matforge.methods.egsr2020.infer import expand, pad_to_multiple, render_rows, synthesize
 from matforge.methods.egsr2020.networks import Generator, NetworkConfig
 from matforge.render.flash import PAPER, PHYSICAL, render
 

@@ -507,7 +507,7 @@ class TrainResult:
         seconds: wall time of this call.
         out_dir: where the outputs went (or None).
         base: for a generator with a base, that base at the photo's size ``(1, 6, H, W)`` on the CPU
-            (for :func:`~matforge.methods.egsr2020.inference.synthesize` / ``expand`` of the same photo).
+            (for :func:`~matforge.methods.egsr2020.infer.synthesize` / ``expand`` of the same photo).
     """
 
     generator: Generator
