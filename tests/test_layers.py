@@ -20,6 +20,7 @@ LAYERS = [
     ["simulation"],
     ["methods.heuristic"],
     ["methods.stationary", "methods.egsr2020", "methods.flatbed", "sizing"],
+    ["methods.registry"],
     ["export"],
     ["eval"],
     ["viewer"],
@@ -78,3 +79,19 @@ def test_the_layer_table_is_the_documented_one():
         for unit in units:
             if unit:
                 assert f"`{unit}`" in doc, unit
+
+
+def test_every_method_is_registered_with_one_interface():
+    """The registry names each method once, with its input, paper, config class and recover function; the
+    capture's methods and the scan method are there, and an unknown name is a UserError listing the choices."""
+    import pytest
+
+    from matforge.errors import UserError
+    from matforge.methods.registry import SOURCES, get, methods
+
+    table = methods()
+    assert {"stationary", "heuristic", "gan", "flatbed"} <= set(table)
+    assert all(m.source in SOURCES and callable(m.recover) and m.paper for m in table.values())
+    assert get("flatbed", "scan").paper == "flatbed 2025" and get("gan").paper == "EGSR 2020"
+    with pytest.raises(UserError, match="use one of stationary, heuristic, gan"):
+        get("flatbed", "photo")

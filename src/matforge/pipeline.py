@@ -299,11 +299,12 @@ def _capture_into(stage: Path, out: Path, opts: CaptureOptions, linear, prepared
 
 def _recover(prepared: torch.Tensor, settings, opts: CaptureOptions, record: dict):
     """Photo-sized maps of the learning-free heuristic or the stationary inverse rendering."""
-    from matforge.methods.heuristic import heuristic_maps
+    from matforge.methods.registry import get
 
-    if opts.method == "heuristic":
-        return heuristic_maps(prepared, settings=settings, relief=1.0 if opts.relief is None else opts.relief)
-    from matforge.methods.stationary import StationaryConfig, stationary_maps
+    method = get(opts.method, "photo")
+    if method.name == "heuristic":
+        return method.recover(prepared, settings=settings, config=opts.relief)
+    from matforge.methods.stationary import StationaryConfig
 
     config = StationaryConfig(**({} if opts.iterations is None else {"iterations": opts.iterations}),
                               **({} if opts.relief is None else {"relief": opts.relief}))
@@ -316,7 +317,7 @@ def _recover(prepared: torch.Tensor, settings, opts: CaptureOptions, record: dic
             if bar is not None:
                 bar.update(task, completed=i)
 
-        maps = stationary_maps(prepared, settings=settings, config=config, progress=tick, history=history)
+        maps = method.recover(prepared, settings=settings, config=config, progress=tick, history=history)
     record["stationary_history"] = history[-1][1] if history else {}
     record["stationary_result"] = {"relief": maps.extra["relief_gain"], "specular": float(maps.extra["fit"][0, 1]),
                                    "roughness": float(maps.extra["fit"][0, 2])}

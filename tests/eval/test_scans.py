@@ -80,7 +80,7 @@ def test_scan_suites_and_methods():
     with pytest.raises(UserError, match="unknown scan suite"):
         scan_suite("scans-nope")
     with pytest.raises(UserError, match="photo methods"):
-        scan_methods(["heuristic"], cases)
+        scan_methods(["fast"], cases)
     fns = scan_methods(["raw", "suite-constant"], cases)
     records = [{"case": c.name, "method": n, **scan_errors(f(c), c.maps)} for c in cases for n, f in fns.items()]
     means = summarise(records)
@@ -91,12 +91,12 @@ def test_bench_command_on_a_scan_suite(tmp_path):
     """`matforge bench --suite scans-lace` writes results.json, report.md and figures; a photo method exits 2."""
     runner = CliRunner()
     out = tmp_path / "b"
-    r = runner.invoke(app, ["bench", "--suite", "scans-lace", "--methods", "raw,constant,flatbed-ship", "--size", "64",
+    r = runner.invoke(app, ["bench", "--suite", "scans-lace", "--methods", "raw,constant,heuristic,flatbed-ship", "--size", "64",
                             "--limit", "2", "-o", str(out)])
     assert r.exit_code == 0, r.output
     data = json.loads((out / "results.json").read_text())
-    assert {r["method"] for r in data["records"]} == {"raw", "constant", "flatbed-ship"}
+    assert {r["method"] for r in data["records"]} == {"raw", "constant", "heuristic", "flatbed-ship"}
     assert "| flatbed-ship |" in (out / "report.md").read_text()
     assert len(list((out / "figures").glob("*.png"))) == 2
-    r = runner.invoke(app, ["bench", "--suite", "scans-lace", "--methods", "heuristic", "-o", str(tmp_path / "c")])
+    r = runner.invoke(app, ["bench", "--suite", "scans-lace", "--methods", "fast", "-o", str(tmp_path / "c")])
     assert r.exit_code == 2 and "photo methods" in r.output

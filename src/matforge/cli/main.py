@@ -478,6 +478,20 @@ def bench(
     typer.echo(f"wrote {path}")
 
 
+@_command("methods")
+def methods_cmd() -> None:
+    """The registered methods: name, input, paper and what each does."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from matforge.methods.registry import methods
+
+    table = Table("method", "input", "paper", "what it does")
+    for m in methods().values():
+        table.add_row(m.name, m.source, m.paper, m.summary)
+    Console().print(table)
+
+
 #: Optional parts `matforge doctor` reports: (import name, distribution, what it is for, the extra).
 OPTIONAL_PARTS = (
     ("pxr", "usd-core", "USD export", "matforge[usd]"),

@@ -21,6 +21,8 @@ Baselines (:data:`BASELINES`), each what a user could do without a learned model
   lamp at elevation e and azimuth φ, I / Ī − 1 ≈ tan e · (n · d_φ) with d_φ the lamp's horizontal
   direction, so the normal tilts along d_φ by that much (the lamp given from the scanner: an oracle, in
   the baseline's favour);
+- ``heuristic``: the photo method's learning-free estimate on the decoded scan, told the scanner's lamp
+  (a directional light, orthographic view) — what a photo tool makes of a scan;
 - ``constant``: the best single constant of each map *per material* (the truth's median, which
   minimises the MAE; an oracle) with flat normals and the raw scan's albedo;
 - ``suite-constant``: one constant per map for the whole suite (the median over all its materials: the
@@ -53,9 +55,10 @@ from matforge.methods.flatbed.scanners import DIFFUSE_REFERENCE, SCANNERS, Scann
 
 SCAN_SUITES = ("scans-procedural", "scans-supertuxkart", "scans-lace")
 BASELINES = ("raw", "classical", "constant", "suite-constant")
-#: Methods ``matforge bench`` runs on scan suites: the baselines and the flatbed estimator (``flatbed``: the
-#: model given with ``--model``, else the shipped one; ``flatbed-ship``: always the shipped one).
-SCAN_METHODS = BASELINES + ("flatbed", "flatbed-ship")
+#: Methods ``matforge bench`` runs on scan suites: the baselines, the photo heuristic given the scanner's lamp
+#: (``heuristic``) and the flatbed estimator (``flatbed``: the model given with ``--model``, else the shipped one;
+#: ``flatbed-ship``: always the shipped one).
+SCAN_METHODS = BASELINES + ("heuristic", "flatbed", "flatbed-ship")
 #: First material seed of the scan suites: the held-out benchmark's (training seeds are below it).
 HELD_OUT_SEED = 10**6
 
@@ -232,8 +235,8 @@ def run_scan_methods(cases: list[ScanCase], methods: dict[str, Callable[[ScanCas
     return records
 
 
-def scan_methods(names: list[str], cases: list[ScanCase], model_path=None,
-                 device: str = "cpu") -> dict[str, Callable[[ScanCase], MaterialMaps]]:
+def scan_methods(names: list[str], cases: list[ScanCase],
+                 model_path=None) -> dict[str, Callable[[ScanCase], MaterialMaps]]:
     """The named methods of :data:`SCAN_METHODS` as functions of a case (``cases``: for the suite constant)."""
     unknown = [n for n in names if n not in SCAN_METHODS]
     if unknown:
@@ -250,12 +253,16 @@ def scan_methods(names: list[str], cases: list[ScanCase], model_path=None,
             out[name] = lambda c: constant_maps(c.scan, c.maps)
         elif name == "suite-constant":
             out[name] = lambda c: constant_maps(c.scan, truths)
-        else:
-            from matforge.methods.flatbed.infer import estimate
-            from matforge.methods.flatbed.model_io import load_model
+        elif name == "heuristic":
+            from matforge.methods.registry import get
 
-            model = load_model(model_path if name == "flatbed" else None, device)
-            out[name] = lambda c, m=model: estimate(m, c.scan)[0]
+            photo_heuristic = get("heuristic", "photo").recover
+            out[name] = lambda c: photo_heuristic(raw_albedo(c.scan), settings=c.scanner.settings())
+        else:
+            from matforge.methods.registry import get
+
+            recover = get("flatbed", "scan").recover
+            out[name] = lambda c, path=(model_path if name == "flatbed" else None): recover(c.scan, config=path)
     return out
 
 
@@ -305,7 +312,7 @@ def _figure(path, case: ScanCase, done: dict[str, dict]) -> None:
 
 
 def scan_bench_command(suite: str, methods: str, out_dir, size: int | None = None, limit: int | None = None,
-                       force: bool = False, *, model=None, device: str = "cpu", threads: int | None = None) -> Path:
+                       force: bool = False, *, model=None, threads: int | None = None) -> Path:
     """``matforge bench`` on a scan suite: results.json (records, means, command), report.md (the table) and one
     figure per case (rows: the truth, then each method; columns: scan, albedo, normal, roughness)."""
     import sys
@@ -318,7 +325,7 @@ def scan_bench_command(suite: str, methods: str, out_dir, size: int | None = Non
     out = Path(out_dir)
     outdir.check_target(out, force)
     cases = scan_suite(suite, size or 256, limit)
-    fns = scan_methods(names, cases, model, device)
+    fns = scan_methods(names, cases, model)
     previous = torch.get_num_threads()
     if threads is not None:
         torch.set_num_threads(threads)
