@@ -20,8 +20,10 @@ names three of them:
   the scan suites of :mod:`matforge.eval.scans` start at 10^6), the analytic diffuse target O · A (so
   that delighting aims at the albedo itself), a paired delighting loss of weight 10 (the simulated
   scans come in pairs) with the cycle term at 1 and no identity term (a scan looks like a diffuse
-  scan, so the identity term holds M_D at the identity), and the estimator trained on the delighting
-  model's outputs. Style loss off,
+  scan, so the identity term holds M_D at the identity), input degradations scaled to 64 px crops
+  (blur σ ≤ 1 px at p 0.2, noise σ 0.02, erasing at p 0.1: the paper's σ ≤ 5 px blur and σ 0.1 noise
+  leave a 64 px crop with little to delight, and the simulated scanners already blur, sharpen, add noise
+  and compress), and the estimator trained on the delighting model's outputs. Style loss off,
   as ``small``; dropout off. Its measurements and the reasons for these choices are in
   ``benchmarks/results/notes/flatbed.md``.
 
@@ -298,7 +300,8 @@ SHIP = TrainConfig(
                           vit_layers=2, vit_heads=2, mlp_hidden=16, dropout=0.0),
     discriminator=DiscriminatorConfig(widths=(16, 32, 64), cbam_reduction=4, patch_width=16, patch_layers=4),
     losses=LossWeights(style=0.0, cycle=1.0, identity=0.0, paired=10.0),
-    augment=AugmentConfig(crop=64, cutmix_warmup=200),
+    augment=AugmentConfig(crop=64, cutmix_warmup=200, blur_p=0.2, blur_sigma=(0.1, 1.0), noise_sigma=0.02,
+                          erase_p=0.1),
     data=DataConfig(materials=768, size=128, scanners_per_material=2, diffuse_mode="analytic", shard_size=64),
     batch=4,
     steps=2000,
