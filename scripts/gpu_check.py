@@ -11,8 +11,11 @@
    iterations the generator's maps of the centre candidate tile are rendered under the novel lights of
    the benchmark and compared with the true maps' renders (sRGB RMSE), beside the heuristic's error.
 4. The full ``train()`` path on CUDA (checkpoints, previews, model files, resume) for a few iterations.
+5. The flatbed 2025 model (``matforge train-scan --preset paper``): ``--flatbed-steps`` steps of each stage
+   (delighting CycleGAN, then the estimator on its outputs) on a small simulated data set, s/step and
+   ``torch.cuda.max_memory_allocated`` per stage, and the projected time of the paper's batch-46 steps.
 
-``--dry-run`` runs all four on the CPU with tiny sizes (the networks at 1/8 width, 32 px tiles, a few
+``--dry-run`` runs all five on the CPU with tiny sizes (the networks at 1/8 width, 32 px tiles, a few
 iterations), so CI checks that the script works end to end and prints what it would print on a GPU.
 
 Prints a summary and writes ``gpu_check.json``, the preview and the training curves to ``--out``
@@ -142,6 +145,49 @@ def full_path(x: torch.Tensor, base: TrainConfig, out: Path, device: torch.devic
     return result
 
 
+def flatbed(device: torch.device, steps: int, dry_run: bool, out: Path) -> dict:
+    """Step 5 of the module docstring: both flatbed stages for ``steps`` steps on ``device``."""
+    import dataclasses
+
+    from matforge.methods.flatbed import ddp
+    from matforge.methods.flatbed.config import preset
+    from matforge.methods.flatbed.data import generate_dataset
+    from matforge.methods.flatbed.train import train as train_stage
+
+    from matforge.perceptual.weights import weight_path
+
+    name = "small" if dry_run else "paper"
+    cfgs = {s: preset(name, s, steps=steps, checkpoint_every=0, log_every=1, workers=0) for s in ("delighting",
+                                                                                                  "estimator")}
+    style = weight_path("alex").is_file()
+    if not style:  # the LPIPS style loss needs weights this machine may not have; time the rest
+        cfgs = {s: c.replace(losses=dataclasses.replace(c.losses, style=0.0)) for s, c in cfgs.items()}
+    data_cfg = dataclasses.replace(cfgs["delighting"].data, materials=4 if dry_run else 16,
+                                   size=max(cfgs["delighting"].augment.crop, 64 if dry_run else 256), shard_size=8)
+    root = out / "flatbed"
+    data = root / "data"
+    if not (data / "index.json").is_file():
+        generate_dataset(data, data_cfg, overwrite=True)
+    ctx = ddp.DistContext(device=device)
+    result = {"preset": name, "style_loss": style}
+    for stage, cfg in cfgs.items():
+        if (root / stage).exists():
+            shutil.rmtree(root / stage)
+        if device.type == "cuda":
+            torch.cuda.reset_peak_memory_stats()
+        sync(device)
+        t = time.perf_counter()
+        run = train_stage(cfg, data, root / stage, ctx=ctx, delighting=root / "delighting")
+        sync(device)
+        seconds = (time.perf_counter() - t) / steps
+        result[stage] = {"s_per_step": seconds, "batch": cfg.batch, "loss_first": run.history[0]["loss_g"],
+                         "loss_last": run.history[-1]["loss_g"],
+                         "projected_100k_h": seconds * 100_000 / 3600,
+                         "max_memory_allocated_gib": (torch.cuda.max_memory_allocated() / 2**30
+                                                      if device.type == "cuda" else None)}
+    return result
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--iterations", type=int, default=300, help="timed paper iterations per variant")
@@ -153,6 +199,7 @@ def main() -> int:
     ap.add_argument("--photo-size", type=int, default=1024)
     ap.add_argument("--curve-iterations", type=int, default=3000, help="paper iterations of the learning curve")
     ap.add_argument("--curve-every", type=int, default=250)
+    ap.add_argument("--flatbed-steps", type=int, default=50, help="steps of each flatbed stage (paper preset)")
     ap.add_argument("--dry-run", action="store_true", help="everything on the CPU with tiny sizes (for CI)")
     ap.add_argument("--out", type=Path, default=Path(os.environ.get("OUT", "gpu-check")))
     args = ap.parse_args()
@@ -161,6 +208,7 @@ def main() -> int:
         args.iterations, args.warmup, args.photo_size = min(args.iterations, 3), min(args.warmup, 1), 96
         args.curve_iterations, args.curve_every, args.compare_iterations = min(args.curve_iterations, 4), 2, 1
         args.variants = "fp32,bf16"
+        args.flatbed_steps = min(args.flatbed_steps, 2)
     elif torch.cuda.is_available():
         device, base = torch.device("cuda"), PAPER
     else:
@@ -200,6 +248,13 @@ def main() -> int:
 
     summary["train_path"] = full_path(x, base, args.out, device)
     print(f"train() on {device.type} with checkpoints and resume: {summary['train_path']}", flush=True)
+    summary["flatbed"] = fb = flatbed(device, args.flatbed_steps, args.dry_run, args.out)
+    for stage in ("delighting", "estimator"):
+        r = fb[stage]
+        memory = f", max_memory_allocated {r['max_memory_allocated_gib']:.2f} GiB" if r["max_memory_allocated_gib"] else ""
+        print(f"flatbed {fb['preset']} preset, {stage}: {r['s_per_step']:.3f} s/step at batch {r['batch']} "
+              f"(100,000 steps in {r['projected_100k_h']:.1f} h){memory}; loss {r['loss_first']:.3f} -> "
+              f"{r['loss_last']:.3f}", flush=True)
     (args.out / "gpu_check.json").write_text(json.dumps(summary, indent=2) + "\n")
     return 0 if agree["ok"] else 1
 

@@ -11,7 +11,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 def test_gpu_check_dry_run_prints_every_figure(tmp_path):
     """Agreement, speed per variant with the projected 20,000-iteration time, a learning curve beside the heuristic,
-    and the train()/resume path, all in one call; the summary lands in gpu_check.json."""
+    the train()/resume path and both flatbed stages, all in one call; the summary lands in gpu_check.json."""
     env = {**os.environ, "PYTHON": sys.executable, "MATFORGE_THREADS": "1"}
     run = subprocess.run(["bash", str(REPO / "scripts" / "gpu_check.sh"), "--dry-run", "--out", str(tmp_path)],
                          capture_output=True, text=True, timeout=600, env=env)
@@ -25,3 +25,5 @@ def test_gpu_check_dry_run_prints_every_figure(tmp_path):
     points = summary["learning_curve"]["points"]
     assert [p["iteration"] for p in points][0] == 0 and points[-1]["iteration"] == 4
     assert all(0 < p["rmse_srgb"] < 1 for p in points)
+    assert out.count("flatbed small preset") == 2  # both flatbed stages, timed
+    assert summary["flatbed"]["estimator"]["s_per_step"] > 0 and summary["flatbed"]["delighting"]["batch"] == 2
