@@ -62,6 +62,21 @@ def test_estimator_loss_uses_the_paper_weights():
     assert perfect.item() == pytest.approx(0.0, abs=1e-2)
 
 
+def test_target_margin_keeps_a_sigmoid_from_saturating():
+    """With the targets in [m, 1 − m] the L1 has its minimum at a finite logit: a prediction above 1 − m is
+    pulled back down (without the margin every logit is pushed up for an opaque target, without bound), and
+    the paper's preset has no margin."""
+    assert PAPER.losses.target_margin == 0.0
+    target = {k: torch.ones(1, 1, 4, 4) for k in PREDICTED_MAPS[1:]}
+    target["normal"] = torch.tensor([0.0, 0.0, 1.0]).view(1, 3, 1, 1).repeat(1, 1, 4, 4)
+    for margin, sign in ((0.0, -1.0), (0.02, 1.0)):
+        logit = torch.full((1, 1, 4, 4), 6.0, requires_grad=True)  # sigmoid 0.9975, above 1 − m
+        pred = {**target, "opacity": torch.sigmoid(logit)}
+        _, parts = estimator_loss(pred, target, LossWeights(style=0.0, frequency=0.0, target_margin=margin))
+        parts["opacity"].backward()
+        assert bool((torch.sign(logit.grad) == sign).all()), margin
+
+
 def test_lsgan_losses():
     """Least squares: D's loss is 0 for D(real) = 1, D(fake) = 0; G's is 0 when its fakes score 1."""
     one, zero = torch.ones(2, 1, 3, 3), torch.zeros(2, 1, 3, 3)

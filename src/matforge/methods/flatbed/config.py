@@ -117,6 +117,10 @@ class LossWeights:
     ``cycle``, ``identity`` weigh the CycleGAN's cycle and identity L1 terms (ours: CycleGAN's 10 and
     0.5 x 10). ``paired`` weighs an L1 between M_D(directional scan) and the simulated diffuse scan,
     possible only because simulated scans come in pairs (the paper's real scans do not: 0 in ``paper``).
+    ``target_margin`` m pulls the L1 targets of the sigmoid maps into [m, 1 − m] (ours; 0 in ``paper``):
+    most materials are opaque, and an L1 against exactly 1 keeps pushing the opacity logit up without
+    bound, until the sigmoid saturates and the few hole pixels get no gradient at all
+    (``benchmarks/results/notes/flatbed.md``).
     """
 
     angular: float = 3.0
@@ -131,6 +135,7 @@ class LossWeights:
     cycle: float = 10.0
     identity: float = 5.0
     paired: float = 0.0
+    target_margin: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -299,7 +304,7 @@ SHIP = TrainConfig(
     network=NetworkConfig(widths=(16, 32, 64), groups=8, heads=2, dim_head=16, attn_tokens=4, vit_dim=48,
                           vit_layers=2, vit_heads=2, mlp_hidden=16, dropout=0.0),
     discriminator=DiscriminatorConfig(widths=(16, 32, 64), cbam_reduction=4, patch_width=16, patch_layers=4),
-    losses=LossWeights(style=0.0, cycle=1.0, identity=0.0, paired=10.0),
+    losses=LossWeights(style=0.0, cycle=1.0, identity=0.0, paired=10.0, opacity=5.0, target_margin=0.02),
     augment=AugmentConfig(crop=64, cutmix_warmup=200, blur_p=0.2, blur_sigma=(0.1, 1.0), noise_sigma=0.02,
                           erase_p=0.1),
     data=DataConfig(materials=768, size=128, scanners_per_material=2, diffuse_mode="analytic", shard_size=64),

@@ -1,8 +1,8 @@
 """Estimating thin-layer maps from a flatbed scan with a trained model (``matforge scan``).
 
-A model file (``model.safetensors``, written by :func:`package_model` after both stages trained) holds
+A model file (``model.safetensors``, written by :func:`~.model_io.package_model` after both stages trained) holds
 the delighting model M_D, the relighting model M_R and the estimator, with their configs. matforge
-ships one (:data:`SHIPPED_MODEL`, trained by ``matforge train-scan --preset ship``), used when no
+ships one (:data:`~.model_io.SHIPPED_MODEL`, trained by ``matforge train-scan --preset ship``), used when no
 model is given. Inference:
 
 1. delight: I_d = M_D(scan), the diffuse scan of the reference scanner;
@@ -17,16 +17,13 @@ on the extent of the image around it, and a large scan does not fit in memory an
 on overlapping square tiles (:func:`tile_windows`; tile sides a multiple of the networks' padding
 multiple), and the tiles' outputs are blended with raised-cosine hand-overs inside each overlap, weights
 that sum to one everywhere (:func:`blend_weights`), so there is no seam. Memory grows with the tile, not
-the scan: only the blended results are scan-sized, on the CPU (a 1024 px scan without TTA peaked at
-1151 MB untiled, 485 MB in 256 px tiles, and took 18.7 s against 13.9 s). Step 1 is blended over the
-whole scan before step 2 starts, so the estimator's input has no seam either.
+the scan: only the blended results are scan-sized, on the CPU (measured in
+``benchmarks/results/notes/flatbed.md``). Step 1 is blended over the whole scan before step 2 starts,
+so the estimator's input has no seam either.
 
 Precision (``precision``): ``auto`` is float16 autocast on CUDA (supplementary: "half precision for
-model evaluation") and float32 on the CPU. Measured on this project's 2-core CPU (one thread, the
-shipped model, a 256 px scan with TTA, best of 3; ``benchmarks/results/flatbed_precision.json``):
-float32 3.2 s, bfloat16 autocast 2.7 s (15% faster: the CPU has AMX-BF16), float16 autocast 5.0 s.
-bfloat16 moves the maps by up to 0.0035 (mean 0.0026 at most), so ``auto`` stays float32 for so small
-a gain; ask for ``bf16`` to take it.
+model evaluation") and float32 on the CPU, where bfloat16 gained little and moved the maps measurably
+(``benchmarks/results/flatbed_precision.json``); ask for ``bf16`` to take it.
 
 The scan's values are used as stored (scanner-encoded); float (linear) files are encoded with the
 reference scanner's γ first.

@@ -91,8 +91,9 @@ def estimator_loss(pred: dict[str, torch.Tensor], target: dict[str, torch.Tensor
     """
     parts = {"angular": angular_loss(pred["normal"], target["normal"])}
     total = weights.angular * parts["angular"]
+    m = weights.target_margin
     for name in L1_MAPS:
-        parts[name] = l1(pred[name], target[name])
+        parts[name] = l1(pred[name], target[name].clamp(m, 1.0 - m) if m > 0 else target[name])
         total = total + getattr(weights, name) * parts[name]
     if weights.frequency > 0:
         parts["frequency"] = sum(frequency_loss(pred[k], target[k]) for k in PREDICTED_MAPS)

@@ -1,0 +1,49 @@
+"""Benchmark: the shipped flatbed model's size and its CPU inference time on one scan.
+
+    .venv/bin/python benchmarks/bench_scan_time.py [--model PATH] [--size 512] [--threads 1]
+
+Prints the model file's size, its parameter count, and the wall time of
+:func:`matforge.methods.flatbed.infer.estimate` on a simulated ``--size`` px scan (default tile 512) with
+and without the 8-fold test-time augmentation, best of ``--repeat`` runs after a warm-up.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import torch
+
+from matforge.methods.flatbed.families import generate_material
+from matforge.methods.flatbed.infer import estimate
+from matforge.methods.flatbed.model_io import load_model
+from matforge.methods.flatbed.scanners import SCANNERS, directional_scan
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--model", default=None)
+    p.add_argument("--size", type=int, default=512)
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--repeat", type=int, default=2)
+    a = p.parse_args()
+    torch.set_num_threads(a.threads)
+    model = load_model(a.model)
+    params = sum(t.numel() for m in (model.delighting, model.estimator) for t in m.parameters())
+    print(f"model {model.path} ({model.path.stat().st_size / 1e6:.2f} MB, {params / 1e6:.2f} M parameters "
+          f"in the delighting model and the estimator)")
+    scan = directional_scan(generate_material("leather", a.size, 10**6), SCANNERS["ccd_photo"])
+    for tta in (False, True):
+        estimate(model, scan[..., :128, :128], tta=tta)
+        best = min(_timed(model, scan, tta) for _ in range(a.repeat))
+        print(f"{a.size}² scan, {a.threads} thread(s), TTA {'on (8 runs)' if tta else 'off'}: {best:.1f} s")
+
+
+def _timed(model, scan, tta: bool) -> float:
+    t = time.perf_counter()
+    estimate(model, scan, tta=tta)
+    return time.perf_counter() - t
+
+
+if __name__ == "__main__":
+    main()
