@@ -19,6 +19,7 @@ LAYERS = [
     ["io"],
     ["simulation"],
     ["methods.heuristic"],
+    ["methods.relief"],
     ["methods.stationary", "methods.egsr2020", "methods.flatbed", "sizing"],
     ["methods.registry"],
     ["export"],

@@ -77,6 +77,7 @@ class CaptureOptions:
     iterations: int | None = None
     seed: int | None = None
     relief: float | None = None
+    relief_prior: str | None = None
     device: str = "auto"
     threads: int | None = None
     resume: bool = False
@@ -307,7 +308,8 @@ def _recover(prepared: torch.Tensor, settings, opts: CaptureOptions, record: dic
     from matforge.methods.stationary import StationaryConfig
 
     config = StationaryConfig(**({} if opts.iterations is None else {"iterations": opts.iterations}),
-                              **({} if opts.relief is None else {"relief": opts.relief}))
+                              **({} if opts.relief is None else {"relief": opts.relief}),
+                              **({} if opts.relief_prior is None else {"relief_prior": opts.relief_prior}))
     record["stationary"] = asdict(config)
     history: list = []
     with synthesis_progress(opts.progress) as bar:

@@ -162,3 +162,20 @@ def test_large_photos_go_coarse_to_fine(leather):
     assert state["dz"].shape[-2:] == (128, 128) and float(state["log_gain"]) != 0.0
     fine_only = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=3, coarse_side=None))
     assert not torch.equal(out.diffuse, fine_only.diffuse)
+
+
+def test_relief_priors_start_from_their_bases(leather):
+    """Iteration 0 of the learned prior is its base (the relief prior's height); "both" adds half the
+    heuristic's equalised height to it, so its normals differ from both single priors; an unknown prior is refused."""
+    from matforge.methods.stationary import learned_base
+
+    _, photo = leather
+    base = learned_base(photo, PAPER)
+    learned = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=0, relief_prior="learned"))
+    assert float((learned.normal - base.normal).abs().max()) < 1e-4
+    both = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=0))
+    heur = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=0, relief_prior="heuristic"))
+    assert float((both.normal - learned.normal).abs().max()) > 1e-3
+    assert float((both.normal - heur.normal).abs().max()) > 1e-3
+    with pytest.raises(UserError, match="relief prior"):
+        StationaryConfig(relief_prior="magic")

@@ -138,6 +138,9 @@ def capture(
     relief: Optional[float] = typer.Option(None, help="Relief of the normals read from the photo, relative to the "
                                                       "heuristic's (0 = flat; default: stationary's starting "
                                                       "relief and fast 0.5, heuristic 1)."),
+    relief_prior: Optional[str] = typer.Option(None, help="Starting height of the stationary fit: both (the "
+                                                          "default: the learned relief prior and the heuristic's, "
+                                                          "each with a fitted gain), learned or heuristic."),
     device: str = typer.Option("auto", help="cpu, cuda, cuda:N or auto."),
     threads: Optional[int] = typer.Option(None, help="CPU threads (default: one per usable CPU, one for the GAN's "
                                                      "fast preset, whose small work gains nothing from more; "
@@ -158,7 +161,7 @@ def capture(
                           discard_border=discard_border, curve=curve, normal_convention=normal, bits=bits,
                           formats=_capture_formats(formats), name=name, presets=_formats(preset_export or ""),
                           displacement=displacement, iterations=iterations, seed=seed, relief=relief,
-                          device=device, threads=threads, resume=resume, force=force)
+                          relief_prior=relief_prior, device=device, threads=threads, resume=resume, force=force)
     opts.validate()
     device_list = _device_list(devices)
     photos = _photos_in(photo)
@@ -435,6 +438,33 @@ def train_scan(
 _command("train-scan")(train_scan)
 # The command's first name, kept (out of --help) so that older notes still work.
 _command("train-flatbed", hidden=True)(train_scan)
+
+
+@_command("train-relief")
+def train_relief(
+    out: Path = typer.Option(..., "-o", "--out", help="Run folder (checkpoints, curves, relief.safetensors)."),
+    steps: Optional[int] = typer.Option(None, help="Override the shipped prior's steps."),
+    materials: Optional[int] = typer.Option(None, help="Procedural materials to simulate."),
+    resume: bool = typer.Option(False, help="Continue from the run's checkpoint."),
+    threads: Optional[int] = typer.Option(None, help="torch CPU threads."),
+) -> None:
+    """Train the relief prior of the default capture on simulated flash photos (the shipped one: ~30 CPU minutes)."""
+    import dataclasses
+
+    import torch
+
+    from matforge.methods.relief.config import SHIP
+    from matforge.methods.relief.train import train
+    from matforge.progress import progress_bar
+
+    if threads:
+        torch.set_num_threads(threads)
+    changes = {k: v for k, v in (("steps", steps), ("materials", materials)) if v is not None}
+    cfg = dataclasses.replace(SHIP, **changes)
+    with progress_bar("relief prior") as bar:
+        task = bar.add_task("", total=cfg.steps)
+        path = train(cfg, out, resume=resume, progress=lambda i, n: bar.update(task, completed=i), log=bar.console.print)
+    typer.echo(f"wrote {path}")
 
 
 #: The photo methods `matforge bench` runs by default.

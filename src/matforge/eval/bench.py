@@ -8,7 +8,8 @@ Methods
 -------
 - ``flat``, ``heuristic``: the baselines of :mod:`matforge.eval.baselines`, pixel-aligned (1x).
 - ``stationary``: the default capture's maps (:mod:`matforge.methods.stationary`), 1x;
-  ``stationary-base``: its base alone (the heuristic at the base's relief), so that what the
+  ``stationary-base``: its base alone (iteration 0: the heuristic's diffuse, specular and roughness,
+  the learned relief prior's height plus half the heuristic's), so that what the
   optimisation adds is in the same table; ``stationary-tileable``: ``stationary`` made seamless
   (:func:`matforge.sizing.make_tileable`), to measure what tiling costs.
 - ``brute-force``: the heuristic at 1x, then each map quilted separately to 2x (paper Sec. 4.2,
@@ -154,6 +155,18 @@ def _stationary(case: Case) -> MaterialMaps:
 
 
 def _stationary_base(case: Case) -> MaterialMaps:
+    from matforge.methods.stationary import StationaryConfig, stationary_maps
+
+    return stationary_maps(case.photo, settings=case.settings, config=StationaryConfig(iterations=0))
+
+
+def _stationary_heuristic_prior(case: Case) -> MaterialMaps:
+    from matforge.methods.stationary import StationaryConfig, stationary_maps
+
+    return stationary_maps(case.photo, settings=case.settings, config=StationaryConfig(relief_prior="heuristic"))
+
+
+def _heuristic_base(case: Case) -> MaterialMaps:
     from matforge.methods.heuristic import heuristic_maps
     from matforge.methods.stationary import BASE_RELIEF
 
@@ -183,7 +196,11 @@ METHODS: dict[str, Method] = {m.name: m for m in (
     Method("heuristic", "learning-free single-photo estimate (baseline)", recover=_heuristic),
     Method("stationary", "inverse rendering under a stationarity prior (the default capture), 1x",
            recover=_stationary),
-    Method("stationary-base", "the stationary method's base alone: the heuristic at half relief", recover=_stationary_base),
+    Method("stationary-base", "the stationary method's base alone (iteration 0: the learned relief prior's height "
+           "plus half the heuristic's, the heuristic's other maps)", recover=_stationary_base),
+    Method("stationary-heuristic-prior", "stationary, started from the heuristic's height instead of the learned "
+           "relief prior", recover=_stationary_heuristic_prior),
+    Method("heuristic-base", "the heuristic at half relief (the heuristic prior's base)", recover=_heuristic_base),
     Method("stationary-tileable", "stationary, made seamless (--tileable)", recover=_stationary,
            synthesise=_tileable, aligned=True),
     Method("brute-force", "heuristic at 1x, each map quilted separately to 2x (paper Sec. 4.2)",

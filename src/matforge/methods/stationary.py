@@ -8,8 +8,8 @@ blob in the diffuse and height where the highlight was, a ring in the roughness)
 
 The material is stationary, so the statistics of its maps cannot depend on where the flash was
 (the premise of the EGSR 2020 paper's render-and-discriminate loop, here as an explicit loss).
-This method optimises the maps of the photo with Adam, starting from its base, the heuristic's maps
-at half their relief, under four terms:
+This method optimises the maps of the photo with Adam, starting from its base (the heuristic's
+diffuse, specular and roughness with the learned relief prior's height, see below), under four terms:
 
 - **L_render**: the maps rendered under the photo's flash against the photo (L1 in sRGB); clipped
   photo pixels only bound the render from below.
@@ -27,10 +27,12 @@ at half their relief, under four terms:
 - an L2 penalty on the per-pixel height correction, which keeps it a correction.
 
 The specular and roughness maps are stationary by construction: one global value each, fitted by
-L_render where the highlight shows them. The height is a global gain on the heuristic's height
-(dark = deep; its contrast first equalised over the rings, since the heuristic reads the highlight's
-sparkle as relief) plus the per-pixel correction: the highlight constrains the relief, and
-L_stationary keeps its contrast the same everywhere.
+L_render where the highlight shows them. The height is a global gain on a starting height plus the
+per-pixel correction: the highlight constrains the relief, and L_stationary keeps its contrast the
+same everywhere. The starting height (``relief_prior``) is the learned relief prior's
+(:mod:`matforge.methods.relief`, shape from shading with the flash's known direction at every pixel),
+the heuristic's (dark = deep, at half its relief, its contrast first equalised over the rings, since the
+heuristic reads the highlight's sparkle as relief) or, the default, both, each with its own fitted gain.
 
 The result is pixel-aligned with the photo (1x); :mod:`matforge.sizing` makes it larger.
 """
@@ -47,7 +49,10 @@ import torch.nn.functional as F
 from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps, height_to_normal, linear_to_srgb, luminance
 from matforge.methods.heuristic import CLIP_LEVEL, HEIGHT_RELIEF, flat_terms, heuristic_maps
-from matforge.render.flash import PAPER, RenderSettings, shade, surface_points
+from matforge.render.flash import PAPER, RenderSettings, light_and_view, shade, surface_points
+
+#: Where the starting height comes from (:class:`StationaryConfig`).
+RELIEF_PRIORS = ("learned", "heuristic", "both")
 
 #: Relief of the base (the heuristic's normals at half their strength, see ``benchmarks/README.md``).
 BASE_RELIEF = 0.5
@@ -70,8 +75,14 @@ class StationaryConfig:
         lr: learning rate of the per-pixel maps (logits and height corrections, in pixel units).
         lambda_stationary, lambda_base, lambda_height: weights of L_stationary, L_base and an L2
             penalty on the per-pixel height correction (in the normal map's pixel units).
-        relief: the base's relief (1 = the heuristic's).
-        equalise_base: start from the base's height with its contrast equalised over the rings
+        relief_prior: ``"learned"`` (the relief prior's height, :func:`learned_base`), ``"heuristic"``
+            (the heuristic's maps at ``relief``) or ``"both"`` (the learned base, plus the heuristic's
+            equalised height at ``relief`` as a second pattern with its own fitted gain, starting at
+            ``heuristic_mix``): the learned prior knows the procedural families it was trained on, the
+            heuristic's "dark is deep" holds more often on real textures, and the render loss weighs them.
+        heuristic_mix: the starting gain of the heuristic's height with ``"both"``.
+        relief: the heuristic base's relief (1 = the heuristic's); the learned base's relief is its own.
+        equalise_base: start from a heuristic base's height with its contrast equalised over the rings
             (:func:`equalise_contrast`): the heuristic's height is most contrasted under the highlight.
         lambda_joint: weight of :func:`joint_stationarity_loss` (the shape of the detail, not only its size).
         free_highlight: L_base holds the diffuse only where the base's fit sees no highlight (weight
@@ -81,6 +92,7 @@ class StationaryConfig:
     """
 
     iterations: int = 200
+    relief_prior: str = "both"
     lr: float = 0.02
     lambda_stationary: float = LAMBDA_STATIONARY
     lambda_base: float = LAMBDA_BASE
@@ -89,10 +101,13 @@ class StationaryConfig:
     free_highlight: bool = True
     equalise_base: bool = True
     lambda_joint: float = LAMBDA_JOINT
+    heuristic_mix: float = 0.5
     coarse_side: int | None = 512
     coarse_share: float = 0.75
 
     def __post_init__(self) -> None:
+        if self.relief_prior not in RELIEF_PRIORS:
+            raise UserError(f"unknown relief prior {self.relief_prior!r}; use one of {', '.join(RELIEF_PRIORS)}")
         if self.iterations < 0:
             raise UserError(f"iterations must be non-negative, got {self.iterations}")
         if not self.lr > 0:
@@ -187,6 +202,28 @@ def joint_stationarity_loss(d: torch.Tensor, z: torch.Tensor, rings: torch.Tenso
     return ((corr - corr.mean()) ** 2).mean() + 0.1 * ((skew - skew.mean()) ** 2).mean()
 
 
+def learned_base(photo: torch.Tensor, settings: RenderSettings = PAPER) -> MaterialMaps:
+    """The base of the learned relief prior: the relief prior's height and normal, the heuristic's
+    diffuse (at relief 0) divided by the cosine the learned tilt costs under the flash (so the input view
+    still re-renders as the photo), the heuristic's global specular and roughness."""
+    from matforge.methods.relief.infer import learned_height
+
+    flat = heuristic_maps(photo, settings=settings, relief=0.0)
+    _, _, h, w = photo.shape
+    z = learned_height(photo, settings)
+    lo, hi = torch.quantile(z.flatten(), torch.tensor([0.001, 0.999], dtype=z.dtype, device=z.device))
+    span = float((hi - lo).clamp_min(1e-6))
+    height = ((z - lo) / span).clamp(0.0, 1.0)
+    # the normal of the stored height (the fit starts from height · span)
+    normal = height_to_normal(height * span, scale=1.0)
+    l, _, _ = light_and_view(surface_points(h, w, pixel_centers=settings.pixel_centers, device=photo.device,
+                                            dtype=photo.dtype), settings)
+    diffuse = (flat.diffuse * l[:, 2:3] / (normal * l).sum(dim=1, keepdim=True).clamp_min(1e-2)).clamp(0.0, 1.0)
+    return MaterialMaps(diffuse=diffuse, specular=flat.specular, roughness=flat.roughness, normal=normal,
+                        height=height,
+                        extra={**flat.extra, "method": "learned-base", "height_scale": span, "height_offset": float(lo)})
+
+
 def _logit(x: torch.Tensor, eps: float = 1e-3) -> torch.Tensor:
     return torch.logit(x.clamp(eps, 1.0 - eps))
 
@@ -216,8 +253,10 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
     if (config.coarse_side is not None and max(h, w) > config.coarse_side and config.iterations > 1
             and config.coarse_share > 0 and snapshots is None):
         return _coarse_to_fine(photo, settings, config, centre, base, progress, history, state)
+    learned = config.relief_prior in ("learned", "both")
     if base is None:
-        base = heuristic_maps(photo, settings=settings, relief=config.relief)
+        base = learned_base(photo, settings) if learned else heuristic_maps(photo, settings=settings,
+                                                                             relief=config.relief)
     fit = base.extra.get("fit")
     s_g, r_g = (float(fit[0, 1]), float(fit[0, 2])) if fit is not None else (0.04, 0.5)
     # a fit without any highlight gives s = 0; the logits below need an open interval
@@ -232,9 +271,15 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
 
     # The base's height in the normal map's pixel units (its normal is height_to_normal(z0, 1)).
     z0 = base.height * float(base.extra.get("height_scale", HEIGHT_RELIEF * config.relief * w))
-    if config.equalise_base:
+    if config.equalise_base and base.extra.get("method") == "heuristic":
         # the heuristic's height carries the flash (its contrast is highest under the highlight)
         z0 = equalise_contrast(z0, rings, sigma)
+    # "both": the heuristic's (equalised) height as a second pattern with its own fitted gain
+    z_h = None
+    if config.relief_prior == "both" and base.extra.get("method") == "learned-base":
+        heur = heuristic_maps(photo, settings=settings, relief=config.relief)
+        z_h = equalise_contrast(heur.height * float(heur.extra["height_scale"]), rings, sigma)
+        z_h = z_h - z_h.mean()
     d_base = _logit(base.diffuse)
     # How much of each pixel the base's fit calls highlight: there the diffuse is left to the other terms.
     irr, lobe = flat_terms(h, w, torch.tensor([r_g]), settings, photo)
@@ -244,6 +289,7 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         "diffuse": d_base.clone().requires_grad_(True),
         "dz": torch.zeros_like(z0, requires_grad=True),
         "log_gain": torch.zeros((), device=dev, dtype=dt, requires_grad=True),
+        "h_gain": torch.full((), config.heuristic_mix, device=dev, dtype=dt, requires_grad=z_h is not None),
         "spec": torch.tensor(math.log(s_g / (1 - s_g)), device=dev, dtype=dt, requires_grad=True),
         "rough": torch.tensor(math.log(r_g / (1 - r_g)), device=dev, dtype=dt, requires_grad=True),
     }
@@ -251,13 +297,15 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         with torch.no_grad():
             params["diffuse"].copy_(d_base + state["diffuse_offset"])
             params["dz"].copy_(state["dz"])
-            for k in ("log_gain", "spec", "rough"):
+            for k in ("log_gain", "h_gain", "spec", "rough"):
                 params[k].copy_(state[k])
-    opt = torch.optim.Adam(params.values(), lr=config.lr)
+    opt = torch.optim.Adam([p for p in params.values() if p.requires_grad], lr=config.lr)
 
     def current() -> dict[str, torch.Tensor]:
         diffuse = torch.sigmoid(params["diffuse"])
         z = params["log_gain"].exp() * z0 + params["dz"]
+        if z_h is not None:
+            z = z + params["h_gain"] * z_h
         # specular and roughness are global: stationary by construction, fitted where the highlight shows them
         specular = torch.sigmoid(params["spec"]).expand_as(z)
         roughness = torch.sigmoid(params["rough"]).clamp(0.05, 1.0).expand_as(z)

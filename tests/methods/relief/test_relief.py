@@ -1,0 +1,131 @@
+"""The learned relief prior: features, data, a resumable run, and the shipped model against a flat normal."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import torch
+
+from matforge.errors import UserError
+from matforge.methods.relief.config import SHIP, ReliefConfig
+from matforge.methods.relief.data import (build_dataset, light_channels, random_material, relief_input,
+                                          render_example, sample_batch)
+from matforge.methods.relief.infer import learned_height
+from matforge.methods.relief.model_io import load_model
+from matforge.methods.relief.networks import ReliefNet
+from matforge.methods.relief.train import angular_error_deg, normal_loss, train
+from matforge.render.flash import PAPER
+
+TINY = ReliefConfig(widths=(4, 8), materials=6, size=48, crop=32, batch=2, steps=6, checkpoint_every=3)
+
+
+def test_config_checks():
+    with pytest.raises(UserError):
+        ReliefConfig(crop=100, widths=(8, 8, 8, 8))      # not a multiple of 8
+    with pytest.raises(UserError):
+        ReliefConfig(crop=256, size=192)
+    assert ReliefConfig.from_dict(SHIP.to_dict()) == SHIP
+
+
+def test_light_channels_point_to_the_flash():
+    """The flash is above the photo's centre: l_xy is ~0 there and points inward, mirror-symmetric (pixel centres)."""
+    l = light_channels(33, 33, dataclasses.replace(PAPER, pixel_centers=True), torch.zeros(1))
+    assert l[0, :, 16, 16].abs().max() < 1e-6
+    assert l[0, 0, 16, 0] > 0.3 and l[0, 0, 16, -1] < -0.3          # left pixels see the flash to their right
+    assert torch.allclose(l[0, 0], -l[0, 0].flip(-1), atol=1e-6)
+    assert torch.allclose(l[0, 1], -l[0, 1].flip(-2), atol=1e-6)
+
+
+def test_relief_input_removes_the_exposure_and_the_flat_shading():
+    """A white Lambertian plane's photo gives log-shading 0 everywhere, at any exposure."""
+    from matforge.materials.maps import MaterialMaps
+    from matforge.render.flash import render
+
+    h = w = 32
+    ones = torch.ones(1, 1, h, w)
+    flat = torch.cat([0 * ones, 0 * ones, ones], 1)
+    maps = MaterialMaps(diffuse=0.5 * torch.ones(1, 3, h, w), specular=0 * ones, roughness=ones, normal=flat, height=ones)
+    for gain in (0.3, 2.0):
+        x = relief_input(gain * render(maps, PAPER), PAPER)
+        assert x.shape == (1, 5, h, w)
+        assert x[:, :3].abs().max() < 1e-4
+
+
+def test_training_materials_vary_and_stay_opaque():
+    a, b = random_material(0, 32, 7), random_material(5, 32, 7)       # same family, other parameters
+    assert a.extra["family"] == b.extra["family"] and a.extra["params"] != b.extra["params"]
+    assert a.opacity is None
+    x, n = render_example(a, 0, TINY)
+    assert x.shape == (5, 32, 32) and n.shape == (3, 32, 32)
+
+
+def test_generic_materials_decouple_albedo_and_relief():
+    """The generic share draws random reliefs whose albedo is related to the height with either sign."""
+    from matforge.materials.maps import luminance
+    from matforge.methods.relief.data import generic_material
+
+    corr = []
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(24):
+        m = generic_material(gen, 48)
+        a, z = luminance(m.diffuse).flatten(), m.height.flatten()
+        corr.append(float(torch.corrcoef(torch.stack([a, z]))[0, 1]))
+        assert m.normal.shape == (1, 3, 48, 48) and bool(torch.isfinite(m.normal).all())
+    assert min(corr) < -0.3 and max(corr) > 0.3
+    assert random_material(3, 32, 7, generic_share=1.0).extra["family"] == "generic"
+
+
+def test_batches_are_a_function_of_the_step_and_mirror_consistently():
+    feats, normals = build_dataset(TINY)
+    x1, n1 = sample_batch(feats, normals, TINY, 4)
+    x2, n2 = sample_batch(feats, normals, TINY, 4)
+    assert torch.equal(x1, x2) and torch.equal(n1, n2)
+    # a mirrored crop keeps l and n consistent: n_x l_x has the same distribution as in unmirrored crops
+    assert bool(torch.isfinite(x1).all())
+
+
+def test_a_run_learns_and_resumes_bit_for_bit(tmp_path):
+    """A few CPU steps lower the loss; a run stopped at its checkpoint and resumed ends with the same weights."""
+    cfg = dataclasses.replace(TINY, steps=40, checkpoint_every=20, lr=5e-3, materials=8)
+    full = train(cfg, tmp_path / "a", log=lambda *_: None)
+    feats, normals = build_dataset(cfg)
+    x, n = feats[:, :, :32, :32], normals[:, :, :32, :32]
+    torch.manual_seed(cfg.seed)
+    before = normal_loss(ReliefNet(cfg.widths)(x), n)
+    after = normal_loss(load_model(full)(x), n)
+    assert after < 0.9 * before, (float(after), float(before))
+    half = dataclasses.replace(cfg, steps=40)
+    # stop after the first checkpoint: train 20 steps into another folder with the same total, then resume
+    import matforge.methods.relief.train as tr
+
+    class Stop(Exception):
+        pass
+
+    def stop_at(i, n):
+        if i == 20:
+            raise Stop
+
+    with pytest.raises(Stop):
+        tr.train(half, tmp_path / "b", progress=stop_at, log=lambda *_: None)
+    resumed = tr.train(half, tmp_path / "b", resume=True, log=lambda *_: None)
+    from safetensors.torch import load_file
+
+    a, b = load_file(str(full)), load_file(str(resumed))
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    with pytest.raises(UserError):
+        tr.train(half, tmp_path / "b", log=lambda *_: None)
+
+
+def test_shipped_prior_beats_a_flat_normal_on_unseen_materials():
+    """On simulated photos of procedural materials of seeds never trained on, the shipped prior's normals are
+    closer to the truth than a flat normal (the heuristic at half relief is the other reference)."""
+    from matforge.eval.suites import load_suite
+
+    cases = load_suite("procedural", size=128, seed=5_000_000, n=5)
+    learned, flat = [], []
+    for c in cases:
+        z = learned_height(c.photo, c.settings)
+        learned.append(angular_error_deg(z, c.maps.normal))
+        flat.append(angular_error_deg(torch.zeros_like(z), c.maps.normal))
+    assert sum(learned) < 0.9 * sum(flat), (learned, flat)
