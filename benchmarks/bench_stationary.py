@@ -3,7 +3,10 @@
 For every case of a suite (simulated flash photos with ground truth, :mod:`matforge.eval.suites`):
 
 - ``heuristic``: the learning-free method as it is (relief 1), the README's instant preview;
-- ``base``: the stationary method's starting point, the heuristic at half relief (iteration 0);
+- ``base``: the stationary method's starting point (iteration 0: the heuristic's diffuse, specular and
+  roughness; the learned relief prior's height plus half the heuristic's);
+- ``heur-prior``: the default 200 steps started from the heuristic's height alone
+  (``relief_prior="heuristic"``), so what the learned relief prior adds is in the same table;
 - ``stationary`` after 50, 100, 200 (the default), 400 and 800 steps (one run, snapshots): the curve
   of error against iterations, to 4x the default budget;
 - ``tileable``: the 200-step maps made seamless (``--tileable``).
@@ -56,7 +59,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     cases = load_suite(args.suite, size=args.size, seed=args.seed)
     rows = []
-    print(f"{'case':18s} {'heuristic':>9s} " + " ".join(f"{('st' + str(k)) if k else 'base':>8s}" for k in STEPS)
+    print(f"{'case':18s} {'heuristic':>9s} {'heur-prior':>10s} " + " ".join(f"{('st' + str(k)) if k else 'base':>8s}" for k in STEPS)
           + f" {'tileable':>8s} | imprint heur/base/st{DEFAULT_STEPS} | seam tileable | s")
     for case in cases:
         t = time.perf_counter()
@@ -65,8 +68,10 @@ def main() -> None:
                         snapshots=snaps)
         seconds = time.perf_counter() - t
         heur = heuristic_maps(case.photo, settings=case.settings)
+        heur_prior = stationary_maps(case.photo, settings=case.settings,
+                                     config=StationaryConfig(relief_prior="heuristic"))
         tiled = make_tileable(snaps[DEFAULT_STEPS])
-        row = {"case": case.name, "heuristic": rmse(heur, case),
+        row = {"case": case.name, "heuristic": rmse(heur, case), "heuristic_prior": rmse(heur_prior, case),
                "steps": {str(k): rmse(m, case) for k, m in snaps.items()},
                "tileable": rmse(tiled, case),
                "imprint": {"heuristic": imprint_scores(heur), "base": imprint_scores(snaps[0]),
@@ -76,7 +81,7 @@ def main() -> None:
                "relief": snaps[DEFAULT_STEPS].extra["relief_gain"]}
         rows.append(row)
         imp = row["imprint"]
-        print(f"{case.name:18s} {row['heuristic']:9.4f} " + " ".join(f"{row['steps'][str(k)]:8.4f}" for k in STEPS)
+        print(f"{case.name:18s} {row['heuristic']:9.4f} {row['heuristic_prior']:10.4f} " + " ".join(f"{row['steps'][str(k)]:8.4f}" for k in STEPS)
               + f" {row['tileable']:8.4f} | {imp['heuristic']['imprint/max']:.2f}/{imp['base']['imprint/max']:.2f}/"
               f"{imp['stationary']['imprint/max']:.2f} | {max(row['seam_tileable'].values()):.2f} | {seconds:.0f}",
               flush=True)
@@ -85,17 +90,20 @@ def main() -> None:
         return statistics.mean(f(r) for r in rows)
 
     h = mean(lambda r: r["heuristic"])
-    summary = {"heuristic": h, "steps": {}, "cases": len(rows)}
-    print(f"{'mean':18s} {h:9.4f} " + " ".join(f"{mean(lambda r, k=k: r['steps'][str(k)]):8.4f}" for k in STEPS)
+    hp = mean(lambda r: r["heuristic_prior"])
+    summary = {"heuristic": h, "heuristic_prior": hp, "steps": {}, "cases": len(rows)}
+    print(f"{'mean':18s} {h:9.4f} {hp:10.4f} " + " ".join(f"{mean(lambda r, k=k: r['steps'][str(k)]):8.4f}" for k in STEPS)
           + f" {mean(lambda r: r['tileable']):8.4f}")
     for k in STEPS:
         m = mean(lambda r, k=k: r["steps"][str(k)])
         wins = sum(r["steps"][str(k)] < r["heuristic"] for r in rows)
         ok = sum(r["imprint"]["stationary" if k == DEFAULT_STEPS else "base"]["imprint/max"] <= 0.15 for r in rows) \
             if k in (0, DEFAULT_STEPS) else None
-        summary["steps"][str(k)] = {"rmse": m, "vs_heuristic": m / h - 1, "better_than_heuristic": wins,
+        summary["steps"][str(k)] = {"rmse": m, "vs_heuristic": m / h - 1, "vs_heuristic_prior": m / hp - 1,
+                                    "better_than_heuristic": wins,
                                     "imprint_within_0.15": ok}
-        print(f"  {k:4d} steps: {m:.4f} ({(m / h - 1) * 100:+.1f}% vs heuristic), lower on {wins}/{len(rows)}"
+        print(f"  {k:4d} steps: {m:.4f} ({(m / h - 1) * 100:+.1f}% vs heuristic, {(m / hp - 1) * 100:+.1f}% vs the "
+              f"heuristic prior's 200 steps), lower than the heuristic on {wins}/{len(rows)}"
               + (f", imprint within ±0.15 on {ok}/{len(rows)}" if ok is not None else ""))
     tl = mean(lambda r: r["tileable"])
     d = mean(lambda r: r["steps"][str(DEFAULT_STEPS)])

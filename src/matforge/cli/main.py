@@ -415,7 +415,7 @@ def scan(
 def train_scan(
     out: Path = typer.Option(..., "-o", "--out", help="Run folder (data, checkpoints, model.safetensors)."),
     data: Optional[Path] = typer.Option(None, help="Simulated data folder (default OUT/data; made once)."),
-    preset: str = typer.Option("small", help="small (CPU, minutes), ship (the shipped model, ~35 CPU minutes) "
+    preset: str = typer.Option("small", help="small (CPU, minutes), ship (the shipped model, about an hour on one CPU thread) "
                                              "or paper (the supplementary's settings)."),
     stage: str = typer.Option("all", help="all, delighting or estimator."),
     steps: Optional[int] = typer.Option(None, help="Override the preset's steps."),

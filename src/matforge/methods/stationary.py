@@ -202,15 +202,27 @@ def joint_stationarity_loss(d: torch.Tensor, z: torch.Tensor, rings: torch.Tenso
     return ((corr - corr.mean()) ** 2).mean() + 0.1 * ((skew - skew.mean()) ** 2).mean()
 
 
-def learned_base(photo: torch.Tensor, settings: RenderSettings = PAPER) -> MaterialMaps:
+#: The learned height loses what varies more slowly than a Gaussian of this fraction of the short side.
+LEARNED_HIGHPASS = 1.0 / 16.0
+
+
+def learned_base(photo: torch.Tensor, settings: RenderSettings = PAPER, highpass: float | None = LEARNED_HIGHPASS
+                 ) -> MaterialMaps:
     """The base of the learned relief prior: the relief prior's height and normal, the heuristic's
     diffuse (at relief 0) divided by the cosine the learned tilt costs under the flash (so the input view
-    still re-renders as the photo), the heuristic's global specular and roughness."""
+    still re-renders as the photo), the heuristic's global specular and roughness.
+
+    The height is high-passed (minus its Gaussian blur of σ = ``highpass`` · short side): one flash photo
+    does not tell the relief's slowest variations, and what the network reads there follows the flash
+    (a dip under the highlight, the height-mean imprint).
+    """
     from matforge.methods.relief.infer import learned_height
 
     flat = heuristic_maps(photo, settings=settings, relief=0.0)
     _, _, h, w = photo.shape
     z = learned_height(photo, settings)
+    if highpass:
+        z = z - _gauss(z, highpass * min(h, w))
     lo, hi = torch.quantile(z.flatten(), torch.tensor([0.001, 0.999], dtype=z.dtype, device=z.device))
     span = float((hi - lo).clamp_min(1e-6))
     height = ((z - lo) / span).clamp(0.0, 1.0)

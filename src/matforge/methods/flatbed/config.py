@@ -316,6 +316,10 @@ SHIP = TrainConfig(
     checkpoint_every=250,
 )
 
+#: ``SHIP`` is the campaign's current CPU preset. The model in ``weights/ship.safetensors`` was trained by
+#: an earlier one (800 steps per stage, 384 materials); this preset's run measured better normals,
+#: roughness and procedural renders but a worse albedo on real texture sets, so the earlier model is
+#: still the one shipped (``benchmarks/results/notes/flatbed.md``).
 PRESETS: dict[str, TrainConfig] = {"paper": PAPER, "small": SMALL, "ship": SHIP}
 
 

@@ -2,7 +2,7 @@
 
 A model file (``model.safetensors``, written by :func:`~.model_io.package_model` after both stages trained) holds
 the delighting model M_D, the relighting model M_R and the estimator, with their configs. matforge
-ships one (:data:`~.model_io.SHIPPED_MODEL`, trained by ``matforge train-scan --preset ship``), used when no
+ships one (:data:`~.model_io.SHIPPED_MODEL`, trained by ``matforge train-scan`` with an earlier ``ship`` preset), used when no
 model is given. Inference:
 
 1. delight: I_d = M_D(scan), the diffuse scan of the reference scanner;

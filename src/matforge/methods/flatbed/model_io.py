@@ -33,7 +33,7 @@ WEIGHTS_FORMAT = "matforge.flatbed.weights/1"
 
 MODEL_NAME = "model.safetensors"
 MODEL_FORMAT = "matforge.flatbed.model/1"
-#: The model shipped with matforge (package data), trained by ``matforge train-scan --preset ship``.
+#: The model shipped with matforge (package data), trained by an earlier `ship` preset (see `config.PRESETS`).
 SHIPPED_MODEL = Path(__file__).parent / "weights" / "ship.safetensors"
 TRAIN_HINT = ("train one with `matforge train-scan --out runs/flatbed` (--preset small trains on a CPU in a few "
               "minutes), then pass --model runs/flatbed/model.safetensors")

@@ -105,7 +105,8 @@ def random_material(index: int, size: int, seed: int, generic_share: float = 0.0
     """Material ``index`` of a training set: the families in turn, parameters drawn around their defaults;
     a ``generic_share`` of them are :func:`generic_material` instead."""
     gen = torch.Generator().manual_seed(seed * 7919 + index)
-    if float(torch.rand((), generator=gen)) < generic_share:
+    # (no draw without a generic share, so family-only sets do not depend on this option)
+    if generic_share > 0 and float(torch.rand((), generator=gen)) < generic_share:
         return generic_material(gen, size)
     family = FAMILIES[index % len(FAMILIES)]
     params = {k: _jitter(v, gen, k) for k, v in family_parameters(family).items()}
