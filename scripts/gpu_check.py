@@ -188,6 +188,24 @@ def flatbed(device: torch.device, steps: int, dry_run: bool, out: Path) -> dict:
     return result
 
 
+def default_capture(side: int, device: torch.device) -> dict:
+    """The default capture's fit (stationary, learned relief prior) on the CPU and on ``device``: largest map
+    difference and both wall times."""
+    from matforge.methods.stationary import StationaryConfig, stationary_maps
+
+    x = photo(side, "brown_leather")
+    out = {}
+    for dev in (torch.device("cpu"), device):
+        sync(dev)
+        t = time.perf_counter()
+        m = stationary_maps(x.to(dev), config=StationaryConfig(iterations=50))
+        sync(dev)
+        out[dev.type] = (m, time.perf_counter() - t)
+    (a, ta), (b, tb) = out["cpu"], out[device.type]
+    diff = max(float((getattr(a, k) - getattr(b, k).cpu()).abs().max()) for k in ("diffuse", "normal", "height"))
+    return {"side": side, "max_map_diff": diff, "cpu_s": ta, f"{device.type}_s": tb}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--iterations", type=int, default=300, help="timed paper iterations per variant")
@@ -248,6 +266,9 @@ def main() -> int:
 
     summary["train_path"] = full_path(x, base, args.out, device)
     print(f"train() on {device.type} with checkpoints and resume: {summary['train_path']}", flush=True)
+    summary["default_capture"] = dc = default_capture(min(args.photo_size, 512), device)
+    print(f"default capture fit (50 steps, {dc['side']} px) CPU vs {device.type}: largest map difference "
+          f"{dc['max_map_diff']:.2e}; {dc['cpu_s']:.1f} s vs {dc[device.type + '_s']:.1f} s", flush=True)
     summary["flatbed"] = fb = flatbed(device, args.flatbed_steps, args.dry_run, args.out)
     for stage in ("delighting", "estimator"):
         r = fb[stage]

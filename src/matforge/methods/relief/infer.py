@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import math
+import copy
 import os
 
 import torch
@@ -22,6 +22,9 @@ def learned_height(linear_photo: torch.Tensor, settings: RenderSettings = PAPER,
     """Height ``(1, 1, H, W)`` of one linear flash photo ``(1, 3, H, W)`` in the photo's pixel units
     (its normal map is ``height_to_normal(z, 1)``), zero mean."""
     net = load_model(model)
+    if linear_photo.device.type != "cpu":
+        # the cached network stays on the CPU; a small copy runs where the photo is
+        net = copy.deepcopy(net).to(linear_photo.device)
     _, _, h, w = linear_photo.shape
     f = min(1.0, max_side / max(h, w))
     photo = linear_photo if f == 1.0 else F.interpolate(linear_photo, size=(max(16, round(h * f)), max(16, round(w * f))),
@@ -33,8 +36,3 @@ def learned_height(linear_photo: torch.Tensor, settings: RenderSettings = PAPER,
         z = F.interpolate(z, size=(h, w), mode="bilinear", align_corners=False) * (max(h, w) / max(photo.shape[-2:]))
     return z - z.mean()
 
-
-def height_scale_of(z: torch.Tensor) -> float:
-    """The span of ``z`` between its 0.1 % and 99.9 % quantiles (how a [0, 1] height map is scaled back)."""
-    lo, hi = torch.quantile(z.flatten().float(), torch.tensor([0.001, 0.999]))
-    return max(float(hi - lo), 1e-6) if math.isfinite(float(hi - lo)) else 1e-6
