@@ -447,6 +447,9 @@ def train_relief(
     materials: Optional[int] = typer.Option(None, help="Procedural materials to simulate."),
     resume: bool = typer.Option(False, help="Continue from the run's checkpoint."),
     threads: Optional[int] = typer.Option(None, help="torch CPU threads."),
+    texture_set: Optional[str] = typer.Option(None, help="Texture sets to add to the procedural materials: "
+                                                         "'redeclipse' (Debian's redeclipse-data, 862 MB, fetched "
+                                                         "and cached) or a folder of X.jpg + X_n.jpg pairs."),
 ) -> None:
     """Train the relief prior of the default capture on simulated flash photos (the shipped one: ~30 CPU minutes)."""
     import dataclasses
@@ -461,9 +464,20 @@ def train_relief(
         torch.set_num_threads(threads)
     changes = {k: v for k, v in (("steps", steps), ("materials", materials)) if v is not None}
     cfg = dataclasses.replace(SHIP, **changes)
+    textures = None
+    if texture_set == "redeclipse":
+        from matforge.eval.suites import fetch_debian_package
+
+        textures = fetch_debian_package("redeclipse-data", ["usr/share/games/redeclipse/data/*.jpg",
+                                                            "usr/share/games/redeclipse/data/*.png"])
+    elif texture_set is not None:
+        textures = Path(texture_set)
+        if not textures.is_dir():
+            raise UserError(f"--texture-set {texture_set}: no such folder; give 'redeclipse' or a folder of texture sets")
     with progress_bar("relief prior") as bar:
         task = bar.add_task("", total=cfg.steps)
-        path = train(cfg, out, resume=resume, progress=lambda i, n: bar.update(task, completed=i), log=bar.console.print)
+        path = train(cfg, out, resume=resume, progress=lambda i, n: bar.update(task, completed=i),
+                     log=bar.console.print, textures=textures)
     typer.echo(f"wrote {path}")
 
 

@@ -195,6 +195,27 @@ def convert_normal_convention(n: torch.Tensor, source: str, target: str) -> torc
 _CHECK_VALUES: contextvars.ContextVar[bool] = contextvars.ContextVar("matforge_check_map_values", default=True)
 
 
+def infer_normal_convention(normal: torch.Tensor, min_z: float = 0.2) -> str:
+    """``"opengl"`` or ``"directx"``: the reading of the green channel of ``normal`` ``(1, 3, H, W)``
+    (unit vectors, read as OpenGL) under which the map is the normal field of a height map.
+
+    A height field h has slopes p = ∂h/∂x = -n_x/n_z and q = ∂h/∂y = -n_y/n_z (y up) with zero curl,
+    ∂p/∂y − ∂q/∂x = 0. Reading the green channel the wrong way flips q and leaves a curl as large as
+    the slopes themselves. We pick the reading with the smaller relative curl energy (periodic central
+    differences; n_z clamped at ``min_z`` so grazing normals do not dominate).
+    """
+    n = normal[0].double()
+    nz = n[2].clamp_min(min_z)
+    p = -n[0] / nz
+    scores = {}
+    for conv, sign in (("opengl", 1.0), ("directx", -1.0)):
+        q = -sign * n[1] / nz
+        dp_dy = -(torch.roll(p, -1, 0) - torch.roll(p, 1, 0)) / 2  # rows go down, y goes up
+        dq_dx = (torch.roll(q, -1, 1) - torch.roll(q, 1, 1)) / 2
+        scores[conv] = float(((dp_dy - dq_dx) ** 2).mean() / ((dp_dy ** 2 + dq_dx ** 2).mean() + 1e-30))
+    return min(scores, key=scores.get)
+
+
 @contextlib.contextmanager
 def unchecked_maps() -> Iterator[None]:
     """Inside this block, :class:`MaterialMaps` skips its value checks (for training loops)."""

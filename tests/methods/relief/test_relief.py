@@ -129,3 +129,35 @@ def test_shipped_prior_beats_a_flat_normal_on_unseen_materials():
         learned.append(angular_error_deg(z, c.maps.normal))
         flat.append(angular_error_deg(torch.zeros_like(z), c.maps.normal))
     assert sum(learned) < 0.9 * sum(flat), (learned, flat)
+
+
+def test_texture_sets_pair_colour_and_normal_maps(tmp_path):
+    """A folder of texture sets: X.jpg + X_n.png pairs (and X_d + X_nm) are found, a DirectX normal map is
+    read back as OpenGL, files without a partner are skipped, and each material is rendered twice."""
+    import cv2
+    import numpy as np
+
+    from matforge.materials.maps import encode_normal, opengl_to_directx
+    from matforge.materials.procedural import preset
+    from matforge.methods.relief.data import TEXTURE_REPEATS, texture_set_material, texture_set_pairs
+
+    maps = preset("brown_leather", 64, seed=0)
+
+    def save(path, rgb):
+        cv2.imwrite(str(path), np.ascontiguousarray((rgb[0].permute(1, 2, 0).numpy()[..., ::-1] * 255).round().astype(np.uint8)))
+
+    (tmp_path / "a").mkdir()
+    save(tmp_path / "a" / "wall.png", maps.diffuse.clamp(0, 1))
+    save(tmp_path / "a" / "wall_n.png", encode_normal(maps.normal))
+    save(tmp_path / "floor_d.png", maps.diffuse.clamp(0, 1))
+    save(tmp_path / "floor_nm.png", encode_normal(opengl_to_directx(maps.normal)))
+    save(tmp_path / "lonely_n.png", encode_normal(maps.normal))
+    pairs = texture_set_pairs(tmp_path)
+    assert [(c.name, n.name) for c, n in pairs] == [("wall.png", "wall_n.png"), ("floor_d.png", "floor_nm.png")]
+    gen = torch.Generator().manual_seed(0)
+    a = texture_set_material(*pairs[0], 64, gen)
+    b = texture_set_material(*pairs[1], 64, gen)
+    assert float((a.normal - maps.normal).abs().mean()) < 0.02
+    assert float((b.normal - maps.normal).abs().mean()) < 0.02       # DirectX read back as OpenGL
+    feats, _ = build_dataset(dataclasses.replace(TINY, size=64, crop=32), textures=tmp_path)
+    assert feats.shape[0] == TINY.materials + TEXTURE_REPEATS * 2

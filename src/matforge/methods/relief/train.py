@@ -65,8 +65,13 @@ def validate(net: ReliefNet, features: torch.Tensor, normals: torch.Tensor) -> d
 
 
 def train(cfg: ReliefConfig, out_dir: str | os.PathLike, *, resume: bool = False, progress=None,
-          log=print) -> Path:
-    """Train (or, ``resume``, go on with) the relief prior in ``out_dir``; returns the model file."""
+          log=print, textures: str | os.PathLike | None = None) -> Path:
+    """Train (or, ``resume``, go on with) the relief prior in ``out_dir``; returns the model file.
+
+    ``textures``: a folder of texture sets (colour image + normal map pairs, :func:`~.data.texture_set_pairs`)
+    added to the procedural materials; a resumed run must be given the same folder.
+    """
+    source = None if textures is None else str(Path(textures).resolve())
     out = Path(out_dir)
     state_path = out / STATE_NAME
     if state_path.exists() and not resume:
@@ -81,23 +86,26 @@ def train(cfg: ReliefConfig, out_dir: str | os.PathLike, *, resume: bool = False
     step, history, validation = 0, [], []
     if resume:
         state = torch.load(state_path, weights_only=False)
-        if state["config"] != cfg.to_dict():
-            raise UserError(f"{out} was trained with other options; resume with the same ones")
+        if state["config"] != cfg.to_dict() or state.get("textures") != source:
+            raise UserError(f"{out} was trained with other options or texture sets; resume with the same ones")
         net.load_state_dict(state["net"])
         opt.load_state_dict(state["opt"])
         sched.load_state_dict(state["sched"])
         step, history, validation = state["step"], state["history"], state["validation"]
         log(f"resuming at step {step}/{cfg.steps}")
-    features, normals = build_dataset(cfg)
+    features, normals = build_dataset(cfg, textures=source)
+    if source is not None:
+        log(f"{features.shape[0] - cfg.materials} texture-set photos from {source}")
     val = validation_set(cfg)
 
     def checkpoint() -> None:
         state = {"config": cfg.to_dict(), "net": net.state_dict(), "opt": opt.state_dict(),
-                 "sched": sched.state_dict(), "step": step, "history": history, "validation": validation}
+                 "sched": sched.state_dict(), "step": step, "history": history, "validation": validation,
+                 "textures": source}
         with atomic_path(state_path, overwrite=True) as tmp:
             torch.save(state, tmp)
-        write_json(out / "history.json", {"config": cfg.to_dict(), "history": history, "validation": validation},
-                   overwrite=True)
+        write_json(out / "history.json", {"config": cfg.to_dict(), "textures": source, "history": history,
+                                          "validation": validation}, overwrite=True)
         if validation:
             write_curves(out / "curves.png", validation, keys=["val_angle_deg", "val_flat_angle_deg"])
 
@@ -119,4 +127,5 @@ def train(cfg: ReliefConfig, out_dir: str | os.PathLike, *, resume: bool = False
             checkpoint()
         if progress is not None:
             progress(step, cfg.steps)
-    return save_model(net, cfg, out / MODEL_NAME, extra={"steps": step, "validation": validation[-1]})
+    return save_model(net, cfg, out / MODEL_NAME, extra={"steps": step, "validation": validation[-1],
+                                                         "textures": source})
