@@ -28,7 +28,7 @@ from pathlib import Path
 import torch
 
 from matforge.eval.bench import machine_info
-from matforge.eval.metrics import render_errors
+from matforge.eval.metrics import novel_light_rmse
 from matforge.eval.suites import load_suite
 from matforge.methods.heuristic import heuristic_maps
 from matforge.methods.relief.infer import learned_height
@@ -45,7 +45,7 @@ def angle(normal: torch.Tensor, truth: torch.Tensor) -> float:
 
 
 def rmse(maps, case) -> float:
-    return render_errors(maps, case.maps, case.settings, lpips_net=None)["mean/rmse_srgb"]
+    return novel_light_rmse(maps, case.settings, case.maps, case.settings)
 
 
 def main() -> None:

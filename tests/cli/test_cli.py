@@ -452,3 +452,15 @@ def test_every_command_result_opens_in_the_viewer(heuristic_result, example, tmp
         assert all((folder / f).is_file() for f in ("manifest.json", "viewer.html", "report.html")), folder
         server = make_server(folder)
         server.server_close()
+
+
+def test_relief_options_refuse_bad_values(example, tmp_path):
+    """An unknown --relief-prior and a --texture-set that is no folder get one line and exit 2, and nothing is written."""
+    out = tmp_path / "cap"
+    r = invoke("capture", example / "photo.png", "-o", out, "--relief-prior", "magic", "--iterations", "1")
+    assert_one_line_error(r, "relief prior")
+    assert not out.exists()
+    run = tmp_path / "run"
+    r = invoke("train-relief", "-o", run, "--texture-set", tmp_path / "missing", "--steps", "1")
+    assert_one_line_error(r, "no such folder")
+    assert not run.exists()

@@ -233,7 +233,9 @@ def learned_base(photo: torch.Tensor, settings: RenderSettings = PAPER, highpass
     diffuse = (flat.diffuse * l[:, 2:3] / (normal * l).sum(dim=1, keepdim=True).clamp_min(1e-2)).clamp(0.0, 1.0)
     return MaterialMaps(diffuse=diffuse, specular=flat.specular, roughness=flat.roughness, normal=normal,
                         height=height,
-                        extra={**flat.extra, "method": "learned-base", "height_scale": span, "height_offset": float(lo)})
+                        extra={**flat.extra, "method": "learned-base", "height_scale": span, "height_offset": float(lo),
+                               # the heuristic's height is the same at every relief: "both" reuses it
+                               "heuristic_height": flat.height})
 
 
 def _logit(x: torch.Tensor, eps: float = 1e-3) -> torch.Tensor:
@@ -289,8 +291,7 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
     # "both": the heuristic's (equalised) height as a second pattern with its own fitted gain
     z_h = None
     if config.relief_prior == "both" and base.extra.get("method") == "learned-base":
-        heur = heuristic_maps(photo, settings=settings, relief=config.relief)
-        z_h = equalise_contrast(heur.height * float(heur.extra["height_scale"]), rings, sigma)
+        z_h = equalise_contrast(base.extra["heuristic_height"] * (HEIGHT_RELIEF * config.relief * w), rings, sigma)
         z_h = z_h - z_h.mean()
     d_base = _logit(base.diffuse)
     # How much of each pixel the base's fit calls highlight: there the diffuse is left to the other terms.
