@@ -13,12 +13,12 @@ from pathlib import Path
 
 import torch
 from safetensors import SafetensorError
-from safetensors import safe_open
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load_file
 
 from matforge._version import __version__
 from matforge.errors import UserError
-from matforge.io.atomic import atomic_path, atomic_write_text
+from matforge.io.atomic import atomic_write_text
+from matforge.io.weights import read_metadata, state_tensors, write_weights
 from matforge.methods.egsr2020.config import TrainConfig
 from matforge.methods.egsr2020.networks import Generator, NetworkConfig
 from matforge.render.flash import RenderSettings
@@ -50,9 +50,7 @@ def save_generator(generator: Generator, path: str | Path, config: TrainConfig) 
         path = path / WEIGHTS_NAME
     meta = model_metadata(config)
     text = json.dumps(meta, indent=2)
-    tensors = {k: v.detach().to("cpu").contiguous() for k, v in generator.state_dict().items()}
-    with atomic_path(path, overwrite=True) as tmp:
-        save_file(tensors, str(tmp), metadata={"matforge": json.dumps(meta)})
+    write_weights(path, state_tensors(generator), {"matforge": json.dumps(meta)})
     atomic_write_text(path.with_name(META_NAME), text + "\n", overwrite=True)
     return path
 
@@ -78,8 +76,7 @@ def load_generator(path: str | Path, device: str | torch.device = "cpu") -> tupl
         if json_path.is_file():
             meta = json.loads(json_path.read_text())
         else:
-            with safe_open(str(path), framework="pt") as f:
-                meta = json.loads((f.metadata() or {})["matforge"])
+            meta = json.loads(read_metadata(path)["matforge"])
         tensors = load_file(str(path), device="cpu")
     except (SafetensorError, KeyError, json.JSONDecodeError, OSError) as e:
         raise UserError(f"{path} is not a readable matforge model ({type(e).__name__}: {e})") from e

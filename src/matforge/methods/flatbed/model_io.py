@@ -18,12 +18,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import torch
-import torch.nn as nn
-from safetensors import SafetensorError, safe_open
-from safetensors.torch import load_file, save_file
+from torch import nn
 
 from matforge.errors import UserError
-from matforge.io.atomic import atomic_path
+from matforge.io.weights import read_weights, state_tensors, sub_state, write_weights
 from matforge.methods.flatbed.config import WEIGHTS_NAME, TrainConfig
 from matforge.methods.flatbed.estimator import SVBSDFEstimator
 from matforge.methods.flatbed.generators import ImageGenerator
@@ -55,12 +53,11 @@ def package_model(run_dir: str | os.PathLike) -> Path | None:
         return None
     tensors, meta = {}, {"format": MODEL_FORMAT, "reference_gamma": str(DIFFUSE_REFERENCE.gamma)}
     for stage, path in parts.items():
-        tensors.update(load_file(str(path)))
-        with safe_open(str(path), framework="pt") as f:
-            meta[f"{stage}_config"] = f.metadata()["config"]
-    with atomic_path(run / MODEL_NAME, overwrite=True) as tmp:
-        save_file(tensors, str(tmp), metadata=meta)
-    return run / MODEL_NAME
+        stage_tensors, stage_meta = read_weights(path, what=f"{stage} stage's weights", fmt=WEIGHTS_FORMAT,
+                                                 hint=f"train the {stage} stage again")
+        tensors.update(stage_tensors)
+        meta[f"{stage}_config"] = stage_meta["config"]
+    return write_weights(run / MODEL_NAME, tensors, meta)
 
 
 @dataclass
@@ -79,10 +76,6 @@ class FlatbedModel:
         return math.lcm(*(c.network.multiple for c in self.configs.values()))
 
 
-def _sub_state(tensors: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:
-    return {k[len(prefix) + 1:]: v for k, v in tensors.items() if k.startswith(prefix + ".")}
-
-
 def resolve_model_path(path: str | os.PathLike | None) -> Path:
     """``path`` (a model file or the run folder holding one), or the shipped model when None."""
     if path is None:
@@ -97,52 +90,34 @@ def load_model(path: str | os.PathLike | None = None, device: torch.device | str
     """Load a ``model.safetensors`` (the shipped model when ``path`` is None); :class:`UserError` (saying
     how to train one) if absent or invalid. Tensors stored in half precision are loaded as float32."""
     path = resolve_model_path(path)
-    if not path.is_file():
-        raise UserError(f"no trained flatbed model at {path}; {TRAIN_HINT}")
-    try:
-        with safe_open(str(path), framework="pt") as f:
-            meta = f.metadata() or {}
-        tensors = {k: v.float() for k, v in load_file(str(path)).items()}
-    except (SafetensorError, OSError) as e:
-        raise UserError(f"{path} is not a safetensors model file ({e}); {TRAIN_HINT}") from None
-    if meta.get("format") != MODEL_FORMAT:
-        raise UserError(f"{path} is not a flatbed model ({meta.get('format', 'no format')}); {TRAIN_HINT}")
+    tensors, meta = read_weights(path, what="trained flatbed model", fmt=MODEL_FORMAT, hint=TRAIN_HINT, as_float=True)
     configs = {s: TrainConfig.from_dict(json.loads(meta[f"{s}_config"])) for s in ("delighting", "estimator")}
     delighting = ImageGenerator(configs["delighting"].network)
     estimator = SVBSDFEstimator(configs["estimator"].network)
-    delighting.load_state_dict(_sub_state(tensors, "delighting"))
-    estimator.load_state_dict(_sub_state(tensors, "estimator"))
+    delighting.load_state_dict(sub_state(tensors, "delighting"))
+    estimator.load_state_dict(sub_state(tensors, "estimator"))
     return FlatbedModel(delighting.to(device).eval(), estimator.to(device).eval(), float(meta["reference_gamma"]),
                         configs, path)
 
 
 def save_weights(path: Path, modules: dict[str, nn.Module], cfg: TrainConfig) -> None:
     """The inference networks as safetensors (``<name>.<param>``) with the config in the metadata."""
-    tensors = {f"{name}.{k}": v.detach().to("cpu").contiguous() for name, m in modules.items()
-               for k, v in m.state_dict().items()}
-    with atomic_path(path, overwrite=True) as tmp:
-        save_file(tensors, str(tmp), metadata={"format": WEIGHTS_FORMAT, "stage": cfg.stage,
-                                               "config": json.dumps(cfg.to_dict())})
+    write_weights(path, state_tensors(modules), {"format": WEIGHTS_FORMAT, "stage": cfg.stage,
+                                                 "config": json.dumps(cfg.to_dict())})
 
 
 def load_delighting(path: str | os.PathLike, device: torch.device | str = "cpu") -> ImageGenerator:
     """M_D from a delighting stage's ``weights.safetensors`` (or the folder holding one), eval mode, frozen."""
     path = Path(path)
     path = path / WEIGHTS_NAME if path.is_dir() else path
-    if not path.is_file():
-        raise UserError(f"no delighting weights at {path}; train the delighting stage first "
-                        "(`matforge train-scan --stage delighting`) or give its folder")
-    try:
-        with safe_open(str(path), framework="pt") as f:
-            meta = f.metadata() or {}
-        tensors = {k: v.float() for k, v in load_file(str(path)).items()}
-    except (SafetensorError, OSError) as e:
-        raise UserError(f"{path} is not a safetensors weights file ({e}); train the delighting stage again") from None
-    if meta.get("format") != WEIGHTS_FORMAT or meta.get("stage") != "delighting":
+    tensors, meta = read_weights(path, what="delighting weights", fmt=WEIGHTS_FORMAT, as_float=True,
+                                 hint="train the delighting stage first (`matforge train-scan --stage "
+                                      "delighting`) or give its folder")
+    if meta.get("stage") != "delighting":
         raise UserError(f"{path} holds no delighting weights ({meta.get('stage', 'no stage')}); give the "
                         "delighting stage's weights")
     net = ImageGenerator(TrainConfig.from_dict(json.loads(meta["config"])).network)
-    net.load_state_dict(_sub_state(tensors, "delighting"))
+    net.load_state_dict(sub_state(tensors, "delighting"))
     net.requires_grad_(False)
     return net.to(device).eval()
 

@@ -8,11 +8,8 @@ from functools import lru_cache
 from pathlib import Path
 
 import torch
-from safetensors import SafetensorError
-from safetensors.torch import load_file, save_file
 
-from matforge.errors import UserError
-from matforge.io.atomic import atomic_path
+from matforge.io.weights import read_weights, state_tensors, write_weights
 from matforge.methods.relief.config import ReliefConfig
 from matforge.methods.relief.networks import ReliefNet
 
@@ -23,11 +20,8 @@ FORMAT = "matforge-relief-1"
 
 def save_model(net: ReliefNet, cfg: ReliefConfig, path: str | os.PathLike, extra: dict | None = None) -> Path:
     """Write ``net`` and ``cfg`` to ``path`` atomically (replacing a file there)."""
-    tensors = {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()}
     meta = {"format": FORMAT, "config": json.dumps(cfg.to_dict()), "extra": json.dumps(extra or {})}
-    with atomic_path(path, overwrite=True) as tmp:
-        save_file(tensors, str(tmp), metadata=meta)
-    return Path(path)
+    return write_weights(path, state_tensors(net), meta)
 
 
 def load_model(path: str | os.PathLike | None = None) -> ReliefNet:
@@ -37,18 +31,8 @@ def load_model(path: str | os.PathLike | None = None) -> ReliefNet:
 
 @lru_cache(maxsize=4)
 def _load(path: str) -> ReliefNet:
-    if not Path(path).is_file():
-        raise UserError(f"no relief model at {path}; train one with `matforge train-relief` or reinstall matforge")
-    try:
-        from safetensors import safe_open
-
-        with safe_open(path, "pt") as f:
-            meta = f.metadata() or {}
-        tensors = load_file(path)
-    except (SafetensorError, OSError) as e:
-        raise UserError(f"{path} is not a readable relief model ({e}); train it again") from None
-    if meta.get("format") != FORMAT:
-        raise UserError(f"{path} is not a matforge relief model (format {meta.get('format')!r})")
+    tensors, meta = read_weights(path, what="relief model", fmt=FORMAT,
+                                 hint="train one with `matforge train-relief` or reinstall matforge")
     cfg = ReliefConfig.from_dict(json.loads(meta["config"]))
     net = ReliefNet(cfg.widths)
     net.load_state_dict(tensors)
