@@ -2,6 +2,7 @@ import math
 import signal
 
 import cv2
+import numpy as np
 import pytest
 import torch
 
@@ -356,3 +357,41 @@ def test_training_prints_its_projected_time_and_checkpoints_by_the_clock(tmp_pat
     out = capsys.readouterr().out
     assert "projected:" in out and "the remaining 2 iterations" in out and "--resume" in out
     assert len(saved) >= 6  # one per iteration (the clock always says it is time) and the final one
+
+
+def test_presets_select_their_pieces():
+    """The paper preset runs the bare loop (a tile per step, the candidate-tile layout, the maps themselves, no extra
+    terms); the fast preset's additions are its named pieces (one tile per iteration, area alignment, the residual
+    base, L_render and the guide term)."""
+    from matforge.methods.egsr2020.config import FAST, PAPER
+    from matforge.methods.egsr2020.train import (AreaAverage, CandidateTile, GuideTerm, RenderTerm, paper_maps,
+                                                 tile_per_iteration, tile_per_step)
+
+    paper = Trainer(_photo(), PAPER.replace(tile=32, network=NetworkConfig(width=0.125)), CPU)
+    assert paper.crops is tile_per_step and type(paper.layout) is CandidateTile
+    assert paper.to_maps is paper_maps and paper.residual is None and paper.extra_terms == []
+    assert paper.schedule == [("nr", 5), ("ds", 1)]
+    fast = Trainer(_photo(128), FAST.replace(tile=64), CPU)
+    assert fast.crops is tile_per_iteration and isinstance(fast.layout, AreaAverage) and fast.residual is not None
+    assert fast.extra_terms == [RenderTerm(FAST.lambda_render, FAST.clip_level), GuideTerm(FAST.lambda_guide)]
+
+
+def test_an_extra_term_adds_to_the_paper_loss_and_changes_nothing_else():
+    """A term in ``extra_terms`` is added to every generator step's loss: a constant raises the logged generator
+    losses by exactly that constant and leaves the weights and the other losses as they were."""
+    plain, extra = Trainer(_photo(), TINY, CPU), Trainer(_photo(), TINY, CPU)
+    extra.extra_terms = [lambda c: torch.tensor(5.0)]
+    a, b = plain.iteration(), extra.iteration()
+    assert torch.equal(b[1:3], a[1:3] + 5.0)
+    assert torch.equal(b[[0, 3, 4]], a[[0, 3, 4]])
+    for p, q in zip(plain.generator.parameters(), extra.generator.parameters()):
+        assert torch.equal(p, q)
+
+
+def test_a_bf16_run_writes_its_preview(tmp_path):
+    """Under bfloat16 autocast the preview decodes the features as training does, so a run with an output folder
+    (which writes previews) works and the mosaic is an 8-bit image."""
+    trainer = Trainer(_photo(), TINY.replace(autocast="bf16"), CPU)
+    trainer.iteration()
+    mosaic = trainer.preview()
+    assert mosaic.dtype == np.uint8 and mosaic.ndim == 3 and mosaic.shape[2] == 3

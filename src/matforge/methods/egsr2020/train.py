@@ -1,36 +1,43 @@
 """Training the per-photo GAN (Zhao et al., EGSR 2020, Sec. 3.3), as the authors' code does it.
 
-A step's candidate tile x (256² in the paper) is a random crop of the linear photo, with the same crop
-of the per-pixel surface points (so the render sees that tile's own view directions) and of the guessed
-diffuse map X* (eq. 7, computed once on the whole photo). As in the authors' code (every run of their
-graph evaluates its random-crop op anew), each of an iteration's seven optimiser steps draws its own
-tile, and the discriminator's step renders a fresh fake for its own tile (``crops="per_step"``, the
-paper preset). ``crops="per_iteration"`` draws one tile per iteration for all its steps (the fast preset,
-whose measurements were made so). The generator sees the
-centre x_c (128²) and returns 256² maps; ``(t + 1) / 2`` takes them to [0, 1], the normal comes from
-the height (forward differences, x32) and the paper's renderer turns them into the fake image y.
+:meth:`Trainer.iteration` is the paper's iteration:
 
-The 5:1:1 schedule of one iteration, each step computing only what it needs (with one tile per
-iteration; with a tile per step, the encoder and the other decoder run again for each new tile):
+1. Draw a candidate tile x (256² in the paper): a random crop of the linear photo, with the same crop of
+   the per-pixel surface points (so the render sees that tile's own view directions) and of the guessed
+   diffuse map X* (eq. 7, computed once on the whole photo). The random, frozen encoder En (Sec. 3.1)
+   encodes its 128² centre x_c once.
+2. ``steps_nr`` (5) Adam steps on De_{n,α} with De_{ρd,ρs} fixed, then ``steps_ds`` (1) on De_{ρd,ρs} with
+   De_{n,α} fixed. The tanh outputs become maps by ``(t + 1) / 2``, with the normal taken from the height
+   by forward differences x32 (eq. 2-3). The paper's renderer turns the maps into the fake image y, and
+   the loss is λ·L_adv + L_d (eq. 8-10). D's weights get no gradient, and only De_{ρd,ρs} gets the L1
+   gradient, since it outputs ρd.
+3. ``steps_d`` (1) Adam step on D: BCE(D(x), 1) + BCE(D(y), 0) (eq. 9).
 
-1. En(x_c) once, without gradients (the encoder is random and frozen).
-2. De_{ρd,ρs}(features) once without gradients, then 5 Adam steps on De_{n,α}, each a fresh
-   De_{n,α} forward, render, D forward and backward to the decoder (D's weights get no gradient).
-3. De_{n,α}(features) once without gradients (its weights changed), then 1 Adam step on De_{ρd,ρs}
-   with λ·L_adv + L_d (only this decoder receives the L1 gradient: it outputs ρd).
-4. 1 Adam step on D: BCE(D(x), 1) + BCE(D(y), 0), with y the last step's render, detached (it is one
-   De_{ρd,ρs} update older than a recomputation would give, which saves a decoder forward).
+Each step computes only what it needs: the frozen features and the fixed stream's output once per tile.
+The authors' code evaluates its random-crop op anew each time its graph runs. So in the paper preset,
+each of the seven steps draws its own tile, and the discriminator's step renders a fresh fake for its
+own tile.
 
-Variants (Sec. 4.3) are configs, not forks:
+matforge's additions are named pieces that the config selects and the trainer is given. The loop
+branches on none of them:
 
-- trained encoder: the features are recomputed with gradients in every generator step, the other
-  decoder is rerun (without gradients) on them, and a fourth Adam on the encoder steps with every
-  generator step (its gradient is the one through the stepped decoder);
-- one-stream: a single 6-channel decoder takes all ``steps_nr + steps_ds`` generator steps with the
-  full loss, under one Adam;
-- ``loss``: L_adv + L_d, L_adv + L_render (the render's gradient reaches whichever decoder is
-  stepped), or L_adv alone;
-- pixel-aligned (Sec. 4.2): the generator sees the whole candidate tile and returns maps of its size.
+- a crop policy (``crops``): :func:`tile_per_step` (the paper's) or :func:`tile_per_iteration` (one tile
+  for all steps of an iteration, the fast preset; D then judges the last generator step's render);
+- a tile layout (``align``): where the 2x maps lie, what the L1 terms compare them with and what D
+  judges: :class:`CandidateTile` (the paper's), :class:`UpsampledInput` or :class:`AreaAverage`;
+- a residual base (``network.base``): :class:`ResidualBase` reads the outputs as corrections of the
+  heuristic method's maps (the paper's are the maps themselves, :func:`paper_maps`);
+- extra loss terms added to the paper's (``lambda_render``, ``lambda_guide``): :class:`RenderTerm` and
+  :class:`GuideTerm`.
+
+The paper's own variants (Sec. 4.2-4.3) are configs too:
+
+- a trained encoder: the features are recomputed with gradients in every generator step, the other
+  decoder is rerun on them without gradients, and a fourth Adam steps the encoder with every generator
+  step (its gradient is the one through the stepped decoder);
+- one stream: a single 6-channel decoder takes all ``steps_nr + steps_ds`` generator steps under one Adam;
+- ``loss``: L_adv + L_render, or L_adv alone;
+- pixel-aligned maps: the generator sees the whole candidate tile and returns maps of its size.
 """
 
 from __future__ import annotations
@@ -40,29 +47,31 @@ import math
 import signal
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import NamedTuple
 
 import numpy as np
 import torch
-import torch.nn as nn
 import torch.nn.functional as F
+from torch import nn
 
 from matforge.devices import resolve_device
 from matforge.errors import UserError
+from matforge.imaging import guessed_diffuse
 from matforge.io.atomic import atomic_path
 from matforge.materials.maps import PAPER_HEIGHT_SCALE, MaterialMaps, encode_normal, encode_photo, unchecked_maps
 from matforge.methods.egsr2020.checkpoint import (CHECKPOINT_NAME, TrainingState, load_checkpoint,
                                                   photo_fingerprint, save_checkpoint)
 from matforge.methods.egsr2020.config import TrainConfig
-from matforge.imaging import guessed_diffuse
 from matforge.methods.egsr2020.losses import discriminator_loss, generator_loss, guide_loss, render_loss
 from matforge.methods.egsr2020.model_io import save_generator
 from matforge.methods.egsr2020.networks import Generator, PatchDiscriminator, init_weights
-from matforge.methods.egsr2020.residual import combine, enlarge as enlarge_base, heuristic_base
-from matforge.render.flash import RenderSettings, shade, surface_points
+from matforge.methods.egsr2020.residual import combine, heuristic_base
+from matforge.methods.egsr2020.residual import enlarge as enlarge_base
 from matforge.progress import progress_bar
+from matforge.render.flash import RenderSettings, shade, surface_points
 
 PREVIEW_NAME = "preview.png"
 CURVES_NAME = "training_curves.png"
@@ -73,6 +82,11 @@ PROJECT_AFTER = 3
 #: A checkpoint at least this often (seconds), whatever ``checkpoint_every`` says: on a CPU the paper
 #: preset's 1,000 iterations take hours, and a killed run should lose minutes, not hours.
 CHECKPOINT_S = 600.0
+
+#: The stream held fixed while a decoder of the two-stream generator steps (Sec. 3.3).
+OTHER_STREAM = {"nr": "ds", "ds": "nr"}
+
+Maps = tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]
 
 
 def _duration(seconds: float) -> str:
@@ -112,10 +126,28 @@ def maps_from_outputs(height_rough: torch.Tensor, diffuse_spec: torch.Tensor
     return m.diffuse, m.specular, m.roughness, m.normal
 
 
+def paper_maps(height_rough: torch.Tensor, diffuse_spec: torch.Tensor, base: None = None) -> Maps:
+    """The paper's maps (eq. 2-3): the decoders' outputs are the maps themselves (``base`` is unused; it is
+    :meth:`ResidualBase.maps`'s)."""
+    return maps_from_outputs(height_rough, diffuse_spec)
+
+
 def centre_crop(x: torch.Tensor, size: int) -> torch.Tensor:
     """The ``size`` x ``size`` centre of ``(B, C, H, W)``."""
     top, left = (x.shape[-2] - size) // 2, (x.shape[-1] - size) // 2
     return x[..., top : top + size, left : left + size]
+
+
+def enlarged_centre(x: torch.Tensor, size: int) -> torch.Tensor:
+    """The ``size`` x ``size`` centre of ``(B, C, H, W)`` enlarged 2x (bilinear)."""
+    return F.interpolate(centre_crop(x, size), scale_factor=2, mode="bilinear")
+
+
+def loss_names(config: TrainConfig) -> list[str]:
+    """Keys of the history: the D loss, the generator loss after each group of steps, and its terms."""
+    groups = ["loss_g_nr", "loss_g_ds"] if config.network.two_stream else ["loss_g"]
+    terms = {"adv+diffuse": ["adv", "l_d"], "adv+render": ["adv", "l_render"], "adv": ["adv"]}[config.loss]
+    return ["loss_d", *groups, *terms]
 
 
 @dataclass
@@ -123,9 +155,9 @@ class Tile:
     """One candidate tile and what a step needs of it.
 
     ``x``: the candidate tile (what the discriminator compares with); ``x_c``: the generator's input;
-    ``features``: the frozen encoder's features of ``x_c`` (None when the encoder trains); ``target``: what
-    the L1 terms compare with (:data:`~matforge.methods.egsr2020.config.ALIGNS`); ``points``, ``guess``:
-    the render's surface points and the guides under the output; ``base``: the 2x base (or None).
+    ``features``: the frozen encoder's features of ``x_c`` (None when the encoder trains); ``target``,
+    ``points``, ``guess``: what the L1 terms compare with, the render's surface points and the guides under
+    the output, as the tile layout places them; ``base``: the residual base under the output (or None).
     """
 
     x: torch.Tensor
@@ -137,15 +169,208 @@ class Tile:
     base: torch.Tensor | None
 
 
-def loss_names(config: TrainConfig) -> list[str]:
-    """Keys of the history: the D loss, the generator loss after each group of steps, and its terms."""
-    groups = ["loss_g_nr", "loss_g_ds"] if config.network.two_stream else ["loss_g"]
-    terms = {"adv+diffuse": ["adv", "l_d"], "adv+render": ["adv", "l_render"], "adv": ["adv"]}[config.loss]
-    return ["loss_d", *groups, *terms]
+class Compared(NamedTuple):
+    """What the L1 terms of a generator step compare: the render and maps at the target's pixels
+    (:meth:`CandidateTile.views`), the target, and the guides (X* (3) or the heuristic method's diffuse (3),
+    specular, roughness and normal (3))."""
+
+    render: torch.Tensor
+    diffuse: torch.Tensor
+    specular: torch.Tensor
+    roughness: torch.Tensor
+    normal: torch.Tensor
+    target: torch.Tensor
+    guess: torch.Tensor
 
 
+@dataclass
+class GeneratorStep:
+    """What the iteration keeps of its last generator step: the loss and its terms (λ·L_adv and the
+    variant's second term, :func:`loss_names`), detached; the render D judged; and its tile."""
+
+    loss: torch.Tensor
+    terms: list[torch.Tensor]
+    seen: torch.Tensor
+    tile: Tile
+
+
+# -------------------------------------------------------------------------------------------------
+# crop policies: where each step's candidate tile comes from
+# -------------------------------------------------------------------------------------------------
+def tile_per_step(draw: Callable[[], Tile]) -> Callable[[], Tile]:
+    """Each step of the iteration gets a new candidate tile: the authors' code, the paper preset."""
+    return draw
+
+
+def tile_per_iteration(draw: Callable[[], Tile]) -> Callable[[], Tile]:
+    """All steps of the iteration share one candidate tile (matforge's; the fast preset's measurements
+    were made so)."""
+    tile = draw()
+    return lambda: tile
+
+
+#: The crop policy of each :data:`~matforge.methods.egsr2020.config.CROPS` value.
+CROP_POLICIES = {"per_step": tile_per_step, "per_iteration": tile_per_iteration}
+
+
+# -------------------------------------------------------------------------------------------------
+# tile layouts: where the maps of a candidate tile lie, and what the losses compare them with
+# -------------------------------------------------------------------------------------------------
+class CandidateTile:
+    """The paper's layout (``align="tile"``, Sec. 3.3): the generator's 2x output of x_c covers the candidate
+    tile x. It is rendered with x's surface points, the L1 terms compare it with x and its guides, and D
+    compares the render with x. The pixel-aligned variant (Sec. 4.2), whose output is x's own size, has
+    this layout whatever ``align`` says. The other layouts override what differs."""
+
+    #: Whether D compares renders at the photo's pixels (:class:`AreaAverage`).
+    judge_at_1x = False
+
+    def place(self, x: torch.Tensor, x_c: torch.Tensor, points: torch.Tensor, guess: torch.Tensor,
+              top: int, left: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(target, points, guides)`` of the candidate tile at ``(top, left)``, from its crops."""
+        return x, points, guess
+
+    def views(self, render: torch.Tensor, maps: Maps) -> tuple[torch.Tensor, Maps, torch.Tensor]:
+        """``(render, maps, seen)``: the render and maps that the L1 terms compare with the target, and
+        the render that D judges."""
+        return render, maps, render
+
+    def real(self, tile: Tile) -> torch.Tensor:
+        """What D compares the render it judges with."""
+        return tile.x
+
+
+class UpsampledInput(CandidateTile):
+    """``align="upsample"`` (matforge's): the output follows the photo's layout at twice its resolution.
+    It lies over the generator input's own region, so the target, the render's surface points and the
+    guides are that region enlarged 2x (bilinear)."""
+
+    def __init__(self, input_size: int):
+        self.input_size = input_size
+
+    def place(self, x, x_c, points, guess, top, left):
+        n = self.input_size
+        return enlarged_centre(x, n), enlarged_centre(points, n), enlarged_centre(guess, n)
+
+
+class AreaAverage(CandidateTile):
+    """``align="area"`` (matforge's; the fast preset): the photo as the area average of a twice finer
+    surface. The output lies over the generator input's region at 2x, rendered with the surface points
+    sampled twice as densely; the L1 terms compare the 2x maps and render, averaged over 2x2 blocks, with
+    that region at the photo's pixels. D sees the averaged render beside the generator input x_c: a 2x
+    render judged against 1x photo tiles would compare textures at two scales. D's four stride-2 layers
+    need at least 32 px, so smaller inputs keep the 2x render beside x.
+
+    Args:
+        input_size: side of x_c.
+        points2x: the 2x surface points under the generator input of the tile at ``(top, left)``.
+    """
+
+    def __init__(self, input_size: int, points2x: Callable[[int, int], torch.Tensor]):
+        self.input_size = input_size
+        self.points2x = points2x
+        self.judge_at_1x = input_size >= 32
+
+    def place(self, x, x_c, points, guess, top, left):
+        return x_c, self.points2x(top, left), centre_crop(guess, self.input_size)
+
+    def views(self, render, maps):
+        render_1x, *maps_1x = (F.avg_pool2d(t, 2) for t in (render, *maps))
+        return render_1x, tuple(maps_1x), render_1x if self.judge_at_1x else render
+
+    def real(self, tile):
+        return tile.x_c if self.judge_at_1x else tile.x
+
+
+def tile_layout(config: TrainConfig, points2x: Callable[[int, int], torch.Tensor]) -> CandidateTile:
+    """The layout of ``config.align`` (:data:`~matforge.methods.egsr2020.config.ALIGNS`)."""
+    if config.network.pixel_aligned or config.align == "tile":
+        return CandidateTile()
+    if config.align == "upsample":
+        return UpsampledInput(config.input_size)
+    return AreaAverage(config.input_size, points2x)
+
+
+# -------------------------------------------------------------------------------------------------
+# the residual base (matforge's): the decoders' outputs as corrections
+# -------------------------------------------------------------------------------------------------
+class ResidualBase:
+    """The decoders' outputs as corrections of the heuristic method's maps enlarged 2x
+    (``network.base="heuristic"``, the fast preset; :mod:`~matforge.methods.egsr2020.residual`), so that
+    training starts from a complete estimate.
+
+    Args:
+        photo_base: the base at the photo's size on the CPU (what synthesis after training takes).
+        device: where the enlarged base lives.
+        window: index of the 2x output of the candidate tile at ``(top, left)`` in a 2x image.
+    """
+
+    def __init__(self, photo_base: torch.Tensor, device: torch.device, window: Callable[[int, int], tuple]):
+        self.photo_base = photo_base
+        self.enlarged = enlarge_base(photo_base).to(device)
+        self.window = window
+
+    def crop(self, top: int, left: int) -> torch.Tensor:
+        """The 2x base under the generator input of the candidate tile at ``(top, left)``."""
+        return self.enlarged[self.window(top, left)]
+
+    @staticmethod
+    def maps(height_rough: torch.Tensor, diffuse_spec: torch.Tensor, base: torch.Tensor) -> Maps:
+        """``(diffuse, specular, roughness, normal)`` of the outputs over the base crop ``base``."""
+        diffuse, specular, roughness, _, normal = combine(height_rough, diffuse_spec, base)
+        return diffuse, specular, roughness, normal
+
+
+# -------------------------------------------------------------------------------------------------
+# the loss: the paper's, and the terms matforge adds to it
+# -------------------------------------------------------------------------------------------------
+def paper_loss(config: TrainConfig, fake_logits: torch.Tensor, c: Compared
+               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+    """The paper's generator loss, λ·L_adv + L_d (eq. 8-10), or the Sec. 4.3 variant ``config.loss``:
+    ``(total, λ·L_adv, second term or None)``."""
+    return generator_loss(config.loss, config.lambda_adv, fake_logits, diffuse=c.diffuse, guessed=c.guess[:, :3],
+                          render=c.render, photo=c.target, clip_level=config.clip_level)
+
+
+@dataclass(frozen=True)
+class RenderTerm:
+    """``weight · L_render`` (eq. 11) added to the paper's loss (``lambda_render``): the render against
+    the target. Photo pixels at ``clip_level`` bound the render only from below
+    (:func:`~matforge.methods.egsr2020.losses.render_loss`)."""
+
+    weight: float
+    clip_level: float | None = None
+
+    def __call__(self, c: Compared) -> torch.Tensor:
+        return self.weight * render_loss(c.render, c.target, self.clip_level)
+
+
+@dataclass(frozen=True)
+class GuideTerm:
+    """``weight`` times the L1 distance of the specular, roughness and normal maps to the heuristic method's
+    (``lambda_guide``, with ``guide="heuristic"``)."""
+
+    weight: float
+
+    def __call__(self, c: Compared) -> torch.Tensor:
+        return self.weight * guide_loss(c.specular, c.roughness, c.normal, c.guess[:, 3:])
+
+
+def extra_terms(config: TrainConfig) -> list[Callable[[Compared], torch.Tensor]]:
+    """The terms added to the paper's loss, in the order they are added (none for the paper preset)."""
+    terms: list[Callable[[Compared], torch.Tensor]] = []
+    if config.lambda_render:
+        terms.append(RenderTerm(config.lambda_render, config.clip_level))
+    if config.lambda_guide:
+        terms.append(GuideTerm(config.lambda_guide))
+    return terms
+
+
+# -------------------------------------------------------------------------------------------------
+# the trainer
+# -------------------------------------------------------------------------------------------------
 class Trainer:
-    """The models, optimisers and data of one run; :meth:`iteration` is one 5:1:1 iteration.
+    """The models, optimisers, data and pieces of one run; :meth:`iteration` is one 5:1:1 iteration.
 
     Args:
         photo: the linear photo ``(1, 3, H, W)``.
@@ -187,6 +412,10 @@ class Trainer:
         tile_rng = torch.Generator().manual_seed(config.seed)
         self.state = TrainingState(generator, discriminator, optimizers, tile_rng,
                                    history={k: [] for k in loss_names(config)})
+        #: (decoder stream, Adam steps) of one iteration: the two-stream generator's 5:1 (Sec. 3.3), or
+        #: all generator steps on the one-stream decoder (Sec. 4.3).
+        self.schedule = ([("nr", config.steps_nr), ("ds", config.steps_ds)] if config.network.two_stream
+                         else [("g", config.steps_nr + config.steps_ds)])
 
         self.photo = photo.to(device, torch.float32)
         h, w = photo.shape[-2:]
@@ -202,13 +431,19 @@ class Trainer:
         else:
             # The heuristic's maps of the whole photo: diffuse (3), specular, roughness, normal (3).
             self.guess = torch.cat([heur.diffuse, heur.specular[:, :1], heur.roughness, heur.normal], dim=1).to(device)
-        # With a base the decoders output corrections of the heuristic's maps enlarged 2x (residual.py).
-        #: The base at the photo's size (what synthesis after training takes), and enlarged 2x.
-        self.photo_base = (heuristic_base(self.photo, self.settings, heur, config.network.base_relief).cpu()
-                           if config.network.base == "heuristic" else None)
-        self.base = enlarge_base(self.photo_base).to(device) if self.photo_base is not None else None
         self.corner = (0, 0)
         self.points2x: torch.Tensor | None = None
+
+        # matforge's pieces (the paper preset: tile_per_step, CandidateTile, paper_maps, no extra terms)
+        self.crops = CROP_POLICIES[config.crops]
+        self.layout = tile_layout(config, self.points2x_crop)
+        self.residual = (ResidualBase(heuristic_base(self.photo, self.settings, heur, config.network.base_relief).cpu(),
+                                      device, self._output_window)
+                         if config.network.base == "heuristic" else None)
+        self.to_maps = paper_maps if self.residual is None else self.residual.maps
+        self.extra_terms = extra_terms(config)
+        #: The base at the photo's size (what synthesis after training takes), or None.
+        self.photo_base = None if self.residual is None else self.residual.photo_base
 
         compile_ = torch.compile if config.compile else (lambda m: m)
         if config.network.two_stream:
@@ -217,7 +452,6 @@ class Trainer:
             self.decoders = {"g": compile_(generator.decoder)}
         self.disc = compile_(discriminator)
 
-    # ---------------------------------------------------------------------------------------------
     @property
     def generator(self) -> Generator:
         return self.state.generator
@@ -226,9 +460,76 @@ class Trainer:
     def discriminator(self) -> PatchDiscriminator:
         return self.state.discriminator
 
-    def _amp(self):
-        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.autocast)
+    # ---------------------------------------------------------------------------------------------
+    # the paper's loop (Sec. 3.3)
+    # ---------------------------------------------------------------------------------------------
+    def iteration(self) -> torch.Tensor:
+        """One iteration (Sec. 3.3): ``steps_nr`` (5) Adam steps on De_{n,α} with De_{ρd,ρs} fixed, ``steps_ds``
+        (1) on De_{ρd,ρs} with De_{n,α} fixed, ``steps_d`` (1) on D. Each step is on the candidate tile the
+        crop policy gives, whose centre the frozen encoder has encoded (:meth:`draw_tile`). Returns the
+        losses of :func:`loss_names`, detached."""
+        next_tile = self.crops(self.draw_tile)
+        nan = torch.full((), math.nan, device=self.device)
+        group_losses, last = [], None
+        for stream, steps in self.schedule:
+            step = self.generator_steps(stream, steps, next_tile)
+            group_losses.append(nan if step is None else step.loss)
+            last = step if step is not None else last
+        loss_d = self.discriminator_steps(self.config.steps_d, next_tile, last)
+        self.state.iteration += 1
+        n_terms = len(loss_names(self.config)) - 1 - len(self.schedule)
+        terms = [nan] * n_terms if last is None else last.terms
+        return torch.stack([nan if loss_d is None else loss_d.detach(), *group_losses, *terms])
 
+    def generator_steps(self, stream: str, steps: int, next_tile: Callable[[], Tile]) -> GeneratorStep | None:
+        """``steps`` Adam steps on decoder ``stream`` (``"nr"``: De_{n,α}; ``"ds"``: De_{ρd,ρs}; ``"g"``: the
+        one-stream decoder) with the other stream fixed, each on the tile ``next_tile()`` gives. The loss is
+        the paper's, λ·L_adv + L_d (eq. 8, or the Sec. 4.3 variant ``loss``), plus :attr:`extra_terms`. D's
+        weights get no gradient. Returns the last step (None without steps)."""
+        if not steps:
+            return None
+        cfg = self.config
+        optimizers = [self.state.optimizers[stream]]
+        if cfg.network.train_encoder:
+            optimizers.append(self.state.optimizers["encoder"])
+        fixed: dict = {}  # the other stream's output and the tile it is of (:meth:`_outputs`)
+        self.discriminator.requires_grad_(False)
+        for _ in range(steps):
+            tile = next_tile()
+            hr, ds = self._outputs(stream, tile, fixed)
+            render, maps, seen = self.layout.views(*self._render(hr, ds, tile.points, tile.base))
+            compared = Compared(render, *maps, tile.target, tile.guess)
+            loss, adv, second = paper_loss(cfg, self._logits(seen), compared)
+            for term in self.extra_terms:
+                loss = loss + term(compared)
+            loss.backward()
+            for opt in optimizers:
+                opt.step()
+                opt.zero_grad(set_to_none=True)  # frees the gradients before the next forward
+        self.discriminator.requires_grad_(True)
+        return GeneratorStep(loss.detach(), [t.detach() for t in (adv, second) if t is not None], seen.detach(), tile)
+
+    def discriminator_steps(self, steps: int, next_tile: Callable[[], Tile],
+                            last: GeneratorStep | None) -> torch.Tensor | None:
+        """``steps`` Adam steps on D, BCE(D(x), 1) + BCE(D(y), 0) (eq. 9), each on the tile ``next_tile()``
+        gives and a fake of it. When the last generator step had the same tile, its render is the fake: one
+        De_{ρd,ρs} update older than a new render would be, and a decoder forward cheaper. Otherwise the fake
+        is rendered with the current weights. Returns the last loss (None without steps)."""
+        loss = None
+        opt = self.state.optimizers["d"]
+        for _ in range(steps):
+            tile = next_tile()
+            fake = last.seen if last is not None and last.tile is tile else self._fake_now(tile)
+            logits = self._logits(torch.cat([self.layout.real(tile), fake], dim=0))
+            loss = discriminator_loss(logits[:1], logits[1:])
+            loss.backward()
+            opt.step()
+            opt.zero_grad(set_to_none=True)
+        return loss
+
+    # ---------------------------------------------------------------------------------------------
+    # what the steps are made of
+    # ---------------------------------------------------------------------------------------------
     def sample_tile(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """One random candidate tile: crops of the photo, the surface points and the guessed diffuse."""
         t = self.config.tile
@@ -239,23 +540,15 @@ class Trainer:
         self.corner = (top, left)
         return self.photo[crop], self.points[crop], self.guess[crop]
 
-    def draw_tile(self) -> "Tile":
-        """A new candidate tile with everything a step needs of it (see :class:`Tile`)."""
-        cfg = self.config
+    def draw_tile(self) -> Tile:
+        """A new candidate tile, its centre x_c, the frozen encoder's features of x_c (computed once for all
+        steps on the tile), and the target, points and guides its layout gives (see :class:`Tile`)."""
         x, points, guess = self.sample_tile()
-        base = self.base_crop(*self.corner)
-        x_c = centre_crop(x, cfg.input_size).contiguous(memory_format=self.memory_format)
-        features = None if cfg.network.train_encoder else self._features(x_c)
-        target = x
-        if cfg.align == "upsample" and not cfg.network.pixel_aligned:
-            def enlarge(t: torch.Tensor) -> torch.Tensor:
-                return F.interpolate(centre_crop(t, cfg.input_size), scale_factor=2, mode="bilinear")
-
-            points, guess, target = enlarge(points), enlarge(guess), enlarge(x)
-        if cfg.align == "area" and not cfg.network.pixel_aligned:
-            points = self.points2x_crop(*self.corner)
-            guess, target = centre_crop(guess, cfg.input_size), x_c
-        return Tile(x, x_c, features, target, points, guess, base)
+        top, left = self.corner
+        x_c = centre_crop(x, self.config.input_size).contiguous(memory_format=self.memory_format)
+        features = None if self.config.network.train_encoder else self._features(x_c)
+        target, points, guess = self.layout.place(x, x_c, points, guess, top, left)
+        return Tile(x, x_c, features, target, points, guess, self.base_crop(top, left))
 
     def points2x_crop(self, top: int, left: int) -> torch.Tensor:
         """The surface points of the photo sampled twice as densely, under the generator input of the
@@ -268,15 +561,21 @@ class Trainer:
 
     def base_crop(self, top: int, left: int) -> torch.Tensor | None:
         """The 2x base under the generator input of the candidate tile at ``(top, left)`` (or None)."""
-        if self.base is None:
-            return None
-        return self.base[self._output_window(top, left)]
+        return None if self.residual is None else self.residual.crop(top, left)
 
     def _output_window(self, top: int, left: int) -> tuple:
         """Index of the 2x output of the candidate tile at ``(top, left)`` in a twice-as-large image."""
         offset, side = (self.config.tile - self.config.input_size) // 2, 2 * self.config.input_size
         r, c = 2 * (top + offset), 2 * (left + offset)
         return (Ellipsis, slice(r, r + side), slice(c, c + side))
+
+    @property
+    def judge_at_1x(self) -> bool:
+        """Whether D sees renders averaged to the photo's pixels beside the generator input (:class:`AreaAverage`)."""
+        return self.layout.judge_at_1x
+
+    def _amp(self):
+        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.autocast)
 
     def _features(self, x_c: torch.Tensor) -> torch.Tensor:
         with self._amp():
@@ -286,125 +585,38 @@ class Trainer:
         with self._amp():
             return self.decoders[name](features)
 
+    def _outputs(self, stream: str, tile: Tile, fixed: dict) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(height_rough, diffuse_spec)`` of ``tile``: decoder ``stream`` with gradients, the other stream
+        without. The other decoder does not change during ``stream``'s steps, so ``fixed`` keeps its output
+        for the tile it was computed for; a trained encoder changes the features, and it is rerun."""
+        features = self._features(tile.x_c) if tile.features is None else tile.features
+        if stream not in OTHER_STREAM:
+            out = self._decode(stream, features)
+            return out[:, :2], out[:, 2:]
+        if fixed.get("tile") is not tile or tile.features is None:
+            with torch.no_grad():
+                fixed.update(tile=tile, out=self._decode(OTHER_STREAM[stream], features.detach()))
+        out = self._decode(stream, features)
+        return (out, fixed["out"]) if stream == "nr" else (fixed["out"], out)
+
     def _render(self, height_rough: torch.Tensor, diffuse_spec: torch.Tensor, points: torch.Tensor,
-                base: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+                base: torch.Tensor | None = None) -> tuple[torch.Tensor, Maps]:
         """The fake image y and the maps (ρd, ρs, r, n), float32 (the renderer never runs in bfloat16)."""
-        if base is None:
-            diffuse, specular, roughness, normal = maps_from_outputs(height_rough, diffuse_spec)
-        else:
-            diffuse, specular, roughness, _, normal = combine(height_rough, diffuse_spec, base)
-        return shade(diffuse, specular, roughness, normal, points, self.settings), (diffuse, specular, roughness, normal)
+        maps = self.to_maps(height_rough, diffuse_spec, base)
+        return shade(*maps, points, self.settings), maps
 
     def _logits(self, image: torch.Tensor) -> torch.Tensor:
         with self._amp():
             return self.disc(image.contiguous(memory_format=self.memory_format)).float()
 
-    def _generator_steps(self, stepped: str, steps: int, next_tile: Callable[[], "Tile"]):
-        """``steps`` Adam steps on decoder ``stepped`` ('nr', 'ds' or the one-stream 'g'), each on the tile
-        ``next_tile()`` gives (the same one, or a new one per step).
-
-        A tile's ``features`` are the frozen encoder's (None when the encoder is trained: then they are
-        recomputed with gradients per step). Returns the last ``(loss, adv, second, fake)``.
-        """
-        cfg = self.config
-        area = cfg.align == "area" and not cfg.network.pixel_aligned
-        other = {"nr": "ds", "ds": "nr"}.get(stepped)
-        opts = [self.state.optimizers[stepped]]
-        if cfg.network.train_encoder:
-            opts.append(self.state.optimizers["encoder"])
-        fixed, fixed_for = None, None
-        last = None
-        self.discriminator.requires_grad_(False)
-        for _ in range(steps):
-            tile = next_tile()
-            x_c, features, x, points, guess, base = (tile.x_c, tile.features, tile.target, tile.points, tile.guess,
-                                                     tile.base)
-            f = self._features(x_c) if features is None else features
-            if other is not None and (fixed_for is not tile or features is None):
-                with torch.no_grad():
-                    fixed, fixed_for = self._decode(other, f.detach()), tile
-            out = self._decode(stepped, f)
-            if stepped == "g":
-                hr, ds = out[:, :2], out[:, 2:]
-            else:
-                hr, ds = (out, fixed) if stepped == "nr" else (fixed, out)
-            fake, (diffuse, specular, roughness, normal) = self._render(hr, ds, points, base)
-            seen = fake
-            if area:
-                # The photo's pixels are 2x2 blocks of the maps' (ALIGNS). The discriminator sees the
-                # render at the photo's texel density too, beside the generator's input region: a 2x
-                # render judged against 1x photo tiles would compare textures at two scales.
-                fake, diffuse, specular, roughness, normal = (F.avg_pool2d(t, 2) for t in
-                                                              (fake, diffuse, specular, roughness, normal))
-                if self.judge_at_1x:
-                    seen = fake
-            loss, adv, second = generator_loss(cfg.loss, cfg.lambda_adv, self._logits(seen), diffuse=diffuse,
-                                               guessed=guess[:, :3], render=fake, photo=x, clip_level=cfg.clip_level)
-            if cfg.lambda_render:
-                loss = loss + cfg.lambda_render * render_loss(fake, x, cfg.clip_level)
-            if cfg.lambda_guide:
-                loss = loss + cfg.lambda_guide * guide_loss(specular, roughness, normal, guess[:, 3:])
-            loss.backward()
-            for opt in opts:
-                opt.step()
-                opt.zero_grad(set_to_none=True)  # frees the gradients before the next forward
-            last = (loss.detach(), adv.detach(), None if second is None else second.detach(), seen.detach())
-        self.discriminator.requires_grad_(True)
-        return last
-
-    @property
-    def judge_at_1x(self) -> bool:
-        """Whether the discriminator sees the render averaged to the photo's pixels beside the generator's
-        input region (area alignment), rather than the 2x render beside the candidate tile. Its four
-        stride-2 layers need at least 32 px, so smaller inputs keep the 2x comparison."""
-        cfg = self.config
-        return cfg.align == "area" and not cfg.network.pixel_aligned and cfg.input_size >= 32
-
-    def _fake_now(self, tile: "Tile") -> torch.Tensor:
-        """A render of ``tile`` with the current weights (for a discriminator step without a fresh generator step)."""
+    def _fake_now(self, tile: Tile) -> torch.Tensor:
+        """A render of ``tile`` with the current weights, as D sees it (for a D step with no generator step
+        on its tile)."""
         with torch.no_grad():
             features = tile.features if tile.features is not None else self._features(tile.x_c)
             with self._amp():
                 hr, ds = self.generator.decode(features)
-            return self._render(hr.float(), ds.float(), tile.points, tile.base)[0]
-
-    def iteration(self) -> torch.Tensor:
-        """One training iteration (5:1:1 steps on their tiles); returns the losses of :func:`loss_names`, detached."""
-        cfg = self.config
-        per_step = cfg.crops == "per_step"
-        shared = None if per_step else self.draw_tile()
-        next_tile = self.draw_tile if per_step else (lambda: shared)
-
-        logged: list[torch.Tensor] = []
-        last = None
-        groups = [("nr", cfg.steps_nr), ("ds", cfg.steps_ds)] if cfg.network.two_stream \
-            else [("g", cfg.steps_nr + cfg.steps_ds)]
-        nan = torch.full((), math.nan, device=self.device)
-        for name, steps in groups:
-            result = self._generator_steps(name, steps, next_tile) if steps else None
-            logged.append(result[0] if result is not None else nan)
-            last = result or last
-        loss_d = nan
-        for _ in range(cfg.steps_d):
-            if per_step or last is None:
-                # The discriminator's own tile, and a fake rendered for it with the current weights.
-                tile = next_tile()
-                fake = self._fake_now(tile)
-                if self.judge_at_1x:
-                    fake = F.avg_pool2d(fake, 2)
-            else:
-                tile, fake = shared, last[3]  # the last generator step's render, one update old
-            real = tile.x_c if self.judge_at_1x else tile.x  # at the fake's texel density
-            logits = self._logits(torch.cat([real, fake], dim=0))
-            loss_d = discriminator_loss(logits[:1], logits[1:])
-            opt = self.state.optimizers["d"]
-            loss_d.backward()
-            opt.step()
-            opt.zero_grad(set_to_none=True)
-        n_terms = len(loss_names(cfg)) - 1 - len(groups)
-        terms = [nan] * n_terms if last is None else [t for t in last[1:3] if t is not None]
-        self.state.iteration += 1
-        return torch.stack([loss_d.detach(), *logged, *terms])
+            return self.layout.views(*self._render(hr.float(), ds.float(), tile.points, tile.base))[2]
 
     # ---------------------------------------------------------------------------------------------
     @torch.no_grad()
@@ -413,14 +625,13 @@ class Trainer:
         cfg = self.config
         x = centre_crop(self.photo, cfg.tile)
         points = centre_crop(self.points, cfg.tile)
-        hr, ds = self.generator.decode(self._features(centre_crop(x, cfg.input_size)))
+        with self._amp():  # the features are bfloat16 under autocast; decode them as training does
+            hr, ds = self.generator.decode(self._features(centre_crop(x, cfg.input_size)))
+        hr, ds = hr.float(), ds.float()
         base = self.base_crop((self.photo.shape[-2] - cfg.tile) // 2, (self.photo.shape[-1] - cfg.tile) // 2)
         if base is not None:
             # The maps follow the generator input's layout at 2x: show and light that region.
-            def enlarge2(t: torch.Tensor) -> torch.Tensor:
-                return F.interpolate(centre_crop(t, cfg.input_size), scale_factor=2, mode="bilinear")
-
-            x, points = enlarge2(x), enlarge2(points)
+            x, points = enlarged_centre(x, cfg.input_size), enlarged_centre(points, cfg.input_size)
         render, (diffuse, specular, roughness, normal) = self._render(hr, ds, points, base)
         curve = cfg.photo_curve
         tiles = [encode_photo(x, curve), encode_photo(render, curve), encode_photo(diffuse, curve),
