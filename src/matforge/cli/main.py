@@ -451,7 +451,8 @@ def train_relief(
                                                          "'redeclipse' (Debian's redeclipse-data, 862 MB, fetched "
                                                          "and cached) or a folder of X.jpg + X_n.jpg pairs."),
 ) -> None:
-    """Train the relief prior of the default capture on simulated flash photos (the shipped one: ~30 CPU minutes)."""
+    """Train the relief prior of the default capture on simulated flash photos (the shipped one: with
+    --texture-set redeclipse, ~20 minutes on 2 threads)."""
     import dataclasses
 
     import torch

@@ -78,8 +78,8 @@ class StationaryConfig:
         relief_prior: ``"learned"`` (the relief prior's height, :func:`learned_base`), ``"heuristic"``
             (the heuristic's maps at ``relief``) or ``"both"`` (the learned base, plus the heuristic's
             equalised height at ``relief`` as a second pattern with its own fitted gain, starting at
-            ``heuristic_mix``): the learned prior knows the procedural families it was trained on, the
-            heuristic's "dark is deep" holds more often on real textures, and the render loss weighs them.
+            ``heuristic_mix``): neither cue holds on every material (the heuristic's "dark is deep" fails
+            on bright grooves, the prior on reliefs unlike its training sets), and the render loss weighs them.
         heuristic_mix: the starting gain of the heuristic's height with ``"both"``.
         relief: the heuristic base's relief (1 = the heuristic's); the learned base's relief is its own.
         equalise_base: start from a heuristic base's height with its contrast equalised over the rings

@@ -6,6 +6,7 @@ and the same material shows its relief as a derivative along the light's directi
 flash and as darkened creases under it. The heuristic reads luminance as height everywhere
 (dark = deep), which carries the flash into the height; this network is given the light's direction
 at every pixel beside the photo, and is trained on simulated flash photos of procedural materials
+and of real texture sets (colour + normal map pairs; the shipped prior: Debian's ``redeclipse-data``)
 with known normals (:mod:`~.data`), so it learns the shape-from-shading the geometry implies.
 
 Modules: :mod:`~.config` (network and training options), :mod:`~.networks` (the U-Net),
