@@ -204,23 +204,16 @@ class TrainConfig:
 #: Exactly as published.
 PAPER = TrainConfig()
 
-#: For CPUs, chosen with ``benchmarks/bench_fast_preset.py`` and ``benchmarks/bench_relief_prior.py``
-#: (numbers in ``benchmarks/README.md``): 1/8 of the width, 128² tiles, lr 2e-4, the paper's 5:1:1
-#: schedule and renderer, plus matforge's additions (none of them in the paper): the decoders output
-#: corrections of the heuristic method's maps (``network.base``, :mod:`~matforge.methods.egsr2020.residual`)
-#: instead of the maps, so training starts from a complete estimate; that base commits to half the
-#: heuristic's relief (``network.base_relief = 0.5``: whether dark is deep, and how deep, is not in one
-#: photo, and a wrong relief costs novel lights more than a shallow one); the heuristic's maps as L1
-#: guides with weight 3 (its diffuse for L_d; its specular, roughness and normal; weight 1 let the
-#: adversarial and render terms bend a metal's normals, 0.056 → 0.087); L_render (eq. 11) with weight 1
-#: and λ_adv 0.02, clipped photo pixels only bounding the render from below; all compared at the
-#: photo's own pixels, the 2x maps and render averaged over 2x2 blocks (``align="area"``). Photos are
-#: linearised with the exact sRGB curve. 200 iterations: with these weights the novel-light error of
-#: held-out materials was at or below the heuristic's at 200 iterations (metal plates had not settled
-#: at 100: 0.074 against 0.057) and rose on the leathers by 400 (brown_leather, seed 1: 0.0759 at 200,
-#: 0.0796 at 400). ``matforge capture`` of a 1024²
-#: photo (training, then 2018x2026 maps) took 50 s on the 2-core machine. One tile per iteration, as
-#: those measurements were made.
+#: For CPUs, chosen by measurement (``benchmarks/results/notes/egsr_gan.md``, "Choosing the fast preset" and
+#: "The fast preset's settings"): 1/8 of the width, 128² tiles, lr 2e-4, the paper's 5:1:1 schedule and
+#: renderer, plus matforge's additions (none of them in the paper): the decoders output corrections of the
+#: heuristic method's maps (``network.base``, :mod:`~matforge.methods.egsr2020.residual`), so training
+#: starts from a complete estimate; that base commits to half the heuristic's relief (whether dark is deep,
+#: and how deep, is not in one photo, and a wrong relief costs novel lights more than a shallow one); the
+#: heuristic's maps as L1 guides (weight 3: lighter guides let the adversarial and render terms bend a
+#: metal's normals); L_render (eq. 11) with clipped photo pixels only bounding the render from below; all
+#: compared at the photo's own pixels (``align="area"``); the exact sRGB curve; 200 iterations (the
+#: held-out error is lowest there and rises later); one tile per iteration, as the measurements were made.
 FAST = TrainConfig(network=NetworkConfig(width=0.125, base="heuristic", base_relief=0.5), tile=128,
                    crops="per_iteration", iterations=200,
                    lr=2e-4, lambda_adv=0.02, guide="heuristic", lambda_guide=3.0, lambda_render=1.0, align="area",
