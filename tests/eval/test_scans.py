@@ -80,7 +80,7 @@ def test_scan_suites_and_methods():
     with pytest.raises(UserError, match="unknown scan suite"):
         scan_suite("scans-nope")
     with pytest.raises(UserError, match="photo methods"):
-        scan_methods(["fast"], cases)
+        scan_methods(["stationary"], cases)
     fns = scan_methods(["raw", "suite-constant"], cases)
     records = [{"case": c.name, "method": n, **scan_errors(f(c), c.maps)} for c in cases for n, f in fns.items()]
     means = summarise(records)
@@ -98,5 +98,23 @@ def test_bench_command_on_a_scan_suite(tmp_path):
     assert {r["method"] for r in data["records"]} == {"raw", "constant", "heuristic", "flatbed-ship"}
     assert "| flatbed-ship |" in (out / "report.md").read_text()
     assert len(list((out / "figures").glob("*.png"))) == 2
-    r = runner.invoke(app, ["bench", "--suite", "scans-lace", "--methods", "fast", "-o", str(tmp_path / "c")])
+    r = runner.invoke(app, ["bench", "--suite", "scans-lace", "--methods", "stationary", "-o", str(tmp_path / "c")])
     assert r.exit_code == 2 and "photo methods" in r.output
+
+
+def test_the_gan_trains_under_the_scanners_lamp_and_is_scored_at_the_scans_size():
+    """The EGSR 2020 GAN given a scanner's directional lamp trains its render-and-discriminate loop under that
+    lamp (not a flash) and its 2x maps are area-averaged to the scan's size for scoring."""
+    from matforge.eval.scans import _at_scan_size, raw_albedo
+    from matforge.methods.egsr2020.config import FAST
+    from matforge.methods.egsr2020.networks import NetworkConfig
+    from matforge.methods.registry import get
+
+    case = scan_suite("scans-procedural", size=64, limit=1)[0]
+    settings = case.scanner.settings()
+    assert settings.light == "directional"
+    cfg = FAST.replace(tile=32, iterations=2, network=NetworkConfig(width=0.125, base="heuristic", base_relief=0.5))
+    maps = get("gan", "photo").recover(raw_albedo(case.scan), settings=settings, config=cfg)
+    assert maps.diffuse.shape[-1] == 128
+    scored = _at_scan_size(maps, case.scan)
+    assert scored.diffuse.shape[-2:] == (64, 64) and math.isfinite(scan_errors(scored, case.maps)["albedo_rmse"])

@@ -179,3 +179,21 @@ def test_relief_priors_start_from_their_bases(leather):
     assert float((both.normal - heur.normal).abs().max()) > 1e-3
     with pytest.raises(UserError, match="relief prior"):
         StationaryConfig(relief_prior="magic")
+
+
+def test_groups_left_out_of_the_fit_keep_their_base_values(leather):
+    """``fitted`` names what the fit optimises: without the specular and roughness groups the result keeps the
+    base's fitted lobe, without the relief groups its normals are iteration 0's; unknown or no groups are refused."""
+    _, photo = leather
+    snaps = {0: None}
+    cfg = StationaryConfig(iterations=20, fitted=("diffuse",))
+    result = stationary_maps(photo, settings=PAPER, config=cfg, snapshots=snaps)
+    start = snaps[0]
+    assert torch.equal(result.specular, start.specular) and torch.equal(result.roughness, start.roughness)
+    assert torch.equal(result.normal, start.normal)
+    assert not torch.equal(result.diffuse, start.diffuse)
+    full = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=20))
+    assert not torch.equal(full.normal, start.normal)
+    for bad in ((), ("diffuse", "albedo")):
+        with pytest.raises(UserError, match="fitted must name"):
+            StationaryConfig(fitted=bad)

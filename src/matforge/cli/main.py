@@ -494,7 +494,8 @@ def bench(
                                 help="Comma-separated: flat, heuristic, stationary (the default capture), "
                                      "stationary-base (its base alone), stationary-tileable, fast, paper, "
                                      "pixel-aligned, brute-force, joint-quilt, ablation-*. On scan suites: raw, "
-                                     "classical, constant, suite-constant, flatbed, flatbed-ship."),
+                                     "classical, constant, suite-constant, heuristic, fast (told the lamp), "
+                                     "flatbed, flatbed-ship."),
     budget: str = typer.Option("120", help="Wall-clock seconds per learned capture; several: 60,120."),
     out: Path = typer.Option(..., "-o", "--out", help="Output folder (results.json, report.md, figures)."),
     size: Optional[int] = typer.Option(None, help="Side of the suite's photos."),

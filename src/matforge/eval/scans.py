@@ -23,6 +23,8 @@ Baselines (:data:`BASELINES`), each what a user could do without a learned model
   the baseline's favour);
 - ``heuristic``: the photo method's learning-free estimate on the decoded scan, told the scanner's lamp
   (a directional light, orthographic view) — what a photo tool makes of a scan;
+- ``fast``: the EGSR 2020 per-photo GAN (its ``fast`` preset) trained on the decoded scan under the
+  scanner's lamp; its 2x maps (which follow the scan's layout) are area-averaged to the scan's size;
 - ``constant``: the best single constant of each map *per material* (the truth's median, which
   minimises the MAE; an oracle) with flat normals and the raw scan's albedo;
 - ``suite-constant``: one constant per map for the whole suite (the median over all its materials: the
@@ -46,6 +48,7 @@ from pathlib import Path
 
 import kornia
 import torch
+import torch.nn.functional as F
 
 from matforge.errors import UserError
 from matforge.eval.metrics import angular_error_deg
@@ -56,9 +59,9 @@ from matforge.methods.flatbed.scanners import DIFFUSE_REFERENCE, SCANNERS, Scann
 SCAN_SUITES = ("scans-procedural", "scans-supertuxkart", "scans-lace")
 BASELINES = ("raw", "classical", "constant", "suite-constant")
 #: Methods ``matforge bench`` runs on scan suites: the baselines, the photo heuristic given the scanner's lamp
-#: (``heuristic``) and the flatbed estimator (``flatbed``: the model given with ``--model``, else the shipped one;
-#: ``flatbed-ship``: always the shipped one).
-SCAN_METHODS = BASELINES + ("heuristic", "flatbed", "flatbed-ship")
+#: (``heuristic``), the EGSR 2020 GAN's ``fast`` preset given the lamp (``fast``) and the flatbed estimator
+#: (``flatbed``: the model given with ``--model``, else the shipped one; ``flatbed-ship``: always the shipped one).
+SCAN_METHODS = BASELINES + ("heuristic", "fast", "flatbed", "flatbed-ship")
 #: First material seed of the scan suites: the held-out benchmark's (training seeds are below it).
 HELD_OUT_SEED = 10**6
 
@@ -257,13 +260,24 @@ def scan_methods(names: list[str], cases: list[ScanCase],
             from matforge.methods.registry import get
 
             photo_heuristic = get("heuristic", "photo").recover
-            out[name] = lambda c: photo_heuristic(raw_albedo(c.scan), settings=c.scanner.settings())
+            out[name] = lambda c, f=photo_heuristic: f(raw_albedo(c.scan), settings=c.scanner.settings())
+        elif name == "fast":
+            from matforge.methods.registry import get
+
+            gan = get("gan", "photo").recover
+            out[name] = lambda c, f=gan: _at_scan_size(f(raw_albedo(c.scan), settings=c.scanner.settings()), c.scan)
         else:
             from matforge.methods.registry import get
 
             recover = get("flatbed", "scan").recover
-            out[name] = lambda c, path=(model_path if name == "flatbed" else None): recover(c.scan, config=path)
+            out[name] = lambda c, f=recover, path=(model_path if name == "flatbed" else None): f(c.scan, config=path)
     return out
+
+
+def _at_scan_size(maps: MaterialMaps, scan: torch.Tensor) -> MaterialMaps:
+    """Maps at an integer multiple of the scan's size, area-averaged to it (normals renormalised)."""
+    factor = maps.diffuse.shape[-1] // scan.shape[-1]
+    return maps if factor == 1 else maps.map(lambda t: F.avg_pool2d(t, factor))
 
 
 def baseline_methods() -> dict[str, Callable[[ScanCase], MaterialMaps]]:

@@ -53,6 +53,10 @@ from matforge.render.flash import PAPER, RenderSettings, light_and_view, shade, 
 
 #: Where the starting height comes from (:class:`StationaryConfig`).
 RELIEF_PRIORS = ("learned", "heuristic", "both")
+#: The parameter groups the fit can optimise (:attr:`StationaryConfig.fitted`): the per-pixel diffuse,
+#: the relief's gains on its starting heights, the per-pixel height correction, the global specular and
+#: roughness. A group left out keeps its base value (ablations: what each part of the fit adds).
+FIT_GROUPS = ("diffuse", "relief_gain", "relief_detail", "specular", "roughness")
 
 #: Relief of the base (the heuristic's normals at half their strength, see ``benchmarks/README.md``).
 BASE_RELIEF = 0.5
@@ -89,6 +93,8 @@ class StationaryConfig:
             (1 - share)², share = the fitted lobe's part of the pixel); everywhere alike when False.
         coarse_side, coarse_share: photos larger than ``coarse_side`` take the first ``coarse_share``
             of the steps on a copy of that size (None: all steps at full size).
+        fitted: the parameter groups optimised (:data:`FIT_GROUPS`; all by default); the others keep
+            their base values.
     """
 
     iterations: int = 200
@@ -104,8 +110,13 @@ class StationaryConfig:
     heuristic_mix: float = 0.5
     coarse_side: int | None = 512
     coarse_share: float = 0.75
+    fitted: tuple[str, ...] = FIT_GROUPS
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "fitted", tuple(self.fitted))
+        unknown = [g for g in self.fitted if g not in FIT_GROUPS]
+        if unknown or not self.fitted:
+            raise UserError(f"fitted must name one or more of {', '.join(FIT_GROUPS)}, got {list(self.fitted)}")
         if self.relief_prior not in RELIEF_PRIORS:
             raise UserError(f"unknown relief prior {self.relief_prior!r}; use one of {', '.join(RELIEF_PRIORS)}")
         if self.iterations < 0:
@@ -298,13 +309,15 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
     irr, lobe = flat_terms(h, w, torch.tensor([r_g]), settings, photo)
     share = (s_g * lobe / (s_g * lobe + max(float(fit[0, 0]) if fit is not None else 0.1, 1e-3) * irr)).clamp(0, 1)
     base_weight = (1.0 - share) ** 2 if config.free_highlight else torch.ones_like(share)
+    fitted = set(config.fitted)
     params = {
-        "diffuse": d_base.clone().requires_grad_(True),
-        "dz": torch.zeros_like(z0, requires_grad=True),
-        "log_gain": torch.zeros((), device=dev, dtype=dt, requires_grad=True),
-        "h_gain": torch.full((), config.heuristic_mix, device=dev, dtype=dt, requires_grad=z_h is not None),
-        "spec": torch.tensor(math.log(s_g / (1 - s_g)), device=dev, dtype=dt, requires_grad=True),
-        "rough": torch.tensor(math.log(r_g / (1 - r_g)), device=dev, dtype=dt, requires_grad=True),
+        "diffuse": d_base.clone().requires_grad_("diffuse" in fitted),
+        "dz": torch.zeros_like(z0, requires_grad="relief_detail" in fitted),
+        "log_gain": torch.zeros((), device=dev, dtype=dt, requires_grad="relief_gain" in fitted),
+        "h_gain": torch.full((), config.heuristic_mix, device=dev, dtype=dt,
+                             requires_grad=z_h is not None and "relief_gain" in fitted),
+        "spec": torch.tensor(math.log(s_g / (1 - s_g)), device=dev, dtype=dt, requires_grad="specular" in fitted),
+        "rough": torch.tensor(math.log(r_g / (1 - r_g)), device=dev, dtype=dt, requires_grad="roughness" in fitted),
     }
     if state is not None and "dz" in state:
         with torch.no_grad():

@@ -376,13 +376,16 @@ class Trainer:
         photo: the linear photo ``(1, 3, H, W)``.
         config: the training options.
         device: where to train.
+        settings: the lighting the photo was taken under, when it is not the config's flash renderer
+            (a flatbed scanner's lamp, to score the method on scans); None: ``config.render_settings()``.
     """
 
-    def __init__(self, photo: torch.Tensor, config: TrainConfig, device: torch.device):
+    def __init__(self, photo: torch.Tensor, config: TrainConfig, device: torch.device,
+                 settings: RenderSettings | None = None):
         check_photo(photo, config)
         self.config = config
         self.device = device
-        self.settings: RenderSettings = config.render_settings()
+        self.settings: RenderSettings = config.render_settings() if settings is None else settings
         self.memory_format = torch.channels_last if config.channels_last else torch.contiguous_format
         self.autocast = config.autocast == "bf16"
 
@@ -734,7 +737,8 @@ class TrainResult:
 
 def train(photo_linear: torch.Tensor, config: TrainConfig, *, out_dir: str | Path | None = None,
           progress: bool = True, resume: bool = False, device: str | torch.device = "cpu",
-          callback: Callable[[int, Trainer], bool | None] | None = None) -> TrainResult:
+          callback: Callable[[int, Trainer], bool | None] | None = None,
+          settings: RenderSettings | None = None) -> TrainResult:
     """Train the GAN on one linear photo ``(1, 3, H, W)``.
 
     With ``out_dir``: a preview PNG every ``config.preview_every`` iterations, a checkpoint (full
@@ -745,10 +749,15 @@ def train(photo_linear: torch.Tensor, config: TrainConfig, *, out_dir: str | Pat
 
     ``callback(iteration, trainer)`` runs after each iteration; a true return stops the run as a
     signal would. A stopped run returns ``status="interrupted"``.
+
+    ``settings`` replaces the config's renderer (see :class:`Trainer`); checkpoints and saved models
+    record only the config, so such a run keeps no output folder.
     """
+    if settings is not None and out_dir is not None:
+        raise ValueError("a run with its own render settings cannot be saved (its model would record the config's)")
     start = time.perf_counter()
     dev = resolve_device(device)
-    trainer = Trainer(photo_linear, config, dev)
+    trainer = Trainer(photo_linear, config, dev, settings)
     state = trainer.state
     out = Path(out_dir) if out_dir is not None else None
     photo_hash = photo_fingerprint(photo_linear)
