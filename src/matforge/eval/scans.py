@@ -48,7 +48,6 @@ from pathlib import Path
 
 import kornia
 import torch
-import torch.nn.functional as F
 
 from matforge.errors import UserError
 from matforge.eval.metrics import angular_error_deg
@@ -276,8 +275,10 @@ def scan_methods(names: list[str], cases: list[ScanCase],
 
 def _at_scan_size(maps: MaterialMaps, scan: torch.Tensor) -> MaterialMaps:
     """Maps at an integer multiple of the scan's size, area-averaged to it (normals renormalised)."""
+    from matforge.eval.bench import area_downsample_maps
+
     factor = maps.diffuse.shape[-1] // scan.shape[-1]
-    return maps if factor == 1 else maps.map(lambda t: F.avg_pool2d(t, factor))
+    return maps if factor == 1 else area_downsample_maps(maps, factor)
 
 
 def baseline_methods() -> dict[str, Callable[[ScanCase], MaterialMaps]]:

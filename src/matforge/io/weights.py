@@ -20,12 +20,11 @@ from matforge.io.atomic import atomic_path
 
 
 def state_tensors(modules: dict[str, torch.nn.Module] | torch.nn.Module) -> dict[str, torch.Tensor]:
-    """The modules' parameters and buffers on the CPU, contiguous: ``<name>.<param>`` for a dict of
-    modules, the bare state-dict keys for one module."""
+    """The modules' parameters and buffers by name: ``<name>.<param>`` for a dict of modules, the bare
+    state-dict keys for one module (:func:`write_weights` moves them to the CPU)."""
     if isinstance(modules, torch.nn.Module):
-        return {k: v.detach().to("cpu").contiguous() for k, v in modules.state_dict().items()}
-    return {f"{name}.{k}": v.detach().to("cpu").contiguous() for name, m in modules.items()
-            for k, v in m.state_dict().items()}
+        return dict(modules.state_dict())
+    return {f"{name}.{k}": v for name, m in modules.items() for k, v in m.state_dict().items()}
 
 
 def sub_state(tensors: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:

@@ -60,13 +60,13 @@ def _gan(photo, *, settings, config=None) -> MaterialMaps:
     from matforge.methods.egsr2020.train import train
 
     cfg = config if config is not None else PRESETS["fast"]
-    if settings.light == "directional":
-        # another light than a flash (a scanner's lamp): the render-and-discriminate loop is trained under it
-        run = train(photo, cfg, progress=False, settings=settings)
-        return synthesize(run.generator, photo, settings=settings, base=run.base)
-    cfg = cfg.replace(fov_deg=settings.fov_deg)
-    run = train(photo, cfg, progress=False)
-    return synthesize(run.generator, photo, settings=cfg.render_settings(), base=run.base)
+    # a flash photo: the config's renderer at the photo's field of view; another light (a scanner's lamp):
+    # the render-and-discriminate loop is trained under that light itself
+    own = settings if settings.light == "directional" else None
+    if own is None:
+        cfg = cfg.replace(fov_deg=settings.fov_deg)
+    run = train(photo, cfg, progress=False, settings=own)
+    return synthesize(run.generator, photo, settings=own or cfg.render_settings(), base=run.base)
 
 
 def _flatbed(scan, *, config=None) -> MaterialMaps:
