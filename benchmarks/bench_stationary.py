@@ -50,7 +50,7 @@ def rmse(maps, case) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--suite", default="procedural", choices=["procedural", "supertuxkart", "glmark2"])
+    ap.add_argument("--suite", default="procedural", choices=["procedural", "supertuxkart", "glmark2", "cube2"])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--threads", type=int, default=1)

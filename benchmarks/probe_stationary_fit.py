@@ -1,12 +1,13 @@
 """Probe: what does each part of the default capture's fit add?
 
-For every case of a suite, the default capture (200 steps) with all its parameter groups fitted, and
-with some left at their base values (:data:`matforge.methods.stationary.FIT_GROUPS`): without the
-per-pixel height correction, without the relief at all (gains and correction), without the diffuse, and
-with the specular and roughness alone. Prints the novel-light render RMSE (sRGB) and the mean normal
+For every case of a suite, the default capture (200 steps; it fits
+:data:`matforge.methods.stationary.DEFAULT_FITTED`), the default of that method until session 9, and
+variants: a free diffuse (no ``deshade``), the relief's gains fitted too
+(:data:`~matforge.methods.stationary.FIT_GROUPS`), without the per-pixel height correction, without the
+diffuse, and with the specular and roughness alone. Prints the novel-light render RMSE (sRGB) and the mean normal
 angle to the truth (degrees) of each, and writes ``benchmarks/results/stationary_fit_{suite}[_seed{N}].json``.
 
-    .venv/bin/python benchmarks/probe_stationary_fit.py --suite supertuxkart          # ~8 min, 1 thread
+    .venv/bin/python benchmarks/probe_stationary_fit.py --suite supertuxkart          # ~15 min, 1 thread
     .venv/bin/python benchmarks/probe_stationary_fit.py --suite procedural --seed 1
 """
 
@@ -23,17 +24,20 @@ from matforge.eval.bench import machine_info
 from matforge.eval.metrics import novel_light_rmse
 from matforge.eval.suites import load_suite
 from matforge.materials.maps import normalize
-from matforge.methods.stationary import FIT_GROUPS, StationaryConfig, stationary_maps
+from matforge.methods.stationary import DEFAULT_FITTED, FIT_GROUPS, StationaryConfig, stationary_maps
 
 HERE = Path(__file__).resolve().parent
 
-#: Each variant: the groups it leaves at their base values.
+#: Each variant: its options of :class:`StationaryConfig` (groups left out of ``fitted`` keep their base values).
 VARIANTS = {
-    "default": (),
-    "no_relief_detail": ("relief_detail",),
-    "no_relief": ("relief_detail", "relief_gain"),
-    "no_diffuse": ("diffuse",),
-    "specular_roughness_only": ("diffuse", "relief_detail", "relief_gain"),
+    "default": {},
+    # the default until session 9: a free diffuse, the learned height not equalised, every group fitted
+    "previous_default": {"deshade": False, "equalise_base": False, "fitted": FIT_GROUPS},
+    "no_deshade": {"deshade": False},
+    "with_gains": {"fitted": FIT_GROUPS},
+    "no_relief_detail": {"fitted": tuple(g for g in DEFAULT_FITTED if g != "relief_detail")},
+    "no_diffuse": {"fitted": tuple(g for g in DEFAULT_FITTED if g != "diffuse")},
+    "specular_roughness_only": {"fitted": ("specular", "roughness")},
 }
 
 
@@ -44,7 +48,7 @@ def angle(normal: torch.Tensor, truth: torch.Tensor) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--suite", default="procedural", choices=["procedural", "supertuxkart", "glmark2"])
+    ap.add_argument("--suite", default="procedural", choices=["procedural", "supertuxkart", "glmark2", "cube2"])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--threads", type=int, default=1)
@@ -55,8 +59,8 @@ def main() -> None:
     print(f"{'case':26s} " + " ".join(f"{v:>24s}" for v in VARIANTS) + "   (RMSE / normal °)")
     for case in load_suite(args.suite, **kwargs):
         row = {"case": case.name}
-        for name, kept in VARIANTS.items():
-            cfg = StationaryConfig(fitted=tuple(g for g in FIT_GROUPS if g not in kept))
+        for name, options in VARIANTS.items():
+            cfg = StationaryConfig(**options)
             m = stationary_maps(case.photo, settings=case.settings, config=cfg)
             row[name] = {"rmse": novel_light_rmse(m, case.settings, case.maps, case.settings),
                          "normal_deg": angle(m.normal, case.maps.normal)}

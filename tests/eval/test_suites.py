@@ -116,6 +116,22 @@ def test_supertuxkart_sets_when_cached():
         assert float(r.max()) <= float(S.stk_gloss_to_roughness(torch.tensor(0.0))) + 1e-6
 
 
+def test_cube2_sets_when_cached():
+    """The Cube 2 validation sets (when their 173 MB package has been fetched): one case per set, unit
+    OpenGL normals with some relief, CC-BY-3.0, roughness within the documented spread."""
+    try:
+        cases = S.cube2(size=32, download=False)
+    except S.SuiteUnavailable as exc:
+        pytest.skip(f"cube2-data not cached (fetch with matforge.eval.suites.cube2()): {exc}")
+    assert len(cases) == len(S.CUBE2_SETS) == len({c.name for c in cases})
+    lo, hi = S.CUBE2_ROUGHNESS
+    for c in cases:
+        assert c.maps.shape == (1, 32, 32) and "CC-BY-3.0" in c.licence
+        assert torch.allclose(c.maps.normal.norm(dim=1), torch.ones(1, 32, 32), atol=1e-5)
+        assert 0.5 < float(c.maps.normal[:, 2].mean()) < 1.0
+        assert lo <= float(c.maps.roughness.mean()) <= hi
+
+
 def test_photo_suite():
     """scikit-image's brick, grass and gravel: grey linear photos without ground truth, CC0."""
     pytest.importorskip("skimage")

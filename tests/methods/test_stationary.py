@@ -1,5 +1,6 @@
 """The stationary inverse rendering: its maps do not carry the flash, and it improves on its own base."""
 
+import dataclasses
 import pytest
 import torch
 
@@ -159,19 +160,21 @@ def test_large_photos_go_coarse_to_fine(leather):
                           state=state)
     assert out.shape == (1, 128, 128)
     assert [i for i, _ in ticks] == list(range(1, 13)) and {n for _, n in ticks} == {12}
-    assert state["dz"].shape[-2:] == (128, 128) and float(state["log_gain"]) != 0.0
+    assert state["dz"].shape[-2:] == (128, 128) and float(state["dz"].abs().max()) > 0.0
+    assert float(state["log_gain"]) == 0.0   # the default leaves the relief's gain at the prior's
     fine_only = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=3, coarse_side=None))
     assert not torch.equal(out.diffuse, fine_only.diffuse)
 
 
 def test_relief_priors_start_from_their_bases(leather):
-    """Iteration 0 of the learned prior is its base (the relief prior's height); "both" adds half the
+    """Iteration 0 of the learned prior, its contrast not equalised, is its base (the relief prior's height); "both" adds half the
     heuristic's equalised height to it, so its normals differ from both single priors; an unknown prior is refused."""
     from matforge.methods.stationary import learned_base
 
     _, photo = leather
     base = learned_base(photo, PAPER)
-    learned = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=0, relief_prior="learned"))
+    learned = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=0, relief_prior="learned",
+                                                                             equalise_base=False))
     assert float((learned.normal - base.normal).abs().max()) < 1e-4
     both = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=0))
     heur = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=0, relief_prior="heuristic"))
@@ -179,6 +182,30 @@ def test_relief_priors_start_from_their_bases(leather):
     assert float((both.normal - heur.normal).abs().max()) > 1e-3
     with pytest.raises(UserError, match="relief prior"):
         StationaryConfig(relief_prior="magic")
+
+
+def test_deshaded_diffuse_follows_the_relief(leather):
+    """With ``deshade`` the diffuse is the flat-lit diffuse over the current relief's shading: fitting the
+    relief's gain alone changes the diffuse with it, and the input view's diffuse shading (diffuse times
+    cosine) stays where it was; without it the diffuse stays the base's."""
+    from matforge.render.flash import light_and_view, surface_points
+
+    _, photo = leather
+    snaps = {0: None}
+    cfg = StationaryConfig(iterations=30, fitted=("relief_gain",), lr=0.05)
+    result = stationary_maps(photo, settings=PAPER, config=cfg, snapshots=snaps)
+    start = snaps[0]
+    assert not torch.equal(result.normal, start.normal) and not torch.equal(result.diffuse, start.diffuse)
+    l = light_and_view(surface_points(128, 128, pixel_centers=PAPER.pixel_centers), PAPER)[0]
+
+    def lit(m):
+        return m.diffuse * (m.normal * l).sum(dim=1, keepdim=True)
+
+    inside = ((start.diffuse > 0.01) & (start.diffuse < 0.99) & (result.diffuse > 0.01) & (result.diffuse < 0.99)).all(1)
+    assert float((lit(result) - lit(start)).abs().amax(1)[inside].mean()) < 1e-3
+    frozen = stationary_maps(photo, settings=PAPER, config=dataclasses.replace(cfg, deshade=False))
+    assert float((frozen.diffuse - stationary_maps(photo, settings=PAPER, config=dataclasses.replace(
+        cfg, deshade=False, iterations=0)).diffuse).abs().max()) < 1e-6
 
 
 def test_groups_left_out_of_the_fit_keep_their_base_values(leather):

@@ -488,7 +488,7 @@ DEFAULT_BENCH_METHODS = "flat,heuristic,stationary-base,stationary,fast"
 
 @_command()
 def bench(
-    suite: str = typer.Option(..., help="Photo suites: procedural, supertuxkart, glmark2, photos; scan suites "
+    suite: str = typer.Option(..., help="Photo suites: procedural, supertuxkart, glmark2, cube2, photos; scan suites "
                                          "(flatbed 2025): scans-procedural, scans-supertuxkart, scans-lace."),
     methods: str = typer.Option(DEFAULT_BENCH_METHODS,
                                 help="Comma-separated: flat, heuristic, stationary (the default capture), "

@@ -7,6 +7,8 @@
   rendered as flash photos. The package is large (628 MB download, checked with ``apt-cache show``
   before fetching); only the needed files are unpacked and the package file is then deleted.
 - :func:`glmark2`: the small ``glmark2-data`` grass pair (diffuse + normal, 512 px), for CI.
+- :func:`cube2`: 18 tiling colour + normal pairs of ``cube2-data`` (Cube 2: Sauerbraten's textures), a
+  validation set that no training or tuning of the default capture used.
 - :func:`photos`: real photos without ground truth, scikit-image's ``brick``, ``grass`` and
   ``gravel`` (grayscale, not flash-lit; for the synthesis metrics and visual checks).
 
@@ -20,6 +22,7 @@ Licences (recorded per case in :attr:`Case.licence`, read from the package's DEP
 - supertuxkart-data 1.4: the diffuse maps fall under ``Files: *``, GPL-3+ (SuperTuxKart team); the
   normal and gloss maps are CC-BY-SA-3.0, 2017 Jean-Manuel Clémençon.
 - glmark2-data 2023.01: GPL-3+ (glmark2 developers).
+- cube2-data 1.3: CC-BY-3.0 (Mozilla Foundation; Gregor Koch, John 'geartrooper' Siar, the Apricot project).
 - scikit-image data: CC0 (brick: CC0Textures Bricks25; grass: linolafett "Grass-01"; gravel:
   CC0Textures Gravel04).
 - procedural: generated, no third-party content.
@@ -321,6 +324,68 @@ def glmark2(size: int = 128, seed: int = 0, *, settings: RenderSettings = PAPER,
 
 
 # ---------------------------------------------------------------------------------------------
+# cube2-data (Cube 2: Sauerbraten)
+# ---------------------------------------------------------------------------------------------
+CUBE2_PACKAGE = "cube2-data"
+CUBE2_TEXTURES = "usr/share/games/cube2/packages"
+#: Tiling colour + normal pairs of ``cube2-data`` (relative to :data:`CUBE2_TEXTURES`), one per material:
+#: walls, rock, ground, wood, bark, plates and panels from four authors' folders; UV atlases of models,
+#: lava and water are left out. A set none of the relief prior's training data or tuning suites holds.
+CUBE2_SETS: tuple[tuple[str, str], ...] = (
+    ("gk/dds/gk_ground_m_01_cc_512.jpg", "gk/dds/gk_ground_m_01_nm_512.jpg"),
+    ("gk/dds/gk_ground_m_02_cc_512.jpg", "gk/dds/gk_ground_m_02_nm_512.jpg"),
+    ("gk/fantasy/castell_plaster_gk_v01/castell_plaster_gk_v01_cc.jpg",
+     "gk/fantasy/castell_plaster_gk_v01/castell_plaster_gk_v01_nm.jpg"),
+    ("gk/fantasy/castell_wall_gk_v01/castell_wall_gk_v01_cc.jpg", "gk/fantasy/castell_wall_gk_v01/castell_wall_gk_v01_nm.jpg"),
+    ("gk/fantasy/iron_plates_gk_v01/iron_plates_gk_v01_cc.jpg", "gk/fantasy/iron_plates_gk_v01/iron_plates_gk_v01_nm.jpg"),
+    ("gk/fantasy/rock_formation_gk_v01/rock_formation_gk_v01_cc.jpg",
+     "gk/fantasy/rock_formation_gk_v01/rock_formation_gk_v01_nm.png"),
+    ("gk/fantasy/stone_ground_gk_v01/stone_ground_gk_v01_cc.jpg", "gk/fantasy/stone_ground_gk_v01/stone_ground_gk_v01_nm.png"),
+    ("gk/fantasy/stone_ground_tiles_gk_v01/stone_ground_tiles_gk_v01_cc.jpg",
+     "gk/fantasy/stone_ground_tiles_gk_v01/stone_ground_tiles_gk_v01_nm.jpg"),
+    ("gk/fantasy/wooden_planks_gk_v01/wooden_planks_gk_v01_cc.png", "gk/fantasy/wooden_planks_gk_v01/wooden_planks_gk_v01_nm.png"),
+    ("gk/fantasy/wooden_roof_tiles_gk_v01/wooden_roof_tiles_gk_v01_cc.jpg",
+     "gk/fantasy/wooden_roof_tiles_gk_v01/wooden_roof_tiles_gk_v01_nm.jpg"),
+    ("gk/future/diamond_plate_gk/diamond_plate_gk_cc.png", "gk/future/diamond_plate_gk/diamond_plate_gk_nm.png"),
+    ("gk/future/panel_gk_003/panel_gk_003_cc.png", "gk/future/panel_gk_003/panel_gk_003_nm.png"),
+    ("gk/future/wall_plate_05_gk/wall_plate_05_gk_cc.png", "gk/future/wall_plate_05_gk/wall_plate_05_gk_nm.png"),
+    ("gor/cr_env_tex_002_cc.jpg", "gor/cr_env_tex_002_nm.jpg"),
+    ("gor/cr_env_tex_005_cc.jpg", "gor/cr_env_tex_005_nm.jpg"),
+    ("yo_frankie/generic_redrock_col.jpg", "yo_frankie/generic_redrock_nor.jpg"),
+    ("yo_frankie/stone_cliff_tile_001_col.jpg", "yo_frankie/stone_cliff_tile_001_nor.jpg"),
+    ("yo_frankie/trees_bark_001_col.jpg", "yo_frankie/trees_bark_001_nor.jpg"),
+)
+#: The sets have no specular or roughness in physical units (their ``_sc`` maps are shader masks): a
+#: dielectric F0 and a roughness that varies between materials (documented constants, not data).
+CUBE2_SPECULAR = 0.04
+CUBE2_ROUGHNESS = (0.35, 0.8)
+
+
+def cube2(size: int = 256, seed: int = 0, *, settings: RenderSettings = PAPER, noise_std: float = 0.01,
+          cache_dir: str | Path | None = None, download: bool = True) -> list[Case]:
+    """The :data:`CUBE2_SETS` of Debian's ``cube2-data`` (173 MB download; CC-BY-3.0) as simulated flash
+    photos at ``size`` (noise seed ``seed + i``); roughness spread over :data:`CUBE2_ROUGHNESS` by the
+    golden-ratio sequence, so that neighbouring sets differ."""
+    patterns = [f"{CUBE2_TEXTURES}/{f}" for pair in CUBE2_SETS for f in pair] + [f"usr/share/doc/{CUBE2_PACKAGE}/copyright"]
+    root = fetch_debian_package(CUBE2_PACKAGE, patterns, cache_dir, download=download)
+    textures = root / CUBE2_TEXTURES
+    copyright_file = root / "usr/share/doc" / CUBE2_PACKAGE / "copyright"
+    lo, hi = CUBE2_ROUGHNESS
+    cases = []
+    for i, (colour, normal) in enumerate(CUBE2_SETS):
+        diffuse = srgb_to_linear(_resize(_read_rgb(textures / colour), size))
+        ones = torch.ones_like(diffuse[:, :1])
+        r = lo + (hi - lo) * ((0.5 + i * 0.6180339887) % 1.0)
+        maps = MaterialMaps(diffuse=diffuse, specular=CUBE2_SPECULAR * ones, roughness=r * ones,
+                            normal=_read_normal(textures / normal, size),
+                            extra={"source": f"{CUBE2_PACKAGE} {colour}"})
+        name = Path(colour).stem.removesuffix("_512").removesuffix("_cc").removesuffix("_col")
+        licence = f"{dep5_licence(copyright_file, 'packages/' + colour)} [{copyright_file}]"
+        cases.append(_simulate(name, maps, settings, seed + i, noise_std, licence))
+    return cases
+
+
+# ---------------------------------------------------------------------------------------------
 # real photos without ground truth
 # ---------------------------------------------------------------------------------------------
 PHOTO_LICENCES = {
@@ -345,7 +410,7 @@ def photos(size: int = 256) -> list[Case]:
     return cases
 
 
-SUITES = {"procedural": procedural, "supertuxkart": supertuxkart, "glmark2": glmark2, "photos": photos}
+SUITES = {"procedural": procedural, "supertuxkart": supertuxkart, "glmark2": glmark2, "cube2": cube2, "photos": photos}
 
 
 def load_suite(name: str, **kwargs) -> list[Case]:

@@ -20,19 +20,23 @@ diffuse, specular and roughness with the learned relief prior's height, see belo
   large-scale layout (a board, a row of bricks) is not flattened.
 - **L_base**: the diffuse, in logit space, stays near its base where the base's fit sees no
   highlight (weight (1 − share)²): there the photo already gives the diffuse; inside the highlight
-  the other terms decide.
+  the other terms decide. With ``deshade`` (the default) the diffuse is the flat-lit diffuse divided
+  by the shading of the *current* relief, times a fitted correction, and L_base holds the correction:
+  the diffuse follows the relief, so that it does not keep the shading of the starting relief.
 - the joint term: per ring, the correlation of the diffuse's detail with the height's and the
   skewness of the diffuse's detail must agree too (dark outlines and bright rims have the same
   contrast but not the same shape);
 - an L2 penalty on the per-pixel height correction, which keeps it a correction.
 
 The specular and roughness maps are stationary by construction: one global value each, fitted by
-L_render where the highlight shows them. The height is a global gain on a starting height plus the
+L_render where the highlight shows them. The height is a gain on a starting height plus the
 per-pixel correction: the highlight constrains the relief, and L_stationary keeps its contrast the
 same everywhere. The starting height (``relief_prior``) is the learned relief prior's
 (:mod:`matforge.methods.relief`, shape from shading with the flash's known direction at every pixel),
 the heuristic's (dark = deep, at half its relief, its contrast first equalised over the rings, since the
-heuristic reads the highlight's sparkle as relief) or, the default, both, each with its own fitted gain.
+heuristic reads the highlight's sparkle as relief) or, the default, both, each with its own gain. The
+default keeps the gains at their starting values and fits the per-pixel correction
+(:data:`DEFAULT_FITTED`): fitted, the gains shrink a relief whose shape is not quite the photo's.
 
 The result is pixel-aligned with the photo (1x); :mod:`matforge.sizing` makes it larger.
 """
@@ -54,9 +58,14 @@ from matforge.render.flash import PAPER, RenderSettings, light_and_view, shade, 
 #: Where the starting height comes from (:class:`StationaryConfig`).
 RELIEF_PRIORS = ("learned", "heuristic", "both")
 #: The parameter groups the fit can optimise (:attr:`StationaryConfig.fitted`): the per-pixel diffuse,
-#: the relief's gains on its starting heights, the per-pixel height correction, the global specular and
-#: roughness. A group left out keeps its base value (ablations: what each part of the fit adds).
-FIT_GROUPS = ("diffuse", "relief_gain", "relief_detail", "specular", "roughness")
+#: the gain on the starting height (the learned prior's; the heuristic's with ``relief_prior="heuristic"``),
+#: the gain of the heuristic's height beside the learned one (``"both"``), the per-pixel height correction,
+#: the global specular and roughness. A group left out keeps its base value (ablations: what each adds).
+FIT_GROUPS = ("diffuse", "relief_gain", "heuristic_gain", "relief_detail", "specular", "roughness")
+#: What the default capture fits: everything but the relief's gains. Fitted, the gains shrink the prior's
+#: relief wherever its shape is not the photo's (a smaller wrong relief mis-renders the highlight less),
+#: down to a tenth on strongly bumped sets (notes/relief.md); the per-pixel correction stays free.
+DEFAULT_FITTED = ("diffuse", "relief_detail", "specular", "roughness")
 
 #: Relief of the base (the heuristic's normals at half their strength, see ``benchmarks/README.md``).
 BASE_RELIEF = 0.5
@@ -86,15 +95,21 @@ class StationaryConfig:
             on bright grooves, the prior on reliefs unlike its training sets), and the render loss weighs them.
         heuristic_mix: the starting gain of the heuristic's height with ``"both"``.
         relief: the heuristic base's relief (1 = the heuristic's); the learned base's relief is its own.
-        equalise_base: start from a heuristic base's height with its contrast equalised over the rings
-            (:func:`equalise_contrast`): the heuristic's height is most contrasted under the highlight.
+        equalise_base: start from the base's height with its contrast equalised over the rings
+            (:func:`equalise_contrast`): the heuristic's height is most contrasted under the highlight,
+            the learned prior's least.
         lambda_joint: weight of :func:`joint_stationarity_loss` (the shape of the detail, not only its size).
         free_highlight: L_base holds the diffuse only where the base's fit sees no highlight (weight
             (1 - share)², share = the fitted lobe's part of the pixel); everywhere alike when False.
         coarse_side, coarse_share: photos larger than ``coarse_side`` take the first ``coarse_share``
             of the steps on a copy of that size (None: all steps at full size).
-        fitted: the parameter groups optimised (:data:`FIT_GROUPS`; all by default); the others keep
-            their base values.
+        fitted: the parameter groups optimised (:data:`FIT_GROUPS`; :data:`DEFAULT_FITTED` by default);
+            the others keep their base values.
+        deshade: the diffuse is the flat-lit diffuse of the learned base divided by the shading of the
+            current relief, times a fitted correction (which L_base holds near 1 outside the highlight),
+            instead of a free map started from the base's: a diffuse that keeps the shading of the
+            starting relief makes every other relief render the photo worse, and the fit then flattens
+            the relief rather than move the shading out of the diffuse.
     """
 
     iterations: int = 200
@@ -107,10 +122,11 @@ class StationaryConfig:
     free_highlight: bool = True
     equalise_base: bool = True
     lambda_joint: float = LAMBDA_JOINT
+    deshade: bool = True
     heuristic_mix: float = 0.5
     coarse_side: int | None = 512
     coarse_share: float = 0.75
-    fitted: tuple[str, ...] = FIT_GROUPS
+    fitted: tuple[str, ...] = DEFAULT_FITTED
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "fitted", tuple(self.fitted))
@@ -246,7 +262,7 @@ def learned_base(photo: torch.Tensor, settings: RenderSettings = PAPER, highpass
                         height=height,
                         extra={**flat.extra, "method": "learned-base", "height_scale": span, "height_offset": float(lo),
                                # the heuristic's height is the same at every relief: "both" reuses it
-                               "heuristic_height": flat.height})
+                               "heuristic_height": flat.height, "flat_diffuse": flat.diffuse})
 
 
 def _logit(x: torch.Tensor, eps: float = 1e-3) -> torch.Tensor:
@@ -288,6 +304,7 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
     s_g, r_g = min(max(s_g, 0.005), 0.995), min(max(r_g, 0.05), 0.995)
     dev, dt = photo.device, photo.dtype
     points = surface_points(h, w, pixel_centers=settings.pixel_centers, device=dev, dtype=dt)
+    l_dir = light_and_view(points, settings)[0]
     short = min(h, w)
     sigma = short / 64.0   # the blur of the flash-imprint score
     rings = ring_weights(h, w, centre, device=dev, dtype=dt)
@@ -296,8 +313,10 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
 
     # The base's height in the normal map's pixel units (its normal is height_to_normal(z0, 1)).
     z0 = base.height * float(base.extra.get("height_scale", HEIGHT_RELIEF * config.relief * w))
-    if config.equalise_base and base.extra.get("method") == "heuristic":
-        # the heuristic's height carries the flash (its contrast is highest under the highlight)
+    if config.equalise_base:
+        # both starting heights carry the flash: the heuristic's contrast is highest under the highlight
+        # (it reads the sparkle as relief), the learned prior's lowest (there a tilt barely changes the
+        # brightness, so the network sees less relief)
         z0 = equalise_contrast(z0, rings, sigma)
     # "both": the heuristic's (equalised) height as a second pattern with its own fitted gain
     z_h = None
@@ -315,23 +334,34 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         "dz": torch.zeros_like(z0, requires_grad="relief_detail" in fitted),
         "log_gain": torch.zeros((), device=dev, dtype=dt, requires_grad="relief_gain" in fitted),
         "h_gain": torch.full((), config.heuristic_mix, device=dev, dtype=dt,
-                             requires_grad=z_h is not None and "relief_gain" in fitted),
+                             requires_grad=z_h is not None and "heuristic_gain" in fitted),
         "spec": torch.tensor(math.log(s_g / (1 - s_g)), device=dev, dtype=dt, requires_grad="specular" in fitted),
         "rough": torch.tensor(math.log(r_g / (1 - r_g)), device=dev, dtype=dt, requires_grad="roughness" in fitted),
     }
+    deshade = config.deshade and "flat_diffuse" in base.extra
+    if deshade:
+        # the diffuse is the photo's flat-lit diffuse divided by the current relief's shading (times a
+        # fitted correction): a change of relief changes the diffuse with it, so that the input view
+        # alone cannot prefer one relief over another and the relief is decided by what can tell
+        flat_d = base.extra["flat_diffuse"]
+        params["diffuse"] = torch.zeros_like(d_base, requires_grad="diffuse" in fitted)
     if state is not None and "dz" in state:
         with torch.no_grad():
-            params["diffuse"].copy_(d_base + state["diffuse_offset"])
+            params["diffuse"].copy_(state["diffuse_offset"] + (0.0 if deshade else d_base))
             params["dz"].copy_(state["dz"])
             for k in ("log_gain", "h_gain", "spec", "rough"):
                 params[k].copy_(state[k])
     opt = torch.optim.Adam([p for p in params.values() if p.requires_grad], lr=config.lr)
 
     def current() -> dict[str, torch.Tensor]:
-        diffuse = torch.sigmoid(params["diffuse"])
         z = params["log_gain"].exp() * z0 + params["dz"]
         if z_h is not None:
             z = z + params["h_gain"] * z_h
+        if deshade:
+            cos = (height_to_normal(z, scale=1.0) * l_dir).sum(dim=1, keepdim=True).clamp_min(0.05)
+            diffuse = torch.sigmoid(_logit(flat_d * l_dir[:, 2:3] / cos) + params["diffuse"])
+        else:
+            diffuse = torch.sigmoid(params["diffuse"])
         # specular and roughness are global: stationary by construction, fitted where the highlight shows them
         specular = torch.sigmoid(params["spec"]).expand_as(z)
         roughness = torch.sigmoid(params["rough"]).clamp(0.05, 1.0).expand_as(z)
@@ -367,7 +397,7 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
                                     with_mean=True)
                   + stationarity_loss(m["z"], rings, sigma, with_mean=False)
                   + config.lambda_joint * joint_stationarity_loss(luminance(m["diffuse"]), m["z"], rings, sigma))
-        l_base = (base_weight * (params["diffuse"] - d_base) ** 2).mean()
+        l_base = (base_weight * (params["diffuse"] - (0.0 if deshade else d_base)) ** 2).mean()
         l_height = (params["dz"] ** 2).mean()
         loss = (l_render + config.lambda_stationary * l_stat + config.lambda_base * l_base
                 + config.lambda_height * l_height)
@@ -383,7 +413,7 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
             progress(step + 1, config.iterations)
     if state is not None:
         state.update({k: v.detach().clone() for k, v in params.items() if k != "diffuse"})
-        state["diffuse_offset"] = (params["diffuse"] - d_base).detach().clone()
+        state["diffuse_offset"] = (params["diffuse"] - (0.0 if deshade else d_base)).detach().clone()
     return result()
 
 
