@@ -357,16 +357,16 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         z = params["log_gain"].exp() * z0 + params["dz"]
         if z_h is not None:
             z = z + params["h_gain"] * z_h
+        normal = height_to_normal(z, scale=1.0)
         if deshade:
-            cos = (height_to_normal(z, scale=1.0) * l_dir).sum(dim=1, keepdim=True).clamp_min(0.05)
+            cos = (normal * l_dir).sum(dim=1, keepdim=True).clamp_min(0.05)
             diffuse = torch.sigmoid(_logit(flat_d * l_dir[:, 2:3] / cos) + params["diffuse"])
         else:
             diffuse = torch.sigmoid(params["diffuse"])
         # specular and roughness are global: stationary by construction, fitted where the highlight shows them
         specular = torch.sigmoid(params["spec"]).expand_as(z)
         roughness = torch.sigmoid(params["rough"]).clamp(0.05, 1.0).expand_as(z)
-        return dict(diffuse=diffuse, z=z, specular=specular, roughness=roughness,
-                    normal=height_to_normal(z, scale=1.0))
+        return dict(diffuse=diffuse, z=z, specular=specular, roughness=roughness, normal=normal)
 
     def result() -> MaterialMaps:
         with torch.no_grad():
