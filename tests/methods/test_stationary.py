@@ -224,3 +224,18 @@ def test_groups_left_out_of_the_fit_keep_their_base_values(leather):
     for bad in ((), ("diffuse", "albedo")):
         with pytest.raises(UserError, match="fitted must name"):
             StationaryConfig(fitted=bad)
+
+
+def test_learned_start_has_its_contrast_equalised(leather):
+    """``equalise_base`` (the default) evens the learned height's local contrast over the rings before the
+    fit: its ring spread is smaller than that of the prior's height as it comes."""
+    _, photo = leather
+    rings = ring_weights(128, 128, None)
+
+    def spread(m):
+        z = m.height
+        return float(ring_spread((z - _gauss(z, 2.0)).abs(), rings))
+
+    cfg = StationaryConfig(iterations=0, relief_prior="learned")
+    assert spread(stationary_maps(photo, settings=PAPER, config=cfg)) < spread(
+        stationary_maps(photo, settings=PAPER, config=dataclasses.replace(cfg, equalise_base=False)))
