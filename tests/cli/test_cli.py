@@ -464,3 +464,7 @@ def test_relief_options_refuse_bad_values(example, tmp_path):
     r = invoke("train-relief", "-o", run, "--texture-set", tmp_path / "missing", "--steps", "1")
     assert_one_line_error(r, "no such folder")
     assert not run.exists()
+    for widths, message in (("16,x", "channel counts"), ("0,8", "widths must be positive")):
+        r = invoke("train-relief", "-o", run, "--widths", widths, "--steps", "1")
+        assert_one_line_error(r, message)
+        assert not run.exists()

@@ -445,6 +445,9 @@ def train_relief(
     out: Path = typer.Option(..., "-o", "--out", help="Run folder (checkpoints, curves, relief.safetensors)."),
     steps: Optional[int] = typer.Option(None, help="Override the shipped prior's steps."),
     materials: Optional[int] = typer.Option(None, help="Procedural materials to simulate."),
+    widths: Optional[str] = typer.Option(None, help="Channels of the U-Net's levels, comma-separated "
+                                                    "(the shipped prior's: 16,32,48,64)."),
+    batch: Optional[int] = typer.Option(None, help="Crops per step (the shipped prior's: 8)."),
     resume: bool = typer.Option(False, help="Continue from the run's checkpoint."),
     threads: Optional[int] = typer.Option(None, help="torch CPU threads."),
     texture_set: Optional[str] = typer.Option(None, help="Texture sets to add to the procedural materials: "
@@ -463,7 +466,12 @@ def train_relief(
 
     if threads:
         torch.set_num_threads(threads)
-    changes = {k: v for k, v in (("steps", steps), ("materials", materials)) if v is not None}
+    changes = {k: v for k, v in (("steps", steps), ("materials", materials), ("batch", batch)) if v is not None}
+    if widths is not None:
+        try:
+            changes["widths"] = tuple(int(c) for c in widths.split(","))
+        except ValueError:
+            raise UserError(f"--widths {widths!r}: give channel counts separated by commas, e.g. 16,32,48,64") from None
     cfg = dataclasses.replace(SHIP, **changes)
     textures = None
     if texture_set == "redeclipse":
