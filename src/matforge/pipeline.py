@@ -78,6 +78,7 @@ class CaptureOptions:
     seed: int | None = None
     relief: float | None = None
     relief_prior: str | None = None
+    relief_model: Path | None = None
     device: str = "auto"
     threads: int | None = None
     resume: bool = False
@@ -130,6 +131,12 @@ class CaptureOptions:
             raise UserError(f"--threads must be at least 1, got {self.threads}")
         if self.working_size is not None and self.working_size < 64:
             raise UserError(f"--size must be at least 64 pixels, got {self.working_size}")
+        if self.relief_model is not None:
+            if self.method != "stationary":
+                raise UserError("--relief-model is the stationary fit's relief prior; use it with --method stationary")
+            if not Path(self.relief_model).is_file():
+                raise UserError(f"--relief-model {self.relief_model}: no such file; give a `matforge train-relief` "
+                                "run's relief.safetensors")
         if self.relief is not None:
             if not (math.isfinite(self.relief) and 0.0 <= self.relief <= 4.0):
                 raise UserError(f"--relief must be between 0 (flat normals) and 4, got {self.relief}")
@@ -309,7 +316,8 @@ def _recover(prepared: torch.Tensor, settings, opts: CaptureOptions, record: dic
 
     config = StationaryConfig(**({} if opts.iterations is None else {"iterations": opts.iterations}),
                               **({} if opts.relief is None else {"relief": opts.relief}),
-                              **({} if opts.relief_prior is None else {"relief_prior": opts.relief_prior}))
+                              **({} if opts.relief_prior is None else {"relief_prior": opts.relief_prior}),
+                              **({} if opts.relief_model is None else {"relief_model": str(Path(opts.relief_model).resolve())}))
     record["stationary"] = asdict(config)
     history: list = []
     with synthesis_progress(opts.progress) as bar:

@@ -468,3 +468,8 @@ def test_relief_options_refuse_bad_values(example, tmp_path):
         r = invoke("train-relief", "-o", run, "--widths", widths, "--steps", "1")
         assert_one_line_error(r, message)
         assert not run.exists()
+    for extra, message in ((("--relief-model", tmp_path / "none.safetensors"), "no such file"),
+                           (("--relief-model", example / "photo.png", "--method", "heuristic"), "--method stationary")):
+        r = invoke("capture", example / "photo.png", "-o", out, "--iterations", "1", *extra)
+        assert_one_line_error(r, message)
+        assert not out.exists()

@@ -141,6 +141,9 @@ def capture(
     relief_prior: Optional[str] = typer.Option(None, help="Starting height of the stationary fit: both (the "
                                                           "default: the learned relief prior and the heuristic's, "
                                                           "each with a fitted gain), learned or heuristic."),
+    relief_model: Optional[Path] = typer.Option(None, help="The learned relief prior the stationary fit starts "
+                                                           "from: a `matforge train-relief` run's relief.safetensors "
+                                                           "(default: the shipped prior)."),
     device: str = typer.Option("auto", help="cpu, cuda, cuda:N or auto."),
     threads: Optional[int] = typer.Option(None, help="CPU threads (default: one per usable CPU, one for the GAN's "
                                                      "fast preset, whose small work gains nothing from more; "
@@ -161,7 +164,8 @@ def capture(
                           discard_border=discard_border, curve=curve, normal_convention=normal, bits=bits,
                           formats=_capture_formats(formats), name=name, presets=_formats(preset_export or ""),
                           displacement=displacement, iterations=iterations, seed=seed, relief=relief,
-                          relief_prior=relief_prior, device=device, threads=threads, resume=resume, force=force)
+                          relief_prior=relief_prior, relief_model=relief_model, device=device, threads=threads,
+                          resume=resume, force=force)
     opts.validate()
     device_list = _device_list(devices)
     photos = _photos_in(photo)

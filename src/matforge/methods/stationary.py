@@ -110,6 +110,8 @@ class StationaryConfig:
             instead of a free map started from the base's: a diffuse that keeps the shading of the
             starting relief makes every other relief render the photo worse, and the fit then flattens
             the relief rather than move the shading out of the diffuse.
+        relief_model: the learned relief prior's weights (a ``matforge train-relief`` run's
+            ``relief.safetensors``); None: ``$MATFORGE_RELIEF_MODEL``, else the shipped prior.
     """
 
     iterations: int = 200
@@ -127,6 +129,7 @@ class StationaryConfig:
     coarse_side: int | None = 512
     coarse_share: float = 0.75
     fitted: tuple[str, ...] = DEFAULT_FITTED
+    relief_model: str | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "fitted", tuple(self.fitted))
@@ -233,21 +236,22 @@ def joint_stationarity_loss(d: torch.Tensor, z: torch.Tensor, rings: torch.Tenso
 LEARNED_HIGHPASS = 1.0 / 16.0
 
 
-def learned_base(photo: torch.Tensor, settings: RenderSettings = PAPER, highpass: float | None = LEARNED_HIGHPASS
-                 ) -> MaterialMaps:
+def learned_base(photo: torch.Tensor, settings: RenderSettings = PAPER, highpass: float | None = LEARNED_HIGHPASS,
+                 model: str | None = None) -> MaterialMaps:
     """The base of the learned relief prior: the relief prior's height and normal, the heuristic's
     diffuse (at relief 0) divided by the cosine the learned tilt costs under the flash (so the input view
     still re-renders as the photo), the heuristic's global specular and roughness.
 
     The height is high-passed (minus its Gaussian blur of σ = ``highpass`` · short side): one flash photo
     does not tell the relief's slowest variations, and what the network reads there follows the flash
-    (a dip under the highlight, the height-mean imprint).
+    (a dip under the highlight, the height-mean imprint). ``model`` is the prior's weights file
+    (:func:`matforge.methods.relief.model_io.load_model`'s default when None).
     """
     from matforge.methods.relief.infer import learned_height
 
     flat = heuristic_maps(photo, settings=settings, relief=0.0)
     _, _, h, w = photo.shape
-    z = learned_height(photo, settings)
+    z = learned_height(photo, settings, model=model)
     if highpass:
         z = z - _gauss(z, highpass * min(h, w))
     lo, hi = torch.quantile(z.flatten(), torch.tensor([0.001, 0.999], dtype=z.dtype, device=z.device))
@@ -296,7 +300,7 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         return _coarse_to_fine(photo, settings, config, centre, base, progress, history, state)
     learned = config.relief_prior in ("learned", "both")
     if base is None:
-        base = learned_base(photo, settings) if learned else heuristic_maps(photo, settings=settings,
+        base = learned_base(photo, settings, model=config.relief_model) if learned else heuristic_maps(photo, settings=settings,
                                                                              relief=config.relief)
     fit = base.extra.get("fit")
     s_g, r_g = (float(fit[0, 1]), float(fit[0, 2])) if fit is not None else (0.04, 0.5)

@@ -161,3 +161,26 @@ def test_texture_sets_pair_colour_and_normal_maps(tmp_path):
     assert float((b.normal - maps.normal).abs().mean()) < 0.02       # DirectX read back as OpenGL
     feats, _ = build_dataset(dataclasses.replace(TINY, size=64, crop=32), textures=tmp_path)
     assert feats.shape[0] == TINY.materials + TEXTURE_REPEATS * 2
+
+
+def test_a_trained_prior_reaches_the_stationary_fit(tmp_path, monkeypatch):
+    """A `train-relief` run's weights are what the stationary fit starts from when named, by the config or by
+    $MATFORGE_RELIEF_MODEL; otherwise the shipped prior."""
+    from matforge.methods.relief.model_io import MODEL_ENV
+    from matforge.methods.stationary import StationaryConfig, learned_base, stationary_maps
+
+    model = train(TINY, tmp_path / "run", log=lambda *_: None)
+    from matforge.eval.suites import load_suite
+
+    case = load_suite("procedural", size=64, seed=5_000_000, n=1)[0]
+    monkeypatch.delenv(MODEL_ENV, raising=False)
+    shipped = learned_base(case.photo, case.settings).height
+    named = learned_base(case.photo, case.settings, model=str(model)).height
+    assert not torch.allclose(shipped, named)
+    monkeypatch.setenv(MODEL_ENV, str(model))
+    assert torch.equal(learned_base(case.photo, case.settings).height, named)
+    via_config = stationary_maps(case.photo, settings=case.settings,
+                                 config=StationaryConfig(iterations=0, relief_model=str(model)))
+    monkeypatch.delenv(MODEL_ENV)
+    from_env = stationary_maps(case.photo, settings=case.settings, config=StationaryConfig(iterations=0))
+    assert not torch.allclose(via_config.normal, from_env.normal)

@@ -15,6 +15,9 @@ from matforge.methods.relief.networks import ReliefNet
 
 #: The prior matforge ships (trained by ``matforge train-relief``).
 SHIPPED_MODEL = Path(__file__).parent / "weights" / "relief.safetensors"
+#: Names another prior (a ``train-relief`` run's ``relief.safetensors``) for every run of the process that
+#: does not name one: benchmarks and ``matforge bench`` compare a trained prior with the shipped one this way.
+MODEL_ENV = "MATFORGE_RELIEF_MODEL"
 FORMAT = "matforge-relief-1"
 
 
@@ -25,8 +28,8 @@ def save_model(net: ReliefNet, cfg: ReliefConfig, path: str | os.PathLike, extra
 
 
 def load_model(path: str | os.PathLike | None = None) -> ReliefNet:
-    """The network in ``path`` (the shipped prior by default), in eval mode."""
-    return _load(str(Path(path or SHIPPED_MODEL).resolve()))
+    """The network in ``path`` (default: ``$MATFORGE_RELIEF_MODEL``, else the shipped prior), in eval mode."""
+    return _load(str(Path(path or os.environ.get(MODEL_ENV) or SHIPPED_MODEL).resolve()))
 
 
 @lru_cache(maxsize=4)
