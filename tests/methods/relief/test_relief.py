@@ -166,12 +166,11 @@ def test_texture_sets_pair_colour_and_normal_maps(tmp_path):
 def test_a_trained_prior_reaches_the_stationary_fit(tmp_path, monkeypatch):
     """A `train-relief` run's weights are what the stationary fit starts from when named, by the config or by
     $MATFORGE_RELIEF_MODEL; otherwise the shipped prior."""
+    from matforge.eval.suites import load_suite
     from matforge.methods.relief.model_io import MODEL_ENV
     from matforge.methods.stationary import StationaryConfig, learned_base, stationary_maps
 
     model = train(TINY, tmp_path / "run", log=lambda *_: None)
-    from matforge.eval.suites import load_suite
-
     case = load_suite("procedural", size=64, seed=5_000_000, n=1)[0]
     monkeypatch.delenv(MODEL_ENV, raising=False)
     shipped = learned_base(case.photo, case.settings).height
