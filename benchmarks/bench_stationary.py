@@ -24,7 +24,6 @@ score. Prints a table per suite and writes ``benchmarks/results/stationary_{suit
 
 from __future__ import annotations
 
-import argparse
 import json
 import statistics
 import time
@@ -39,6 +38,8 @@ from matforge.methods.heuristic import heuristic_maps
 from matforge.methods.stationary import StationaryConfig, stationary_maps
 from matforge.sizing import make_tileable
 
+from _suite_args import suite_parser  # noqa: E402  (beside this script)
+
 HERE = Path(__file__).resolve().parent
 STEPS = (0, 50, 100, 200, 400, 800)
 DEFAULT_STEPS = StationaryConfig().iterations
@@ -49,11 +50,7 @@ def rmse(maps, case) -> float:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--suite", default="procedural", choices=["procedural", "supertuxkart", "glmark2", "cube2"])
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--size", type=int, default=256)
-    ap.add_argument("--threads", type=int, default=1)
+    ap = suite_parser(__doc__)
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)

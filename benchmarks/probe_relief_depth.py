@@ -13,7 +13,6 @@ can gain at most the difference between the oracle and depth 1.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import statistics
@@ -25,6 +24,8 @@ from matforge.eval.bench import machine_info
 from matforge.eval.metrics import novel_light_rmse
 from matforge.eval.suites import load_suite
 from matforge.methods.stationary import StationaryConfig, learned_base, stationary_maps
+
+from _suite_args import suite_parser  # noqa: E402  (beside this script)
 
 HERE = Path(__file__).resolve().parent
 
@@ -40,11 +41,7 @@ def deepened(base, depth: float):
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--suite", default="procedural", choices=["procedural", "supertuxkart", "glmark2", "cube2"])
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--size", type=int, default=256)
-    ap.add_argument("--threads", type=int, default=1)
+    ap = suite_parser(__doc__)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     kwargs = {"size": args.size} | ({"seed": args.seed} if args.suite == "procedural" else {})

@@ -13,7 +13,6 @@ angle to the truth (degrees) of each, and writes ``benchmarks/results/stationary
 
 from __future__ import annotations
 
-import argparse
 import json
 import statistics
 from pathlib import Path
@@ -25,6 +24,8 @@ from matforge.eval.metrics import novel_light_rmse
 from matforge.eval.suites import load_suite
 from matforge.materials.maps import normalize
 from matforge.methods.stationary import DEFAULT_FITTED, FIT_GROUPS, StationaryConfig, stationary_maps
+
+from _suite_args import suite_parser  # noqa: E402  (beside this script)
 
 HERE = Path(__file__).resolve().parent
 
@@ -47,11 +48,7 @@ def angle(normal: torch.Tensor, truth: torch.Tensor) -> float:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--suite", default="procedural", choices=["procedural", "supertuxkart", "glmark2", "cube2"])
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--size", type=int, default=256)
-    ap.add_argument("--threads", type=int, default=1)
+    ap = suite_parser(__doc__)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     kwargs = {"size": args.size} | ({"seed": args.seed} if args.suite == "procedural" else {})

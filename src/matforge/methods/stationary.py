@@ -300,8 +300,8 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         return _coarse_to_fine(photo, settings, config, centre, base, progress, history, state)
     learned = config.relief_prior in ("learned", "both")
     if base is None:
-        base = learned_base(photo, settings, model=config.relief_model) if learned else heuristic_maps(photo, settings=settings,
-                                                                             relief=config.relief)
+        base = (learned_base(photo, settings, model=config.relief_model) if learned
+                else heuristic_maps(photo, settings=settings, relief=config.relief))
     fit = base.extra.get("fit")
     s_g, r_g = (float(fit[0, 1]), float(fit[0, 2])) if fit is not None else (0.04, 0.5)
     # a fit without any highlight gives s = 0; the logits below need an open interval
