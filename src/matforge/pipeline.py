@@ -430,7 +430,7 @@ def _run_gan(prepared: torch.Tensor, stage: Path, opts: CaptureOptions, config):
 
 
 def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model_path: str | os.PathLike | None = None,
-                 *, tta: bool = True, tile: int | None = None, precision: str = "auto",
+                 *, backlit_path: str | os.PathLike | None = None, tta: bool = True, tile: int | None = None, precision: str = "auto",
                  formats: tuple[str, ...] = ("png",), bits: int = 16, normal_convention: str = "opengl",
                  device: str = "auto", force: bool = False, progress: bool = False) -> Path:
     """``matforge scan``: estimate albedo, normal, specular, roughness, opacity and transmittance from a scan.
@@ -440,6 +440,7 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
         out_dir: result folder (the map set of :func:`matforge.export.export_all`, ``delit.png``,
             ``uncertainty_<map>.png`` and ``manifest.json``, which records the model file and its SHA-256).
         model_path: a ``model.safetensors`` from ``matforge train-scan`` (or its folder); None: the shipped model.
+        backlit_path: a back-lit scan of the same sample at the same size (for a model trained with them).
         tta: average over the 8 flips and rotations and write the uncertainties.
         tile, precision: as for :func:`matforge.methods.flatbed.infer.estimate` (tile None: its default).
         formats, bits, normal_convention: as for ``matforge capture``.
@@ -466,8 +467,18 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
     path = resolve_model_path(model_path)
     model = load_model(path, dev)
     scan, info = read_scan(scan_path, model.gamma)
+    backlit = None
+    if backlit_path is not None:
+        if not model.takes_backlit:
+            raise UserError(f"--backlit: the model {path.name} was trained without back-lit scans; leave --backlit "
+                            "out or pass a model trained with them (--model)")
+        backlit, backlit_info = read_scan(backlit_path, model.gamma)
+        if backlit.shape[-2:] != scan.shape[-2:]:
+            raise UserError(f"--backlit: the back-lit scan is {backlit.shape[-1]}x{backlit.shape[-2]} px, the scan "
+                            f"{scan.shape[-1]}x{scan.shape[-2]}; scan both at the same resolution and framing")
+        info = {**info, "backlit": backlit_info}
     with synthesis_progress(progress) as bar:
-        maps, extra = estimate(model, scan, tta=tta, tile=tile, precision=precision, progress=bar)
+        maps, extra = estimate(model, scan, tta=tta, tile=tile, precision=precision, progress=bar, backlit=backlit)
     stage = outdir.begin(out, force)
     aux = []
     for name, t in extra.items():
@@ -484,7 +495,7 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
     model_record = {"path": str(path), "shipped": path == SHIPPED_MODEL, "sha256": file_sha256(path)}
     export_all(maps, stage, formats=list(formats), bits=bits, normal_convention=normal_convention,
                config={"model": model_record, "tta": tta, "tile": tile, "precision": precision,
-                       "device": str(dev), "estimator": model.configs["estimator"].to_dict()["network"]},
+                       "backlit": backlit is not None, "device": str(dev), "estimator": model.configs["estimator"].to_dict()["network"]},
                extra={"scan": info, "auxiliary": aux}, overwrite=True)
     finish_result(stage, maps, config={"model": model_record, "tta": tta, "tile": tile, "precision": precision},
                   title="matforge scan")

@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 
 from matforge.cli.main import app
 from matforge.errors import UserError
-from matforge.eval.scans import (classical_maps, constant_maps, gain_aligned_rmse, raw_maps, scan_errors,
+from matforge.eval.scans import (classical_backlit_maps, classical_maps, constant_maps, gain_aligned_rmse, raw_maps, scan_errors,
                                  scan_methods, scan_suite, summarise)
 from matforge.materials.maps import MaterialMaps, normalize
 from matforge.methods.flatbed.scanners import Scanner, directional_scan
@@ -85,6 +85,19 @@ def test_scan_suites_and_methods():
     records = [{"case": c.name, "method": n, **scan_errors(f(c), c.maps)} for c in cases for n, f in fns.items()]
     means = summarise(records)
     assert set(means) == {"raw", "suite-constant"} and means["raw"]["opacity_holes"] == pytest.approx(1.0)
+
+
+def test_the_backlit_scan_shows_the_holes_on_either_lid():
+    """Each case holds a back-lit scan; read off it (O = 1 − b / b_empty) the lace holes are open and the
+    threads, which pass some light, are not, on the white lid (where the front scan shows no hole) as on the
+    black; flatbed-backlit needs a model trained with back-lit scans."""
+    cases = scan_suite("scans-lace", size=64)
+    for c in cases:
+        assert c.backlit is not None and c.backlit.shape == c.scan.shape
+        e = scan_errors(classical_backlit_maps(c.scan, c.backlit, c.scanner), c.maps)
+        assert e["opacity_holes"] < 0.1 and e["opacity_threads"] > 0.4, c.name
+    with pytest.raises(UserError, match="back-lit"):
+        scan_methods(["flatbed-backlit"], cases)
 
 
 def test_bench_command_on_a_scan_suite(tmp_path):

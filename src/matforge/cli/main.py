@@ -399,6 +399,9 @@ def scan(
     out: OutDir = ...,
     model: Optional[Path] = typer.Option(None, help="A model.safetensors from `matforge train-scan` (or its folder); "
                                                     "default: the model shipped with matforge."),
+    backlit: Optional[Path] = typer.Option(None, help="A back-lit scan of the same sample (lit from below, e.g. a "
+                                                      "transparency unit), same size: tells holes from dark or "
+                                                      "white texture. Needs a model trained with back-lit scans."),
     tta: bool = typer.Option(True, help="Average the 8 flips/rotations and write per-map uncertainty."),
     tile: int = typer.Option(512, help="Tile side in pixels for large scans (overlapping, blended); 0: no tiling."),
     precision: str = typer.Option("auto", help="auto (fp16 on CUDA, fp32 on CPU), fp32, fp16 or bf16."),
@@ -411,7 +414,7 @@ def scan(
     """Flatbed scan → albedo, normal, specular, roughness, opacity and transmittance (flatbed 2025)."""
     from matforge.pipeline import scan_command
 
-    scan_command(scan_path, out, model, tta=tta, tile=tile, precision=precision, formats=_formats(formats),
+    scan_command(scan_path, out, model, backlit_path=backlit, tta=tta, tile=tile, precision=precision, formats=_formats(formats),
                  bits=bits, normal_convention=normal, device=device, force=force, progress=True)
     typer.echo(f"wrote {out}")
 
@@ -429,13 +432,15 @@ def train_scan(
     nproc: int = typer.Option(1, help="Data-parallel processes on this machine (DDP, gloo on CPU)."),
     resume: bool = typer.Option(False, help="Continue from the checkpoints."),
     device: Device = "auto",
+    delighting_from: Optional[str] = typer.Option(None, help="'shipped' or a model.safetensors: reuse its "
+                                                             "delighting networks and train the estimator alone."),
 ) -> None:
     """Train the flatbed-scan delighting and SVBSDF networks on simulated scans."""
     from matforge.methods.flatbed.train import train_command
 
     path = train_command(out, data, preset_name=preset, stage=stage, steps=steps, batch=batch,
                          materials=materials, matsynth=str(matsynth) if matsynth else None, nproc=nproc,
-                         resume=resume, device=device)
+                         resume=resume, device=device, delighting_from=delighting_from)
     typer.echo(f"wrote {path}")
 
 
@@ -506,8 +511,8 @@ def bench(
                                 help="Comma-separated: flat, heuristic, stationary (the default capture), "
                                      "stationary-base (its base alone), stationary-tileable, fast, paper, "
                                      "pixel-aligned, brute-force, joint-quilt, ablation-*. On scan suites: raw, "
-                                     "classical, constant, suite-constant, heuristic, fast (told the lamp), "
-                                     "flatbed, flatbed-ship."),
+                                     "classical, classical-backlit, constant, suite-constant, heuristic, fast (told "
+                                     "the lamp), flatbed, flatbed-ship, flatbed-backlit (given the back-lit scan)."),
     budget: str = typer.Option("120", help="Wall-clock seconds per learned capture; several: 60,120."),
     out: Path = typer.Option(..., "-o", "--out", help="Output folder (results.json, report.md, figures)."),
     size: Optional[int] = typer.Option(None, help="Side of the suite's photos."),

@@ -12,6 +12,9 @@ by training:
   the shipped model never trained on;
 - ``scans-lace``: lace (holes and threads) on a white and on a black lid, for the opacity check.
 
+Every case also holds the back-lit scan of the same sample by the same scanner (light from below, a
+transparency unit), for the methods that take one (``flatbed-backlit``, ``classical-backlit``).
+
 Baselines (:data:`BASELINES`), each what a user could do without a learned model:
 
 - ``raw``: the scan itself as albedo (decoded with the reference γ 2.2), flat normals, constant maps
@@ -27,6 +30,9 @@ Baselines (:data:`BASELINES`), each what a user could do without a learned model
   scanner's lamp; its 2x maps (which follow the scan's layout) are area-averaged to the scan's size;
 - ``constant``: the best single constant of each map *per material* (the truth's median, which
   minimises the MAE; an oracle) with flat normals and the raw scan's albedo;
+- ``classical-backlit``: ``classical`` with the opacity read off the back-lit scan,
+  O = 1 − b / b_empty (luminance, decoded with the scanner's tone curve; b_empty the scanner's empty bed,
+  an oracle exposure): exact for holes and opaque material, low where light passes through the material;
 - ``suite-constant``: one constant per map for the whole suite (the median over all its materials: the
   best a model that ignores the scan can do), flat normals, the raw albedo.
 
@@ -51,29 +57,33 @@ import torch
 
 from matforge.errors import UserError
 from matforge.eval.metrics import angular_error_deg
-from matforge.materials.maps import MaterialMaps, luminance, normalize
+from matforge.materials.maps import MaterialMaps, luminance, normalize, srgb_to_linear
 from matforge.methods.flatbed.families import ALL_FAMILIES, generate_material
-from matforge.methods.flatbed.scanners import DIFFUSE_REFERENCE, SCANNERS, Scanner, directional_scan
+from matforge.methods.flatbed.scanners import (DIFFUSE_REFERENCE, SCANNERS, Scanner, backlit_scan, directional_scan,
+                                               finish)
 
 SCAN_SUITES = ("scans-procedural", "scans-supertuxkart", "scans-lace")
 BASELINES = ("raw", "classical", "constant", "suite-constant")
 #: Methods ``matforge bench`` runs on scan suites: the baselines, the photo heuristic given the scanner's lamp
 #: (``heuristic``), the EGSR 2020 GAN's ``fast`` preset given the lamp (``fast``) and the flatbed estimator
-#: (``flatbed``: the model given with ``--model``, else the shipped one; ``flatbed-ship``: always the shipped one).
-SCAN_METHODS = BASELINES + ("heuristic", "fast", "flatbed", "flatbed-ship")
+#: (``flatbed``: the model given with ``--model``, else the shipped one; ``flatbed-ship``: always the shipped one;
+#: ``flatbed-backlit``: the ``--model`` given the back-lit scan too) and the back-lit classical baseline.
+SCAN_METHODS = BASELINES + ("classical-backlit", "heuristic", "fast", "flatbed", "flatbed-ship", "flatbed-backlit")
 #: First material seed of the scan suites: the held-out benchmark's (training seeds are below it).
 HELD_OUT_SEED = 10**6
 
 
 @dataclass
 class ScanCase:
-    """One scan with its truth: ``scan`` ``(1, 3, H, W)`` encoded, ``maps`` thin-layer, the scanner."""
+    """One scan with its truth: ``scan`` ``(1, 3, H, W)`` encoded, ``maps`` thin-layer, the scanner, and the
+    back-lit scan ``backlit`` of the same sample by the same scanner."""
 
     name: str
     scan: torch.Tensor
     maps: MaterialMaps
     scanner: Scanner
     licence: str
+    backlit: torch.Tensor | None = None
 
 
 def _thin(maps: MaterialMaps) -> MaterialMaps:
@@ -88,7 +98,9 @@ def _thin(maps: MaterialMaps) -> MaterialMaps:
 def _scan(name: str, maps: MaterialMaps, scanner: Scanner, seed: int, licence: str) -> ScanCase:
     maps = _thin(maps)
     scan = directional_scan(maps, scanner, torch.Generator().manual_seed(seed))
-    return ScanCase(f"{name} · {scanner.name}", scan, maps, scanner, licence)
+    # Its own generator, so that the front scans stay those of the records made before back-lit scans came in.
+    backlit = backlit_scan(maps, scanner, torch.Generator().manual_seed(seed + 7_919))
+    return ScanCase(f"{name} · {scanner.name}", scan, maps, scanner, licence, backlit)
 
 
 def scan_suite(name: str, size: int = 256, limit: int | None = None) -> list[ScanCase]:
@@ -154,6 +166,22 @@ def classical_maps(scan: torch.Tensor, scanner: Scanner) -> MaterialMaps:
     normal = normalize(torch.cat([tilt * math.cos(az), tilt * math.sin(az), torch.ones_like(tilt)], dim=1))
     maps = _constants(scan, albedo.clamp(0.0, 1.0))
     maps.normal = normal
+    return maps
+
+
+def _decode(scan: torch.Tensor, scanner: Scanner) -> torch.Tensor:
+    """A scan back to linear with the scanner's own tone curve."""
+    x = scan.clamp(0.0, 1.0)
+    return srgb_to_linear(x) if scanner.tone == "srgb" else x ** scanner.gamma
+
+
+def classical_backlit_maps(scan: torch.Tensor, backlit: torch.Tensor, scanner: Scanner) -> MaterialMaps:
+    """:func:`classical_maps` with O = 1 − b / b_empty from the back-lit scan (module docstring)."""
+    maps = classical_maps(scan, scanner)
+    e = scanner.settings().intensity * 2.0 ** scanner.exposure
+    empty = luminance(_decode(finish(torch.full_like(backlit, e), scanner), scanner)).mean().clamp_min(1e-4)
+    through = luminance(_decode(backlit, scanner)) / empty
+    maps.opacity = (1.0 - through).clamp(0.0, 1.0)
     return maps
 
 
@@ -251,6 +279,8 @@ def scan_methods(names: list[str], cases: list[ScanCase],
             out[name] = lambda c: raw_maps(c.scan)
         elif name == "classical":
             out[name] = lambda c: classical_maps(c.scan, c.scanner)
+        elif name == "classical-backlit":
+            out[name] = lambda c: classical_backlit_maps(c.scan, c.backlit, c.scanner)
         elif name == "constant":
             out[name] = lambda c: constant_maps(c.scan, c.maps)
         elif name == "suite-constant":
@@ -269,7 +299,16 @@ def scan_methods(names: list[str], cases: list[ScanCase],
             from matforge.methods.registry import get
 
             recover = get("flatbed", "scan").recover
-            out[name] = lambda c, f=recover, path=(model_path if name == "flatbed" else None): f(c.scan, config=path)
+            path = None if name == "flatbed-ship" else model_path
+            if name == "flatbed-backlit":
+                from matforge.methods.flatbed.model_io import load_model
+
+                if not load_model(path).takes_backlit:
+                    raise UserError("flatbed-backlit needs a model trained with back-lit scans (backlit_p > 0, the "
+                                    "ship preset); pass one with --model")
+                out[name] = lambda c, f=recover, path=path: f(c.scan, config=path, backlit=c.backlit)
+            else:
+                out[name] = lambda c, f=recover, path=path: f(c.scan, config=path)
     return out
 
 

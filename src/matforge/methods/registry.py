@@ -69,11 +69,11 @@ def _gan(photo, *, settings, config=None) -> MaterialMaps:
     return synthesize(run.generator, photo, settings=own or cfg.render_settings(), base=run.base)
 
 
-def _flatbed(scan, *, config=None) -> MaterialMaps:
+def _flatbed(scan, *, config=None, backlit=None) -> MaterialMaps:
     from matforge.methods.flatbed.infer import estimate
     from matforge.methods.flatbed.model_io import load_model
 
-    return estimate(load_model(config), scan)[0]
+    return estimate(load_model(config), scan, backlit=backlit)[0]
 
 
 def _config_classes() -> dict[str, type | None]:

@@ -7,12 +7,13 @@ import math
 import pytest
 import torch
 
+from matforge.errors import UserError
 from matforge.methods.flatbed.estimator import (DECODER_CHANNELS, SVBSDFEstimator, albedo_from_delit, disc_to_square,
                                                 discriminator_input, estimator_input, normal_from_square,
                                                 polar_angles, square_from_normal, square_to_disc)
 from matforge.methods.flatbed.losses import angular_loss
 
-from .helpers import tiny_network
+from .helpers import tiny_config, tiny_network
 
 
 def test_square_disc_round_trip_and_boundary():
@@ -83,6 +84,25 @@ def test_estimator_decoders_are_separate():
     assert est.encoder.stem.weight.grad.abs().sum() > 0
     assert est.decoders["roughness"].head.net[0].weight.grad.abs().sum() > 0
     assert est.decoders["normal"].head.net[0].weight.grad is None
+
+
+def test_a_backlit_model_takes_the_backlit_scan_and_a_flag():
+    """A model trained with back-lit scans gets 10 channels: scan, albedo, back-lit scan and a flag that is 1
+    where the back-lit scan was given (zeros and 0 where not); a front-only model refuses a back-lit scan."""
+    scan, albedo, back = torch.rand(2, 3, 8, 8), torch.rand(2, 3, 8, 8), torch.rand(2, 3, 8, 8)
+    assert estimator_input(scan, albedo).shape == (2, 6, 8, 8)
+    with pytest.raises(UserError, match="without back-lit"):
+        estimator_input(scan, albedo, back)
+    x = estimator_input(scan, albedo, back, takes_backlit=True, given=torch.tensor([True, False]))
+    assert x.shape == (2, 10, 8, 8)
+    assert torch.equal(x[0, 6:9], back[0]) and bool((x[0, 9] == 1).all())
+    assert bool((x[1, 6:] == 0).all())
+    assert bool((estimator_input(scan, albedo, takes_backlit=True)[:, 6:] == 0).all())
+    assert bool((estimator_input(scan, albedo, back, takes_backlit=True)[:, 9] == 1).all())
+    cfg = tiny_config(backlit_p=0.5)
+    assert cfg.estimator_channels == 10 and tiny_config().estimator_channels == 6
+    with pytest.raises(UserError, match="backlit_p"):
+        tiny_config(backlit_p=1.5)
 
 
 def test_albedo_undoes_the_diffuse_scan_encoding():

@@ -218,3 +218,34 @@ def test_train_command_then_scan_command(tiny_data, tmp_path, monkeypatch, capsy
     assert not torch.allclose(single.roughness, maps.roughness)
     config = json.loads((out / "manifest.json").read_text())["config"]
     assert config["tta"] is True and config["model"]["path"] == str(model_path) and not config["model"]["shipped"]
+
+
+def test_an_estimator_trains_on_the_shipped_delighting_model(tiny_data, tmp_path, monkeypatch):
+    """`train-scan --delighting-from shipped` writes the shipped M_D as the run's delighting stage (the same
+    outputs) and trains the estimator alone on it; with back-lit scans, `scan --backlit` uses the back-lit
+    scan, which must have the scan's size; a front-only model refuses one with a one-line error."""
+    monkeypatch.setitem(config_mod.PRESETS, "tiny", tiny_config(steps=2, albedo_input="delit", backlit_p=0.5))
+    model_path = train_command(tmp_path / "run", tiny_data, preset_name="tiny", delighting_from="shipped")
+    assert not (tmp_path / "run" / "delighting" / "state.pt").exists()
+    shipped, model = load_model(), load_model(model_path)
+    x = torch.rand(1, 3, 32, 32)
+    with torch.no_grad():
+        assert torch.equal(shipped.delighting(x), model.delighting(x))
+    assert model.takes_backlit and not shipped.takes_backlit
+
+    raw = ScanDataset(tiny_data, None).raw(0)
+    write_png(tmp_path / "scan.png", raw["scan"], bits=16)
+    write_png(tmp_path / "back.png", raw["backlit_scan"], bits=16)
+    write_png(tmp_path / "small.png", raw["backlit_scan"][:, :32, :32], bits=16)
+    out = scan_command(tmp_path / "scan.png", tmp_path / "maps", model_path, backlit_path=tmp_path / "back.png",
+                       tta=False)
+    assert json.loads((out / "manifest.json").read_text())["config"]["backlit"] is True
+    front, _ = estimate(model, raw["scan"].unsqueeze(0), tta=False)
+    both, _ = estimate(model, raw["scan"].unsqueeze(0), tta=False, backlit=raw["backlit_scan"].unsqueeze(0))
+    assert not torch.allclose(front.opacity, both.opacity)
+    with pytest.raises(UserError, match="same resolution"):
+        scan_command(tmp_path / "scan.png", tmp_path / "m2", model_path, backlit_path=tmp_path / "small.png")
+    with pytest.raises(UserError, match="without back-lit scans"):
+        scan_command(tmp_path / "scan.png", tmp_path / "m3", None, backlit_path=tmp_path / "back.png")
+    with pytest.raises(UserError, match="--delighting-from"):
+        train_command(tmp_path / "run2", tiny_data, preset_name="tiny", stage="delighting", delighting_from="shipped")

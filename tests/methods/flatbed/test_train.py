@@ -37,10 +37,12 @@ class _Interrupted(Exception):
     pass
 
 
-def test_resume_continues_exactly(tiny_data, tmp_path, monkeypatch):
+@pytest.mark.parametrize("backlit_p", [0.0, 0.5])
+def test_resume_continues_exactly(tiny_data, tmp_path, monkeypatch, backlit_p):
     """A run stopped after its step-2 checkpoint and resumed ends with the same weights, bit for bit, as a run
-    that was never stopped (4 steps, crossing an epoch: data order, augmentation and RNG all restored)."""
-    cfg = tiny_config(steps=4, checkpoint_every=2)
+    that was never stopped (4 steps, crossing an epoch: data order, augmentation and RNG all restored; with
+    back-lit scans, which samples get theirs too)."""
+    cfg = tiny_config(steps=4, checkpoint_every=2, backlit_p=backlit_p)
     straight = train(cfg, tiny_data, tmp_path / "a", ctx=CPU)
 
     class Stopping(EstimatorStage):
@@ -82,6 +84,20 @@ def test_delighting_stage_trains_both_generators(tiny_data, tmp_path):
     assert {"cycle", "identity", "paired", "adv"} <= set(result.history[-1])
     with safe_open(str(tmp_path / WEIGHTS_NAME), framework="pt") as f:
         assert {k.split(".")[0] for k in f.keys()} == {"delighting", "relighting"}
+
+
+def test_backlit_scans_are_given_to_a_share_of_the_samples(tiny_data, tmp_path):
+    """With backlit_p the estimator takes 10 channels and each sample gets its back-lit scan by a coin seeded
+    by (seed, step, index): the same draw every time, about backlit_p of them; the run validates both ways."""
+    cfg = tiny_config(steps=2, backlit_p=0.5)
+    stage = EstimatorStage(cfg, CPU)
+    assert stage.g.encoder.stem.in_channels == 10
+    index = torch.arange(400)
+    given = stage.backlit_given(index, 3)
+    assert torch.equal(given, stage.backlit_given(index, 3)) and not torch.equal(given, stage.backlit_given(index, 4))
+    assert 0.4 < float(given.float().mean()) < 0.6
+    result = train(cfg, tiny_data, tmp_path, ctx=CPU)
+    assert {"val_opacity_mae", "val_opacity_mae_backlit"} <= set(result.validation[-1])
 
 
 def test_cosine_schedule():

@@ -23,7 +23,8 @@ names three of them:
   scan, so the identity term holds M_D at the identity), input degradations scaled to 64 px crops
   (blur σ ≤ 1 px at p 0.2, noise σ 0.02, erasing at p 0.1: the paper's σ ≤ 5 px blur and σ 0.1 noise
   leave a 64 px crop with little to delight, and the simulated scanners already blur, sharpen, add noise
-  and compress), and the estimator trained on the delighting model's outputs. Style loss off,
+  and compress), and the estimator trained on the delighting model's outputs, given the sample's back-lit
+  scan half of the time (``backlit_p`` 0.5: one model for scans with and without one). Style loss off,
   as ``small``; dropout off. Its measurements and the reasons for these choices are in
   ``benchmarks/results/notes/flatbed.md``.
 
@@ -49,6 +50,9 @@ STAGES = ("delighting", "estimator")
 
 #: How the simulated diffuse scan is made (see :func:`matforge.methods.flatbed.scanners.diffuse_scan`).
 DIFFUSE_MODES = ("hemisphere", "analytic")
+
+#: Extra estimator input channels of a model that takes back-lit scans: the scan (3) and a "given" flag (1).
+BACKLIT_CHANNELS = 4
 
 #: The albedo image the estimator stage is fed: the trained delighting model's output on the scan (what
 #: inference gives it) or the simulated diffuse scan (exact, but never seen at inference).
@@ -215,6 +219,12 @@ class TrainConfig:
             the estimator trains on what inference feeds it; the supplementary does not say).
         validate_every: steps between validation figures and errors on held-out materials (0 = only at
             checkpoints and the end).
+        backlit_p: probability that an estimator training sample comes with its back-lit scan (ours; 0 in
+            ``paper``, whose estimator sees the front scan alone). Above 0 the estimator takes
+            :data:`BACKLIT_CHANNELS` more input channels, the back-lit scan and a "given" flag (zeros when
+            absent), so one model serves scans with and without a back-lit capture. A front scan alone cannot
+            tell a hole over a white lid from white material, nor a hole over a black lid from dark texture;
+            the back-lit scan can (light passes through holes, not through opaque texture).
     """
 
     stage: str = "estimator"
@@ -237,8 +247,11 @@ class TrainConfig:
     checkpoint_every: int = 1000
     albedo_input: str = "delit"
     validate_every: int = 0
+    backlit_p: float = 0.0
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.backlit_p <= 1.0:
+            raise UserError(f"backlit_p must be a probability in [0, 1], got {self.backlit_p}")
         if self.albedo_input not in ALBEDO_INPUTS:
             raise UserError(f"albedo_input must be one of {', '.join(ALBEDO_INPUTS)}, got {self.albedo_input!r}")
         if self.stage not in STAGES:
@@ -252,6 +265,12 @@ class TrainConfig:
                             f"(2^levels x MobileViT patch)")
         if self.augment.crop > self.data.size:
             raise UserError(f"crop {self.augment.crop} is larger than the materials ({self.data.size} px)")
+
+    @property
+    def estimator_channels(self) -> int:
+        """Input channels of the estimator: scan and albedo image (6), + :data:`BACKLIT_CHANNELS` when it
+        takes back-lit scans (``backlit_p`` > 0)."""
+        return 6 + (BACKLIT_CHANNELS if self.backlit_p > 0 else 0)
 
     def replace(self, **changes) -> "TrainConfig":
         return dataclasses.replace(self, **changes)
@@ -314,6 +333,7 @@ SHIP = TrainConfig(
     workers=0,
     log_every=10,
     checkpoint_every=250,
+    backlit_p=0.5,
 )
 
 #: ``SHIP`` is the campaign's current CPU preset. The model in ``weights/ship.safetensors`` was trained by

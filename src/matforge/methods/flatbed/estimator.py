@@ -14,9 +14,11 @@ and lifted to the hemisphere, N = (u, v, √(1 − u² − v²)) (OpenGL: x righ
 surface). Every tanh output is a valid normal; the square's edges map to the horizon. The polar
 angles θ = arccos N_z, φ = atan2(N_y, N_x) describe the same normal (:func:`polar_angles`).
 
-Input: the directional scan and an albedo image (``(B, 6, H, W)``, both scanner-encoded in [0, 1]).
-During training the albedo channel is the simulated diffuse scan, at inference the delighting model's
-output (the two stages train separately).
+Input: the directional scan and an albedo image (``(B, 6, H, W)``, both scanner-encoded in [0, 1]);
+the albedo image is the delighting model's output (or, with ``albedo_input="simulated"``, the
+simulated diffuse scan). A model trained with ``backlit_p`` > 0 takes four more channels
+(:func:`estimator_input`): the back-lit scan (the sample lit from below; light passes straight through
+holes) and a flag, 1 where it was given, 0 (with zeros for the scan) where it was not.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import math
 import torch
 import torch.nn as nn
 
+from matforge.errors import UserError
 from matforge.methods.flatbed.blocks import orthogonal_init_
 from matforge.methods.flatbed.config import NetworkConfig
 from matforge.methods.flatbed.generators import UNetDecoder, UNetEncoder, pad_to_multiple
@@ -115,9 +118,26 @@ def build_estimator(cfg: NetworkConfig, in_channels: int = 6) -> SVBSDFEstimator
     return orthogonal_init_(SVBSDFEstimator(cfg, in_channels))
 
 
-def estimator_input(scan: torch.Tensor, albedo: torch.Tensor) -> torch.Tensor:
-    """The estimator's input ``(B, 6, H, W)``: directional scan and albedo image, both in [0, 1]."""
-    return torch.cat([scan, albedo], dim=1)
+def estimator_input(scan: torch.Tensor, albedo: torch.Tensor, backlit: torch.Tensor | None = None, *,
+                    takes_backlit: bool = False, given: torch.Tensor | None = None) -> torch.Tensor:
+    """The estimator's input: directional scan and albedo image, both in [0, 1] (``(B, 6, H, W)``), and,
+    for a model that ``takes_backlit``, the back-lit scan and its flag (``(B, 10, H, W)``).
+
+    ``given`` ``(B,)`` (bool) says which samples' back-lit scans count (default: all of them when
+    ``backlit`` is given, none when it is None); the others get zeros and flag 0.
+    """
+    if not takes_backlit:
+        if backlit is not None:
+            raise UserError("this flatbed model was trained without back-lit scans and cannot use one; leave the "
+                            "back-lit scan out or use a model trained with backlit_p > 0 (the ship preset)")
+        return torch.cat([scan, albedo], dim=1)
+    b = scan.shape[0]
+    if backlit is None:
+        backlit, given = torch.zeros_like(scan), torch.zeros(b, dtype=torch.bool, device=scan.device)
+    elif given is None:
+        given = torch.ones(b, dtype=torch.bool, device=scan.device)
+    flag = given.to(scan.dtype).view(b, 1, 1, 1)
+    return torch.cat([scan, albedo, backlit * flag, flag.expand(b, 1, *scan.shape[-2:])], dim=1)
 
 
 def albedo_from_delit(delit: torch.Tensor, opacity: torch.Tensor, gamma: float) -> torch.Tensor:

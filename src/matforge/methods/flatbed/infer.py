@@ -6,7 +6,8 @@ ships one (:data:`~.model_io.SHIPPED_MODEL`, trained by ``matforge train-scan`` 
 model is given. Inference:
 
 1. delight: I_d = M_D(scan), the diffuse scan of the reference scanner;
-2. estimate: the estimator on (scan, I_d) under the 8 flips and rotations of the square (test-time
+2. estimate: the estimator on (scan, I_d, and the back-lit scan when the model takes one and it is
+   given) under the 8 flips and rotations of the square (test-time
    augmentation), each result mapped back (normals' (N_x, N_y) included), giving a per-pixel mean and an
    uncertainty — the variance for scalar maps, 1 − |mean normal| for normals (0 when all agree) — in
    the spirit of UMat's uncertainty (``flatbed.md``);
@@ -199,8 +200,8 @@ def _tta_estimate(model: FlatbedModel, inp: torch.Tensor, tta: bool) -> dict[str
 
 @torch.no_grad()
 def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile: int = DEFAULT_TILE,
-             overlap: int | None = None, precision: str = "auto",
-             progress=None) -> tuple[MaterialMaps, dict[str, torch.Tensor]]:
+             overlap: int | None = None, precision: str = "auto", progress=None,
+             backlit: torch.Tensor | None = None) -> tuple[MaterialMaps, dict[str, torch.Tensor]]:
     """Maps and per-pixel uncertainties from a scan ``(1, 3, H, W)`` in [0, 1] (module docstring).
 
     Args:
@@ -209,6 +210,8 @@ def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile:
         overlap: between neighbouring tiles (default max(64, tile / 8)).
         precision: ``auto``, ``fp32``, ``fp16`` or ``bf16`` (autocast; module docstring).
         progress: a :class:`rich.progress.Progress` on which the tiles are counted, or None.
+        backlit: the back-lit scan ``(1, 3, H, W)`` of the same sample, for a model that takes one
+            (:attr:`~.model_io.FlatbedModel.takes_backlit`); None: the front scan alone.
 
     Returns ``(maps, extra)`` on the CPU; ``extra`` holds ``delit`` (the delighting output) and
     ``uncertainty_<map>`` for normal, specular, roughness, opacity and transmittance, each ``(1, 1, H, W)``.
@@ -248,7 +251,13 @@ def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile:
             return _tta_estimate(model, x.to(device), tta)
 
     delit = _blend(delight, scan, grid, advance)["delit"]
-    mean = _blend(estimator, estimator_input(scan, delit), grid, advance)
+    if backlit is not None:
+        backlit = backlit.detach().to("cpu", torch.float32)
+        if backlit.shape != scan.shape:
+            raise UserError(f"the back-lit scan is {tuple(backlit.shape[-2:])} px, the scan {tuple(scan.shape[-2:])}; "
+                            "give both at the same size")
+    inp = estimator_input(scan, delit, backlit, takes_backlit=model.takes_backlit)
+    mean = _blend(estimator, inp, grid, advance)
     extra = {"delit": delit, **{k: v for k, v in mean.items() if k.startswith("uncertainty_")}}
     # Every run's normal has z > 0, so their blended mean does too.
     maps = MaterialMaps(diffuse=albedo_from_delit(delit, mean["opacity"], model.gamma), specular=mean["specular"],

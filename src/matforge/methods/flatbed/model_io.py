@@ -2,7 +2,8 @@
 
 - A training stage writes ``weights.safetensors`` (:func:`save_weights`): its inference networks as
   ``<name>.<param>`` tensors, with the stage and its :class:`~.config.TrainConfig` in the metadata.
-  :func:`load_delighting` rebuilds M_D from one (the estimator stage trains on its outputs).
+  :func:`load_delighting` rebuilds M_D from one (the estimator stage trains on its outputs);
+  :func:`write_delighting_stage` takes one out of a packaged model.
 - :func:`package_model` joins the two stages' weights into ``model.safetensors``, which
   :func:`load_model` reads into a :class:`FlatbedModel` (the delighting model, the estimator, the
   reference scanner's γ). matforge ships one (:data:`SHIPPED_MODEL`).
@@ -71,6 +72,11 @@ class FlatbedModel:
     path: Path
 
     @property
+    def takes_backlit(self) -> bool:
+        """Whether the estimator was trained to take a back-lit scan beside the front one."""
+        return self.configs["estimator"].backlit_p > 0
+
+    @property
     def multiple(self) -> int:
         """Tile sides are multiples of this (both networks pad their inputs to a multiple of it)."""
         return math.lcm(*(c.network.multiple for c in self.configs.values()))
@@ -93,7 +99,7 @@ def load_model(path: str | os.PathLike | None = None, device: torch.device | str
     tensors, meta = read_weights(path, what="trained flatbed model", fmt=MODEL_FORMAT, hint=TRAIN_HINT, as_float=True)
     configs = {s: TrainConfig.from_dict(json.loads(meta[f"{s}_config"])) for s in ("delighting", "estimator")}
     delighting = ImageGenerator(configs["delighting"].network)
-    estimator = SVBSDFEstimator(configs["estimator"].network)
+    estimator = SVBSDFEstimator(configs["estimator"].network, configs["estimator"].estimator_channels)
     delighting.load_state_dict(sub_state(tensors, "delighting"))
     estimator.load_state_dict(sub_state(tensors, "estimator"))
     return FlatbedModel(delighting.to(device).eval(), estimator.to(device).eval(), float(meta["reference_gamma"]),
@@ -120,6 +126,21 @@ def load_delighting(path: str | os.PathLike, device: torch.device | str = "cpu")
     net.load_state_dict(sub_state(tensors, "delighting"))
     net.requires_grad_(False)
     return net.to(device).eval()
+
+
+def write_delighting_stage(model_path: str | os.PathLike | None, run_dir: str | os.PathLike) -> Path:
+    """Write the delighting stage of a packaged model (the shipped one when ``model_path`` is None) as
+    ``run_dir/delighting/weights.safetensors``, so that an estimator can be trained on the outputs of an
+    M_D that is already trained (``matforge train-scan --stage estimator --delighting-from``)."""
+    path = resolve_model_path(model_path)
+    tensors, meta = read_weights(path, what="trained flatbed model", fmt=MODEL_FORMAT, hint=TRAIN_HINT)
+    stage = {k: v for k, v in tensors.items() if k.split(".", 1)[0] in ("delighting", "relighting")}
+    config = TrainConfig.from_dict(json.loads(meta["delighting_config"]))
+    target = Path(run_dir) / "delighting"
+    target.mkdir(parents=True, exist_ok=True)
+    return write_weights(target / WEIGHTS_NAME, stage, {"format": WEIGHTS_FORMAT, "stage": "delighting",
+                                                       "config": json.dumps(config.to_dict()),
+                                                       "from_model_sha256": file_sha256(path)})
 
 
 def file_sha256(path: Path) -> str:

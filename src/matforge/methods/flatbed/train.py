@@ -4,7 +4,8 @@ Each stage is a small class with its models, AdamW optimisers (betas (0.9, 0.99)
 lr 8e-4 for generators and 4e-3 for discriminators), cosine schedules, gradient scalers (float16
 autocast on CUDA), and a ``step(batch, step)`` that takes one discriminator and one generator step:
 
-- :class:`EstimatorStage`: estimator G (input: directional scan + simulated diffuse scan) and the U-Net
+- :class:`EstimatorStage`: estimator G (input: directional scan + M_D's output, and the back-lit scan for a
+  sample in ``backlit_p`` of them when the preset says so) and the U-Net
   discriminator D on (scan, maps). D step on [real; fake; CutMix(real, fake)] in one forward, then the
   G step with D frozen: λ-weighted map losses + λ_adv U-Net GAN loss (:mod:`~.losses`).
 - :class:`DelightingStage`: M_D, M_R and two PatchGANs; LSGAN, cycle, identity, style and paired terms.
@@ -41,7 +42,7 @@ from matforge.errors import UserError
 from matforge.io.atomic import atomic_path
 from matforge.io.figures import image_grid, write_curves, write_png
 from matforge.methods.flatbed import ddp
-from matforge.methods.flatbed.augment import cutmix_coin, cutmix_masks
+from matforge.methods.flatbed.augment import cutmix_coin, cutmix_masks, sample_generator
 from matforge.methods.flatbed.config import STAGES, WEIGHTS_NAME, TrainConfig, preset
 from matforge.methods.flatbed.data import ScanDataset, generate_dataset, make_loader, read_index
 from matforge.methods.flatbed.discriminator import (build_discriminator, cutmix_loss, cutmix_probability, d_loss,
@@ -50,7 +51,8 @@ from matforge.methods.flatbed.estimator import (DISCRIMINATOR_CHANNELS, build_es
                                                 estimator_input)
 from matforge.methods.flatbed.generators import build_cycle_gan, cycle_discriminator_loss, cycle_generator_loss
 from matforge.methods.flatbed.losses import PREDICTED_MAPS, estimator_loss, load_style_network
-from matforge.methods.flatbed.model_io import MODEL_NAME, file_sha256, load_delighting, package_model, save_weights
+from matforge.methods.flatbed.model_io import (MODEL_NAME, file_sha256, load_delighting, package_model, save_weights,
+                                               write_delighting_stage)
 from matforge.methods.flatbed.validation import validation_batch
 from matforge.progress import progress_bar
 
@@ -142,12 +144,23 @@ class EstimatorStage(_Stage):
                             "first (stage all does both) or give its weights")
         self.delighting = delighting if cfg.albedo_input == "delit" else None
         torch.manual_seed(cfg.seed)
-        self.g = ddp.wrap(build_estimator(cfg.network), ctx)
+        self.g = ddp.wrap(build_estimator(cfg.network, cfg.estimator_channels), ctx)
         self.d = ddp.wrap(build_discriminator(DISCRIMINATOR_CHANNELS, cfg.discriminator), ctx)
         self._setup_optim()
 
     def inference_modules(self) -> dict[str, nn.Module]:
         return {"estimator": ddp.unwrap(self.g)}
+
+    @property
+    def takes_backlit(self) -> bool:
+        return self.cfg.backlit_p > 0
+
+    def backlit_given(self, index: torch.Tensor, step: int) -> torch.Tensor:
+        """Which samples of the batch get their back-lit scan at ``step``: a coin of probability
+        ``cfg.backlit_p`` per sample, seeded by (seed, step, data-set index) so that any rank, and a
+        resumed run, draws the same."""
+        coins = [torch.rand(1, generator=sample_generator(self.cfg.seed + 7, step, int(i))).item() for i in index]
+        return torch.tensor(coins) < self.cfg.backlit_p
 
     def albedo_image(self, scan: torch.Tensor, diffuse_scan: torch.Tensor) -> torch.Tensor:
         """The estimator's albedo input: M_D(scan) (no gradient) or the simulated diffuse scan."""
@@ -165,13 +178,20 @@ class EstimatorStage(_Stage):
         try:
             albedo = self.albedo_image(batch["scan"], batch["diffuse_scan"])
             with self.autocast():
-                pred = {k: v.float() for k, v in g(estimator_input(batch["scan"], albedo)).items()}
+                inp = estimator_input(batch["scan"], albedo, takes_backlit=self.takes_backlit)
+                pred = {k: v.float() for k, v in g(inp).items()}
+                if self.takes_backlit:
+                    inp = estimator_input(batch["scan"], albedo, batch["backlit_scan"], takes_backlit=True)
+                    pred_backlit = {k: v.float() for k, v in g(inp).items()}
         finally:
             g.train()
         cos = (pred["normal"] * batch["normal"]).sum(1).clamp(-1.0, 1.0)
         errors = {"val_angular_deg": float(torch.rad2deg(torch.acos(cos)).mean())}
         for k in ("roughness", "opacity", "transmittance"):
             errors[f"val_{k}_mae"] = float((pred[k] - batch[k]).abs().mean())
+        if self.takes_backlit:
+            for k in ("opacity", "transmittance"):
+                errors[f"val_{k}_mae_backlit"] = float((pred_backlit[k] - batch[k]).abs().mean())
         rows = []
         for i in range(batch["scan"].shape[0]):
             row = [batch["scan"][i], albedo[i]]
@@ -186,8 +206,13 @@ class EstimatorStage(_Stage):
         scan = batch["scan"]
         target = {k: batch[k] for k in PREDICTED_MAPS}
         albedo = self.albedo_image(scan, batch["diffuse_scan"])
+        if self.takes_backlit:
+            given = self.backlit_given(batch["index"], step).to(scan.device)
+            inp = estimator_input(scan, albedo, batch["backlit_scan"], takes_backlit=True, given=given)
+        else:
+            inp = estimator_input(scan, albedo)
         with self.autocast():
-            pred = self.g(estimator_input(scan, albedo))
+            pred = self.g(inp)
         pred = {k: v.float() for k, v in pred.items()}
         real, fake = discriminator_input(scan, target), discriminator_input(scan, pred)
 
@@ -446,7 +471,8 @@ def _generate(data_dir: Path, cfg: TrainConfig, matsynth: str | None) -> None:
 
 def train_command(out_dir: str | os.PathLike, data_dir: str | os.PathLike | None = None, *, preset_name: str = "small",
                   stage: str = "all", steps: int | None = None, batch: int | None = None, materials: int | None = None,
-                  matsynth: str | None = None, nproc: int = 1, resume: bool = False, device: str = "auto") -> Path:
+                  matsynth: str | None = None, nproc: int = 1, resume: bool = False, device: str = "auto",
+                  delighting_from: str | None = None) -> Path:
     """``matforge train-scan``: simulate a data set (once) and train the delighting and estimator models.
 
     Args:
@@ -460,13 +486,19 @@ def train_command(out_dir: str | os.PathLike, data_dir: str | os.PathLike | None
         nproc: data-parallel processes on this machine (under torchrun, leave 1: torchrun starts them).
         resume: continue the stages from their checkpoints.
         device: auto, cpu or cuda.
+        delighting_from: ``"shipped"`` or a ``model.safetensors``: take its delighting stage (M_D, M_R)
+            instead of training one, and train the estimator alone on M_D's outputs.
 
     Returns the path of ``model.safetensors`` (written once both stages have weights).
     """
-    
     stages = STAGES if stage == "all" else (stage,)
     if any(s not in STAGES for s in stages):
         raise UserError(f"stage must be all, {' or '.join(STAGES)}, got {stage!r}")
+    if delighting_from is not None:
+        if stage == "delighting":
+            raise UserError("--delighting-from gives the delighting stage; train the estimator with it "
+                            "(--stage estimator or all)")
+        stages = ("estimator",)
     if nproc < 1:
         raise UserError(f"nproc must be at least 1, got {nproc}")
     overrides = {k: v for k, v in (("steps", steps), ("batch", batch)) if v is not None}
@@ -479,6 +511,8 @@ def train_command(out_dir: str | os.PathLike, data_dir: str | os.PathLike | None
     out = Path(out_dir)
     data = Path(data_dir) if data_dir is not None else out / "data"
     first = cfgs[stages[0]]
+    if delighting_from is not None and not (out / "delighting" / WEIGHTS_NAME).is_file():
+        write_delighting_stage(None if delighting_from == "shipped" else delighting_from, out)
 
     under_torchrun = int(os.environ.get("WORLD_SIZE", "1")) > 1
     if under_torchrun:
@@ -527,10 +561,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--nproc", type=int, default=1)
     p.add_argument("--resume", action="store_true")
     p.add_argument("--device", default="auto")
+    p.add_argument("--delighting-from")
     a = p.parse_args(argv)
     try:
         train_command(a.out, a.data, preset_name=a.preset, stage=a.stage, steps=a.steps, batch=a.batch,
-                      materials=a.materials, matsynth=a.matsynth, nproc=a.nproc, resume=a.resume, device=a.device)
+                      materials=a.materials, matsynth=a.matsynth, nproc=a.nproc, resume=a.resume, device=a.device,
+                      delighting_from=a.delighting_from)
     except UserError as e:
         print(f"error: {e}", file=sys.stderr)
         raise SystemExit(2) from None

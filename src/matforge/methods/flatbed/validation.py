@@ -13,7 +13,7 @@ from __future__ import annotations
 import torch
 
 from matforge.methods.flatbed.families import generate_material
-from matforge.methods.flatbed.scanners import SCANNERS, diffuse_scan, directional_scan
+from matforge.methods.flatbed.scanners import SCANNERS, backlit_scan, diffuse_scan, directional_scan
 
 #: First material seed of the validation set.
 VALIDATION_SEED = 2 * 10**6
@@ -23,13 +23,16 @@ MAP_KEYS = ("diffuse", "normal", "specular", "roughness", "opacity", "transmitta
 
 
 def validation_batch(size: int, n: int = len(VALIDATION_FAMILIES)) -> dict[str, torch.Tensor]:
-    """``n`` validation materials at ``size`` px: ``scan``, ``diffuse_scan`` and the true maps, ``(n, C, S, S)``."""
+    """``n`` validation materials at ``size`` px: ``scan``, ``backlit_scan``, ``diffuse_scan`` and the true maps,
+    ``(n, C, S, S)``."""
     scanners = list(SCANNERS.values())
-    out: dict[str, list[torch.Tensor]] = {k: [] for k in ("scan", "diffuse_scan", *MAP_KEYS)}
+    out: dict[str, list[torch.Tensor]] = {k: [] for k in ("scan", "backlit_scan", "diffuse_scan", *MAP_KEYS)}
     for i in range(n):
         maps = generate_material(VALIDATION_FAMILIES[i % len(VALIDATION_FAMILIES)], size, VALIDATION_SEED + i)
         scanner = scanners[i % len(scanners)]
         out["scan"].append(directional_scan(maps, scanner, torch.Generator().manual_seed(VALIDATION_SEED + i)))
+        # Its own generator, so that the directional scans stay what they were before back-lit scans came in.
+        out["backlit_scan"].append(backlit_scan(maps, scanner, torch.Generator().manual_seed(VALIDATION_SEED + 100 + i)))
         out["diffuse_scan"].append(diffuse_scan(maps, samples=(2, 4)))
         for k in MAP_KEYS:
             t = getattr(maps, k)
