@@ -134,9 +134,16 @@ class CaptureOptions:
         if self.relief_model is not None:
             if self.method != "stationary":
                 raise UserError("--relief-model is the stationary fit's relief prior; use it with --method stationary")
+            if self.relief_prior == "heuristic":
+                raise UserError("--relief-model gives the learned relief prior, which --relief-prior heuristic does "
+                                "not use; drop one of the two (or use --relief-prior learned or both)")
             if not Path(self.relief_model).is_file():
                 raise UserError(f"--relief-model {self.relief_model}: no such file; give a `matforge train-relief` "
                                 "run's relief.safetensors")
+            from matforge.methods.relief.model_io import load_model as load_relief
+
+            # Read now, so that a wrong file stops the run before anything starts.
+            load_relief(self.relief_model)
         if self.relief is not None:
             if not (math.isfinite(self.relief) and 0.0 <= self.relief <= 4.0):
                 raise UserError(f"--relief must be between 0 (flat normals) and 4, got {self.relief}")

@@ -455,7 +455,8 @@ def test_every_command_result_opens_in_the_viewer(heuristic_result, example, tmp
 
 
 def test_relief_options_refuse_bad_values(example, tmp_path):
-    """An unknown --relief-prior and a --texture-set that is no folder get one line and exit 2, and nothing is written."""
+    """An unknown --relief-prior, a --texture-set that is no folder, and a --relief-model that is missing, not a
+    relief model or unused get one line and exit 2, and nothing is written."""
     out = tmp_path / "cap"
     r = invoke("capture", example / "photo.png", "-o", out, "--relief-prior", "magic", "--iterations", "1")
     assert_one_line_error(r, "relief prior")
@@ -469,7 +470,9 @@ def test_relief_options_refuse_bad_values(example, tmp_path):
         assert_one_line_error(r, message)
         assert not run.exists()
     for extra, message in ((("--relief-model", tmp_path / "none.safetensors"), "no such file"),
-                           (("--relief-model", example / "photo.png", "--method", "heuristic"), "--method stationary")):
+                           (("--relief-model", example / "photo.png", "--method", "heuristic"), "--method stationary"),
+                           (("--relief-model", example / "photo.png", "--relief-prior", "heuristic"), "does not use"),
+                           (("--relief-model", example / "photo.png"), "relief model")):
         r = invoke("capture", example / "photo.png", "-o", out, "--iterations", "1", *extra)
         assert_one_line_error(r, message)
         assert not out.exists()
