@@ -1,10 +1,11 @@
 """Benchmark: the shipped flatbed model's size and its CPU inference time on one scan.
 
-    .venv/bin/python benchmarks/bench_scan_time.py [--model PATH] [--size 512] [--threads 1]
+    .venv/bin/python benchmarks/bench_scan_time.py [--model PATH] [--backlit] [--size 512] [--threads 1]
 
 Prints the model file's size, its parameter count, and the wall time of
 :func:`matforge.methods.flatbed.infer.estimate` on a simulated ``--size`` px scan (default tile 512) with
-and without the 8-fold test-time augmentation, best of ``--repeat`` runs after a warm-up.
+and without the 8-fold test-time augmentation, best of ``--repeat`` runs after a warm-up. ``--backlit``:
+the model for back-lit scans (without ``--model``, the one shipped for them), given the back-lit scan too.
 """
 
 from __future__ import annotations
@@ -17,31 +18,35 @@ import torch
 from matforge.methods.flatbed.families import generate_material
 from matforge.methods.flatbed.infer import estimate
 from matforge.methods.flatbed.model_io import load_model
-from matforge.methods.flatbed.scanners import SCANNERS, directional_scan
+from matforge.methods.flatbed.scanners import SCANNERS, backlit_scan, directional_scan
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--model", default=None)
+    p.add_argument("--backlit", action="store_true")
     p.add_argument("--size", type=int, default=512)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--repeat", type=int, default=2)
     a = p.parse_args()
     torch.set_num_threads(a.threads)
-    model = load_model(a.model)
+    model = load_model(a.model, backlit=a.backlit)
     params = sum(t.numel() for m in (model.delighting, model.estimator) for t in m.parameters())
     print(f"model {model.path} ({model.path.stat().st_size / 1e6:.2f} MB, {params / 1e6:.2f} M parameters "
           f"in the delighting model and the estimator)")
-    scan = directional_scan(generate_material("leather", a.size, 10**6), SCANNERS["ccd_photo"])
+    material = generate_material("leather", a.size, 10**6)
+    scan = directional_scan(material, SCANNERS["ccd_photo"])
+    back = backlit_scan(material, SCANNERS["ccd_photo"]) if a.backlit else None
     for tta in (False, True):
-        estimate(model, scan[..., :128, :128], tta=tta)
-        best = min(_timed(model, scan, tta) for _ in range(a.repeat))
-        print(f"{a.size}² scan, {a.threads} thread(s), TTA {'on (8 runs)' if tta else 'off'}: {best:.1f} s")
+        estimate(model, scan[..., :128, :128], tta=tta, backlit=None if back is None else back[..., :128, :128])
+        best = min(_timed(model, scan, back, tta) for _ in range(a.repeat))
+        print(f"{a.size}² scan{' + back-lit scan' if a.backlit else ''}, {a.threads} thread(s), "
+              f"TTA {'on (8 runs)' if tta else 'off'}: {best:.1f} s")
 
 
-def _timed(model, scan, tta: bool) -> float:
+def _timed(model, scan, back, tta: bool) -> float:
     t = time.perf_counter()
-    estimate(model, scan, tta=tta)
+    estimate(model, scan, tta=tta, backlit=back)
     return time.perf_counter() - t
 
 

@@ -446,7 +446,8 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
         scan_path: a flatbed scan (PNG, JPEG, TIFF or EXR), any size.
         out_dir: result folder (the map set of :func:`matforge.export.export_all`, ``delit.png``,
             ``uncertainty_<map>.png`` and ``manifest.json``, which records the model file and its SHA-256).
-        model_path: a ``model.safetensors`` from ``matforge train-scan`` (or its folder); None: the shipped model.
+        model_path: a ``model.safetensors`` from ``matforge train-scan`` (or its folder); None: the shipped model
+            (with ``backlit_path``, the one shipped for back-lit scans).
         backlit_path: a back-lit scan of the same sample at the same size (for a model trained with them).
         tta: average over the 8 flips and rotations and write the uncertainties.
         tile, precision: as for :func:`matforge.methods.flatbed.infer.estimate` (tile None: its default).
@@ -461,7 +462,8 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
     from matforge.io.images import write_png
     from matforge.methods.flatbed.ddp import resolve_device
     from matforge.methods.flatbed.infer import DEFAULT_TILE, MIN_TILE, PRECISIONS, estimate, read_scan
-    from matforge.methods.flatbed.model_io import SHIPPED_MODEL, file_sha256, load_model, resolve_model_path
+    from matforge.methods.flatbed.model_io import (SHIPPED_BACKLIT_MODEL, SHIPPED_MODEL, file_sha256, load_model,
+                                                   resolve_model_path)
 
     out = Path(out_dir)
     tile = DEFAULT_TILE if tile is None else tile
@@ -471,7 +473,7 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
     if tile and tile < MIN_TILE:
         raise UserError(f"--tile must be 0 (no tiling) or at least {MIN_TILE} pixels, got {tile}")
     dev = resolve_device(device)
-    path = resolve_model_path(model_path)
+    path = resolve_model_path(model_path, backlit=backlit_path is not None)
     model = load_model(path, dev)
     scan, info = read_scan(scan_path, model.gamma)
     backlit = None
@@ -499,7 +501,8 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
                     "meaning": ("delighting output (reference scanner encoding)" if name == "delit" else
                                 "1 - |mean normal| over the 8 flips/rotations" if name == "uncertainty_normal"
                                 else "standard deviation over the 8 flips/rotations")})
-    model_record = {"path": str(path), "shipped": path == SHIPPED_MODEL, "sha256": file_sha256(path)}
+    model_record = {"path": str(path), "shipped": path in (SHIPPED_MODEL, SHIPPED_BACKLIT_MODEL),
+                    "sha256": file_sha256(path)}
     export_all(maps, stage, formats=list(formats), bits=bits, normal_convention=normal_convention,
                config={"model": model_record, "tta": tta, "tile": tile, "precision": precision,
                        "backlit": backlit is not None, "device": str(dev), "estimator": model.configs["estimator"].to_dict()["network"]},

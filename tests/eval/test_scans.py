@@ -14,6 +14,7 @@ from matforge.errors import UserError
 from matforge.eval.scans import (classical_backlit_maps, classical_maps, constant_maps, gain_aligned_rmse, raw_maps, scan_errors,
                                  scan_methods, scan_suite, summarise)
 from matforge.materials.maps import MaterialMaps, normalize
+from matforge.methods.flatbed.model_io import SHIPPED_MODEL
 from matforge.methods.flatbed.scanners import Scanner, directional_scan
 
 
@@ -90,14 +91,19 @@ def test_scan_suites_and_methods():
 def test_the_backlit_scan_shows_the_holes_on_either_lid():
     """Each case holds a back-lit scan; read off it (O = 1 − b / b_empty) the lace holes are open and the
     threads, which pass some light, are not, on the white lid (where the front scan shows no hole) as on the
-    black; flatbed-backlit needs a model trained with back-lit scans."""
+    black; flatbed-backlit needs a model trained with back-lit scans (without --model, the one shipped for
+    them), and the shipped model given the back-lit scan finds the holes on both lids."""
     cases = scan_suite("scans-lace", size=64)
     for c in cases:
         assert c.backlit is not None and c.backlit.shape == c.scan.shape
         e = scan_errors(classical_backlit_maps(c.scan, c.backlit, c.scanner), c.maps)
         assert e["opacity_holes"] < 0.1 and e["opacity_threads"] > 0.4, c.name
     with pytest.raises(UserError, match="back-lit"):
-        scan_methods(["flatbed-backlit"], cases)
+        scan_methods(["flatbed-backlit"], cases, SHIPPED_MODEL)
+    shipped = scan_methods(["flatbed-backlit"], cases)["flatbed-backlit"]
+    for c in cases:
+        e = scan_errors(shipped(c), c.maps)
+        assert e["opacity_holes"] < 0.3 and e["opacity_threads"] > 0.7, c.name
 
 
 def test_bench_command_on_a_scan_suite(tmp_path):

@@ -398,10 +398,12 @@ def scan(
     scan_path: Path = typer.Argument(..., help="A flatbed scan (PNG, JPEG, TIFF or EXR)."),
     out: OutDir = ...,
     model: Optional[Path] = typer.Option(None, help="A model.safetensors from `matforge train-scan` (or its folder); "
-                                                    "default: the model shipped with matforge."),
+                                                    "default: the model shipped with matforge (with --backlit, "
+                                                    "the one shipped for back-lit scans)."),
     backlit: Optional[Path] = typer.Option(None, help="A back-lit scan of the same sample (lit from below, e.g. a "
                                                       "transparency unit), same size: tells holes from dark or "
-                                                      "white texture. Needs a model trained with back-lit scans."),
+                                                      "white texture. Needs a model trained with back-lit scans "
+                                                      "(the shipped one for them is used when --model is left out)."),
     tta: bool = typer.Option(True, help="Average the 8 flips/rotations and write per-map uncertainty."),
     tile: int = typer.Option(512, help="Tile side in pixels for large scans (overlapping, blended); 0: no tiling."),
     precision: str = typer.Option("auto", help="auto (fp16 on CUDA, fp32 on CPU), fp32, fp16 or bf16."),
@@ -512,7 +514,8 @@ def bench(
                                      "stationary-base (its base alone), stationary-tileable, fast, paper, "
                                      "pixel-aligned, brute-force, joint-quilt, ablation-*. On scan suites: raw, "
                                      "classical, classical-backlit, constant, suite-constant, heuristic, fast (told "
-                                     "the lamp), flatbed, flatbed-ship, flatbed-backlit (given the back-lit scan)."),
+                                     "the lamp), flatbed, flatbed-ship, flatbed-backlit (given the back-lit scan; "
+                                     "--model, else the model shipped for back-lit scans)."),
     budget: str = typer.Option("120", help="Wall-clock seconds per learned capture; several: 60,120."),
     out: Path = typer.Option(..., "-o", "--out", help="Output folder (results.json, report.md, figures)."),
     size: Optional[int] = typer.Option(None, help="Side of the suite's photos."),

@@ -11,6 +11,7 @@ import pytest
 from matforge.pipeline import scan_command
 import torch
 
+import matforge
 from matforge.errors import UserError
 from matforge.io.images import write_png
 from matforge.io.mapset import read_map_set
@@ -24,7 +25,8 @@ from matforge.methods.flatbed.generators import ImageGenerator
 from matforge.methods.flatbed import model_io
 from matforge.methods.flatbed.infer import (DIHEDRAL, blend_weights, estimate, inverse_image, inverse_normals,
                                             tile_windows, transform_image, transform_normals)
-from matforge.methods.flatbed.model_io import MODEL_NAME, SHIPPED_MODEL, FlatbedModel, load_model
+from matforge.methods.flatbed.model_io import (MODEL_NAME, SHIPPED_BACKLIT_MODEL, SHIPPED_MODEL, FlatbedModel,
+                                               load_model)
 from matforge.methods.flatbed.scanners import directional_scan, random_scanner
 from matforge.methods.flatbed.train import train_command
 
@@ -94,6 +96,17 @@ def test_shipped_model_is_the_ship_preset(shipped):
     assert shipped.path == SHIPPED_MODEL and SHIPPED_MODEL.stat().st_size <= 20 * 2**20
     assert shipped.configs["estimator"].network == SHIP.network
     assert shipped.configs["delighting"].stage == "delighting"
+
+
+def test_the_model_shipped_for_backlit_scans_takes_them_on_the_shipped_delighting(shipped):
+    """The second shipped model (for `scan --backlit`) takes the back-lit scan, is at most 20 MB, and its M_D
+    is the shipped model's (its estimator was trained on that M_D's outputs)."""
+    backlit = load_model(backlit=True)
+    assert backlit.path == SHIPPED_BACKLIT_MODEL and SHIPPED_BACKLIT_MODEL.stat().st_size <= 20 * 2**20
+    assert backlit.takes_backlit and backlit.configs["estimator"].network == SHIP.network
+    x = torch.rand(1, 3, 32, 32)
+    with torch.no_grad():
+        assert torch.equal(shipped.delighting(x), backlit.delighting(x))
 
 
 @pytest.mark.parametrize("length,tile,overlap", [(457, 128, 64), (301, 128, 64), (1000, 512, 64), (100, 128, 64),
@@ -246,6 +259,14 @@ def test_an_estimator_trains_on_the_shipped_delighting_model(tiny_data, tmp_path
     with pytest.raises(UserError, match="same resolution"):
         scan_command(tmp_path / "scan.png", tmp_path / "m2", model_path, backlit_path=tmp_path / "small.png")
     with pytest.raises(UserError, match="without back-lit scans"):
-        scan_command(tmp_path / "scan.png", tmp_path / "m3", None, backlit_path=tmp_path / "back.png")
+        scan_command(tmp_path / "scan.png", tmp_path / "m3", SHIPPED_MODEL, backlit_path=tmp_path / "back.png")
+    with pytest.raises(UserError, match="without back-lit scans"):
+        matforge.scan(tmp_path / "scan.png", SHIPPED_MODEL, backlit=tmp_path / "back.png")
+    # no --model: a scan with a back-lit scan gets the model shipped for them, through the CLI and the API
+    out = scan_command(tmp_path / "scan.png", tmp_path / "m4", None, backlit_path=tmp_path / "back.png", tta=False)
+    record = json.loads((out / "manifest.json").read_text())["config"]["model"]
+    assert record["path"] == str(SHIPPED_BACKLIT_MODEL) and record["shipped"]
+    api_maps = matforge.scan(tmp_path / "scan.png", backlit=tmp_path / "back.png", tta=False)
+    assert api_maps.opacity is not None and api_maps.opacity.shape[-2:] == raw["scan"].shape[-2:]
     with pytest.raises(UserError, match="--delighting-from"):
         train_command(tmp_path / "run2", tiny_data, preset_name="tiny", stage="delighting", delighting_from="shipped")

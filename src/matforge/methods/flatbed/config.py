@@ -337,9 +337,11 @@ SHIP = TrainConfig(
 )
 
 #: ``SHIP`` is the campaign's current CPU preset. The model in ``weights/ship.safetensors`` was trained by
-#: an earlier one (800 steps per stage, 384 materials); this preset's run measured better normals,
-#: roughness and procedural renders but a worse albedo on real texture sets, so the earlier model is
-#: still the one shipped (``benchmarks/results/notes/flatbed.md``).
+#: an earlier one (800 steps per stage, 384 materials); this preset's runs measured better normals,
+#: roughness and procedural renders but a worse albedo on real texture sets from a scan alone, so the
+#: earlier model is still the one shipped for scans alone. ``weights/ship_backlit.safetensors`` (for scans
+#: with a back-lit scan) is this preset's estimator trained on the earlier model's M_D
+#: (``benchmarks/results/notes/flatbed.md``).
 PRESETS: dict[str, TrainConfig] = {"paper": PAPER, "small": SMALL, "ship": SHIP}
 
 

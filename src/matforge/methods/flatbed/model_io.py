@@ -6,7 +6,8 @@
   :func:`write_delighting_stage` takes one out of a packaged model.
 - :func:`package_model` joins the two stages' weights into ``model.safetensors``, which
   :func:`load_model` reads into a :class:`FlatbedModel` (the delighting model, the estimator, the
-  reference scanner's γ). matforge ships one (:data:`SHIPPED_MODEL`).
+  reference scanner's γ). matforge ships two: :data:`SHIPPED_MODEL` for a scan alone and
+  :data:`SHIPPED_BACKLIT_MODEL` for a scan with its back-lit scan.
 """
 
 from __future__ import annotations
@@ -34,6 +35,11 @@ MODEL_NAME = "model.safetensors"
 MODEL_FORMAT = "matforge.flatbed.model/1"
 #: The model shipped with matforge (package data), trained by an earlier `ship` preset (see `config.PRESETS`).
 SHIPPED_MODEL = Path(__file__).parent / "weights" / "ship.safetensors"
+#: The model shipped for scans given with a back-lit scan (``matforge scan --backlit``): the shipped model's
+#: M_D with an estimator of the current `ship` preset trained on it (``train-scan --delighting-from shipped``),
+#: which takes the back-lit scan. Without one its estimator reads dark texture of real sets as holes, so a
+#: scan alone keeps :data:`SHIPPED_MODEL` (``benchmarks/results/notes/flatbed.md``).
+SHIPPED_BACKLIT_MODEL = Path(__file__).parent / "weights" / "ship_backlit.safetensors"
 TRAIN_HINT = ("train one with `matforge train-scan --out runs/flatbed` (--preset small trains on a CPU in a few "
               "minutes), then pass --model runs/flatbed/model.safetensors")
 
@@ -82,20 +88,25 @@ class FlatbedModel:
         return math.lcm(*(c.network.multiple for c in self.configs.values()))
 
 
-def resolve_model_path(path: str | os.PathLike | None) -> Path:
-    """``path`` (a model file or the run folder holding one), or the shipped model when None."""
+def resolve_model_path(path: str | os.PathLike | None, *, backlit: bool = False) -> Path:
+    """``path`` (a model file or the run folder holding one), or, when None, the shipped model for a scan
+    alone or (``backlit``) for a scan with its back-lit scan."""
     if path is None:
-        if not SHIPPED_MODEL.is_file():
-            raise UserError(f"no flatbed model given and this installation has no shipped model; {TRAIN_HINT}")
-        return SHIPPED_MODEL
+        shipped = SHIPPED_BACKLIT_MODEL if backlit else SHIPPED_MODEL
+        if not shipped.is_file():
+            raise UserError(f"no flatbed model given and this installation has no shipped model"
+                            f"{' for back-lit scans' if backlit else ''}; {TRAIN_HINT}")
+        return shipped
     path = Path(path)
     return path / MODEL_NAME if path.is_dir() else path
 
 
-def load_model(path: str | os.PathLike | None = None, device: torch.device | str = "cpu") -> FlatbedModel:
-    """Load a ``model.safetensors`` (the shipped model when ``path`` is None); :class:`UserError` (saying
-    how to train one) if absent or invalid. Tensors stored in half precision are loaded as float32."""
-    path = resolve_model_path(path)
+def load_model(path: str | os.PathLike | None = None, device: torch.device | str = "cpu", *,
+               backlit: bool = False) -> FlatbedModel:
+    """Load a ``model.safetensors`` (when ``path`` is None: the shipped model, the one for back-lit scans
+    with ``backlit``); :class:`UserError` (saying how to train one) if absent or invalid. Tensors stored in
+    half precision are loaded as float32."""
+    path = resolve_model_path(path, backlit=backlit)
     tensors, meta = read_weights(path, what="trained flatbed model", fmt=MODEL_FORMAT, hint=TRAIN_HINT, as_float=True)
     configs = {s: TrainConfig.from_dict(json.loads(meta[f"{s}_config"])) for s in ("delighting", "estimator")}
     delighting = ImageGenerator(configs["delighting"].network)
