@@ -5,7 +5,7 @@ normal and the learned height's normal (no fit) for a flat normal, the shipped p
 SuperTuxKart (256 px), procedural seed 1 (256 px) and glmark2 (128 px), with the number of photos on which
 the checkpoint is closer than the shipped prior. Mid-run figures: the schedule's learning rate may still be high.
 
-    .venv/bin/python benchmarks/probe_relief_checkpoint.py benchmarks/results/relief_campaign/w24_s4000/state.pt
+    .venv/bin/python benchmarks/probe_relief_checkpoint.py runs/w24_s4000/state.pt
 """
 
 from __future__ import annotations
