@@ -436,13 +436,16 @@ def train_scan(
     device: Device = "auto",
     delighting_from: Optional[str] = typer.Option(None, help="'shipped' or a model.safetensors: reuse its "
                                                              "delighting networks and train the estimator alone."),
+    backlit_p: Optional[float] = typer.Option(None, help="Override the preset's share of estimator samples given "
+                                                         "the back-lit scan (0: scans alone; 1: scans with a "
+                                                         "back-lit scan only)."),
 ) -> None:
     """Train the flatbed-scan delighting and SVBSDF networks on simulated scans."""
     from matforge.methods.flatbed.train import train_command
 
     path = train_command(out, data, preset_name=preset, stage=stage, steps=steps, batch=batch,
                          materials=materials, matsynth=str(matsynth) if matsynth else None, nproc=nproc,
-                         resume=resume, device=device, delighting_from=delighting_from)
+                         resume=resume, device=device, delighting_from=delighting_from, backlit_p=backlit_p)
     typer.echo(f"wrote {path}")
 
 

@@ -270,3 +270,6 @@ def test_an_estimator_trains_on_the_shipped_delighting_model(tiny_data, tmp_path
     assert api_maps.opacity is not None and api_maps.opacity.shape[-2:] == raw["scan"].shape[-2:]
     with pytest.raises(UserError, match="--delighting-from"):
         train_command(tmp_path / "run2", tiny_data, preset_name="tiny", stage="delighting", delighting_from="shipped")
+    with pytest.raises(UserError, match="backlit_p must be a probability"):
+        train_command(tmp_path / "run3", tiny_data, preset_name="tiny", backlit_p=1.5)
+    assert not (tmp_path / "run3").exists()

@@ -472,7 +472,7 @@ def _generate(data_dir: Path, cfg: TrainConfig, matsynth: str | None) -> None:
 def train_command(out_dir: str | os.PathLike, data_dir: str | os.PathLike | None = None, *, preset_name: str = "small",
                   stage: str = "all", steps: int | None = None, batch: int | None = None, materials: int | None = None,
                   matsynth: str | None = None, nproc: int = 1, resume: bool = False, device: str = "auto",
-                  delighting_from: str | None = None) -> Path:
+                  delighting_from: str | None = None, backlit_p: float | None = None) -> Path:
     """``matforge train-scan``: simulate a data set (once) and train the delighting and estimator models.
 
     Args:
@@ -488,6 +488,8 @@ def train_command(out_dir: str | os.PathLike, data_dir: str | os.PathLike | None
         device: auto, cpu or cuda.
         delighting_from: ``"shipped"`` or a ``model.safetensors``: take its delighting stage (M_D, M_R)
             instead of training one, and train the estimator alone on M_D's outputs.
+        backlit_p: override the preset's share of estimator samples given the back-lit scan (0: a model
+            for scans alone; 1: a model for scans with a back-lit scan only).
 
     Returns the path of ``model.safetensors`` (written once both stages have weights).
     """
@@ -501,7 +503,7 @@ def train_command(out_dir: str | os.PathLike, data_dir: str | os.PathLike | None
         stages = ("estimator",)
     if nproc < 1:
         raise UserError(f"nproc must be at least 1, got {nproc}")
-    overrides = {k: v for k, v in (("steps", steps), ("batch", batch)) if v is not None}
+    overrides = {k: v for k, v in (("steps", steps), ("batch", batch), ("backlit_p", backlit_p)) if v is not None}
     cfgs = {}
     for s in stages:
         cfg = preset(preset_name, s, **overrides)
@@ -562,11 +564,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--resume", action="store_true")
     p.add_argument("--device", default="auto")
     p.add_argument("--delighting-from")
+    p.add_argument("--backlit-p", type=float)
     a = p.parse_args(argv)
     try:
         train_command(a.out, a.data, preset_name=a.preset, stage=a.stage, steps=a.steps, batch=a.batch,
                       materials=a.materials, matsynth=a.matsynth, nproc=a.nproc, resume=a.resume, device=a.device,
-                      delighting_from=a.delighting_from)
+                      delighting_from=a.delighting_from, backlit_p=a.backlit_p)
     except UserError as e:
         print(f"error: {e}", file=sys.stderr)
         raise SystemExit(2) from None
