@@ -34,6 +34,10 @@ set -e
 [ ! -e usd-asked ] || fail "a refused capture left a folder"
 "$bin/matforge" scan "$src/examples/leather_flash.png" -o scan --tile 0 || fail "scan failed without extras"
 [ -f scan/manifest.json ] && [ -f scan/opacity.png ] || fail "scan without extras left no maps"
+# the model shipped for back-lit scans is package data too (any image of the scan's size stands in for one)
+"$bin/matforge" scan "$src/examples/leather_flash.png" --backlit "$src/examples/leather_flash.png" -o scan-backlit \
+  --tile 0 --no-tta || fail "scan --backlit failed from the installed package"
+grep -q ship_backlit.safetensors scan-backlit/manifest.json || fail "scan --backlit did not use the shipped back-lit model"
 
 "$bin/pip" install -q "$wheel[all]"
 "$bin/python" -m matforge --help >/dev/null
