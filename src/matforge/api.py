@@ -33,7 +33,6 @@ from pathlib import Path
 
 import torch
 
-from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps
 
 
@@ -96,9 +95,6 @@ def scan(image: str | os.PathLike | torch.Tensor, model: str | os.PathLike | Non
     from matforge.methods.flatbed.model_io import load_model
 
     flatbed = load_model(model, backlit=backlit is not None)
-    if backlit is not None and not flatbed.takes_backlit:
-        raise UserError(f"backlit: the model {flatbed.path.name} was trained without back-lit scans; leave backlit "
-                        "out or pass a model trained with them")
     if not isinstance(image, torch.Tensor):
         image, _ = read_scan(image, flatbed.gamma)
     if backlit is not None and not isinstance(backlit, torch.Tensor):

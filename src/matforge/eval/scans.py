@@ -67,7 +67,8 @@ BASELINES = ("raw", "classical", "constant", "suite-constant")
 #: Methods ``matforge bench`` runs on scan suites: the baselines, the photo heuristic given the scanner's lamp
 #: (``heuristic``), the EGSR 2020 GAN's ``fast`` preset given the lamp (``fast``) and the flatbed estimator
 #: (``flatbed``: the model given with ``--model``, else the shipped one; ``flatbed-ship``: always the shipped one;
-#: ``flatbed-backlit``: the ``--model``, else the one shipped for back-lit scans, given the back-lit scan too) and the back-lit classical baseline.
+#: ``flatbed-backlit``: the ``--model``, else the one shipped for back-lit scans, given the back-lit scan too)
+#: and the back-lit classical baseline.
 SCAN_METHODS = BASELINES + ("classical-backlit", "heuristic", "fast", "flatbed", "flatbed-ship", "flatbed-backlit")
 #: First material seed of the scan suites: the held-out benchmark's (training seeds are below it).
 HELD_OUT_SEED = 10**6

@@ -5,8 +5,9 @@ it implements, its config class and ``recover``:
 
 - photo methods: ``recover(linear_photo (1, 3, H, W), settings=RenderSettings, config=None) -> MaterialMaps``,
   photo-sized maps (the GAN's 2x maps are its own synthesis; see the README's sizes section);
-- scan methods: ``recover(scan (1, 3, H, W) encoded, config=None) -> MaterialMaps`` (thin layer: opacity
-  and transmittance too); ``config`` is the model file (None: the shipped model, or with ``backlit`` the one shipped for back-lit scans).
+- scan methods: ``recover(scan (1, 3, H, W) encoded, config=None, backlit=None) -> MaterialMaps`` (thin
+  layer: opacity and transmittance too); ``config`` is the model file (None: the shipped model, or with a
+  ``backlit`` scan the one shipped for back-lit scans).
 
 Each method package keeps the same module names where it has the part: ``config``, ``networks``,
 ``train``, ``infer``, ``model_io`` (``egsr2020``, ``flatbed``); the learning-free methods are single

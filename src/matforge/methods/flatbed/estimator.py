@@ -118,6 +118,11 @@ def build_estimator(cfg: NetworkConfig, in_channels: int = 6) -> SVBSDFEstimator
     return orthogonal_init_(SVBSDFEstimator(cfg, in_channels))
 
 
+#: The refusal of a back-lit scan by a model trained without them.
+NO_BACKLIT = ("this flatbed model was trained without back-lit scans and cannot use one; leave the back-lit scan "
+              "out or use a model trained with backlit_p > 0 (the ship preset)")
+
+
 def estimator_input(scan: torch.Tensor, albedo: torch.Tensor, backlit: torch.Tensor | None = None, *,
                     takes_backlit: bool = False, given: torch.Tensor | None = None) -> torch.Tensor:
     """The estimator's input: directional scan and albedo image, both in [0, 1] (``(B, 6, H, W)``), and,
@@ -128,8 +133,7 @@ def estimator_input(scan: torch.Tensor, albedo: torch.Tensor, backlit: torch.Ten
     """
     if not takes_backlit:
         if backlit is not None:
-            raise UserError("this flatbed model was trained without back-lit scans and cannot use one; leave the "
-                            "back-lit scan out or use a model trained with backlit_p > 0 (the ship preset)")
+            raise UserError(NO_BACKLIT)
         return torch.cat([scan, albedo], dim=1)
     b = scan.shape[0]
     if backlit is None:

@@ -41,7 +41,7 @@ import torch
 from matforge.errors import UserError
 from matforge.io.images import read_image
 from matforge.materials.maps import MaterialMaps, normalize
-from matforge.methods.flatbed.estimator import albedo_from_delit, estimator_input
+from matforge.methods.flatbed.estimator import NO_BACKLIT, albedo_from_delit, estimator_input
 from matforge.methods.flatbed.model_io import FlatbedModel
 
 #: The 8 symmetries of the square as (quarter turns counter-clockwise, mirror left-right first).
@@ -250,12 +250,15 @@ def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile:
         with autocast():
             return _tta_estimate(model, x.to(device), tta)
 
-    delit = _blend(delight, scan, grid, advance)["delit"]
     if backlit is not None:
+        # checked before the delighting pass, so that a wrong input costs nothing
+        if not model.takes_backlit:
+            raise UserError(NO_BACKLIT)
         backlit = backlit.detach().to("cpu", torch.float32)
         if backlit.shape != scan.shape:
             raise UserError(f"the back-lit scan is {tuple(backlit.shape[-2:])} px, the scan {tuple(scan.shape[-2:])}; "
                             "give both at the same size")
+    delit = _blend(delight, scan, grid, advance)["delit"]
     inp = estimator_input(scan, delit, backlit, takes_backlit=model.takes_backlit)
     mean = _blend(estimator, inp, grid, advance)
     extra = {"delit": delit, **{k: v for k, v in mean.items() if k.startswith("uncertainty_")}}
