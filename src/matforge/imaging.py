@@ -1,5 +1,5 @@
-"""Image statistics shared by the methods: wide Gaussian blurs, local mean and deviation, and the guessed
-diffuse map of the per-photo GAN (EGSR 2020, paper eq. 4-7), which the heuristic method also builds on.
+"""Image operations shared by the methods: wide Gaussian blurs, local mean and deviation, hole filling
+(:func:`push_pull_fill`), and the guessed diffuse map of the per-photo GAN (EGSR 2020, paper eq. 4-7), which the heuristic method also builds on.
 
 The paper normalises the linear photo X by a strong local mean and standard deviation (after
 [AAL16]) and uses the result as the target of the diffuse map:
@@ -135,3 +135,26 @@ def guessed_diffuse(linear_image: torch.Tensor, kernel_size: int = PAPER_KERNEL_
         ``(B, 3, H, W)`` in [0, 1], with minimum 0 and maximum 1 in every non-constant channel.
     """
     return minmax_per_channel(normalized_image(linear_image, kernel_size, sigma, border))
+
+
+def push_pull_fill(values: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    """Fill ``values`` ``(B, C, H, W)`` where ``weight`` ``(B, 1, H, W)`` in [0, 1] is low, from where it is high.
+
+    The push-pull of Gortler et al. (1996, "The Lumigraph"): *pull* builds a pyramid of weighted means
+    (2 x 2 averages of value x weight over averages of weight, the weight doubled per level and capped at
+    1, so that a level counts as known once a quarter of it was); *push* walks back up, each level keeping
+    its own mean in proportion to its weight and taking the rest from the coarser level, bilinearly
+    upsampled. Holes of any size are filled from their surroundings in O(N); where ``weight`` is 1 the
+    values are returned unchanged. Differentiable; an all-zero weight gives zeros.
+    """
+    if weight.shape[0] != values.shape[0] or weight.shape[1] != 1 or weight.shape[-2:] != values.shape[-2:]:
+        raise UserError(f"the weight must be (B, 1, H, W) beside values {tuple(values.shape)}, "
+                        f"got {tuple(weight.shape)}")
+    weight = weight.clamp(0.0, 1.0)
+    if min(values.shape[-2:]) <= 1:
+        return values * weight
+    w_sum = F.avg_pool2d(weight, 2, ceil_mode=True)
+    coarse_values = F.avg_pool2d(values * weight, 2, ceil_mode=True) / w_sum.clamp_min(1e-8)
+    coarse = push_pull_fill(coarse_values, (4.0 * w_sum).clamp(max=1.0))
+    up = F.interpolate(coarse, size=values.shape[-2:], mode="bilinear", align_corners=False)
+    return weight * values + (1.0 - weight) * up

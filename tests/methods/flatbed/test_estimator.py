@@ -116,6 +116,24 @@ def test_albedo_undoes_the_diffuse_scan_encoding():
     assert float(out.min()) >= 0.0 and float(out.max()) <= 1.0
 
 
+def test_albedo_in_holes_is_the_surrounding_material_not_the_lid():
+    """A white lid still showing through the delit scan in a hole must not make the hole's albedo white:
+    where the opacity says nothing is there, the albedo comes from the threads around it."""
+    a = torch.full((1, 3, 32, 32), 0.3)
+    o = torch.ones(1, 1, 32, 32)
+    o[..., 8:20, 8:20] = 0.02                     # a hole
+    o[..., 6:8, 6:22] = 0.2                       # its faint rim
+    delit = (a * o) ** (1 / 2.2)
+    delit[..., 8:20, 8:20] = 0.9                  # the lid, left over by the delighting
+    out = albedo_from_delit(delit, o, 2.2)
+    assert float((out - 0.3).abs().max()) < 0.02
+    assert torch.equal(out[..., 24:, :], albedo_from_delit(delit[..., 24:, :], o[..., 24:, :], 2.2))
+    # a veil, thin everywhere, keeps its own albedo: the trust is relative to the scan's opaque parts
+    a = torch.rand(1, 3, 32, 32) * 0.8 + 0.1
+    o = torch.full((1, 1, 32, 32), 0.3)
+    assert torch.allclose(albedo_from_delit((a * o) ** (1 / 2.2), o, 2.2), a, atol=1e-5)
+
+
 def test_discriminator_input_stacks_scan_and_maps():
     """The conditional discriminator sees 10 channels in [-1, 1]: scan (3), normal (3) and four scalar maps."""
     maps = {"normal": normal_from_square(torch.zeros(1, 2, 4, 4)), **{k: torch.ones(1, 1, 4, 4)

@@ -29,6 +29,7 @@ import torch
 import torch.nn as nn
 
 from matforge.errors import UserError
+from matforge.imaging import push_pull_fill
 from matforge.methods.flatbed.blocks import orthogonal_init_
 from matforge.methods.flatbed.config import NetworkConfig
 from matforge.methods.flatbed.generators import UNetDecoder, UNetEncoder, pad_to_multiple
@@ -41,6 +42,9 @@ DISCRIMINATOR_CHANNELS = 10
 
 #: Below this estimated opacity the albedo is not divided by it (the pixel is a hole).
 MIN_OPACITY = 0.05
+#: A = I_d^γ / O is trusted from the scan's 90th opacity percentile (at most this) down to three quarters of
+#: that; below, the albedo is blended with the surrounding material's (:func:`albedo_from_delit`).
+TRUSTED_OPACITY = 0.8
 
 
 def square_to_disc(x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -148,11 +152,25 @@ def albedo_from_delit(delit: torch.Tensor, opacity: torch.Tensor, gamma: float) 
     """Linear diffuse albedo A from the delighting output.
 
     The simulated diffuse scan is (O · A + specular haze)^(1/γ) of the reference scanner
-    (:data:`~.scanners.DIFFUSE_REFERENCE`), so A ≈ delit^γ / O; where O < :data:`MIN_OPACITY` (holes)
-    the division is skipped. Clamped to [0, 1].
+    (:data:`~.scanners.DIFFUSE_REFERENCE`), so A ≈ delit^γ / O where the layer is opaque. In a hole the
+    albedo is not observed at all, and where the layer is much thinner than the scan's opaque parts (holes
+    and their rims) the division amplifies whatever the delit scan still shows of the lid; there the
+    albedo is the surrounding material's, filled in by :func:`~matforge.imaging.push_pull_fill`. The
+    confidence in the division rises smoothly from 0 at three quarters of the trusted opacity T to 1 at T,
+    the scan's 90th opacity percentile but at most :data:`TRUSTED_OPACITY`: relative, so that a layer that
+    is thin everywhere (a veil) keeps its own albedo. The lid can only add light to what the delit scan shows, so
+    the fill only ever lowers the division's albedo: where the division is darker than the surroundings
+    (holes over a black lid), O · A stays what the scan shows. Clamped to [0, 1].
     """
     linear = delit.clamp(0.0, 1.0) ** gamma
-    return (linear / opacity.clamp_min(MIN_OPACITY)).clamp(0.0, 1.0)
+    direct = (linear / opacity.clamp_min(MIN_OPACITY)).clamp(0.0, 1.0)
+    step = max(1, round((opacity.numel() / 2 ** 20) ** 0.5))    # torch.quantile takes at most 2^24 values
+    trusted = opacity[..., ::step, ::step].flatten(1).quantile(0.9, dim=1).clamp(2 * MIN_OPACITY, TRUSTED_OPACITY)
+    t = ((opacity / trusted.view(-1, 1, 1, 1) - 0.75) / 0.25).clamp(0.0, 1.0)
+    confidence = t * t * (3.0 - 2.0 * t)
+    if bool((confidence >= 1.0).all()):
+        return direct
+    return torch.minimum(direct, push_pull_fill(direct, confidence)).clamp(0.0, 1.0)
 
 
 def discriminator_input(scan: torch.Tensor, maps: dict[str, torch.Tensor]) -> torch.Tensor:
