@@ -239,3 +239,20 @@ def test_learned_start_has_its_contrast_equalised(leather):
     cfg = StationaryConfig(iterations=0, relief_prior="learned")
     assert spread(stationary_maps(photo, settings=PAPER, config=cfg)) < spread(
         stationary_maps(photo, settings=PAPER, config=dataclasses.replace(cfg, equalise_base=False)))
+
+
+def test_the_tilt_group_leans_the_normals_and_only_when_fitted(leather):
+    """The default capture fits no tilt (``extra["tilt"]`` is 0); with the ``"tilt"`` group the fitted slope is
+    what the normal map leans by (its mean slope, beside the height's own), and the height does not carry it."""
+    _, photo = leather
+    plain = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=20))
+    assert plain.extra["tilt"] == [0.0, 0.0]
+    cfg = StationaryConfig(iterations=20, fitted=("diffuse", "relief_detail", "specular", "roughness", "tilt"))
+    tilted = stationary_maps(photo, settings=PAPER, config=cfg)
+    t = torch.tensor(tilted.extra["tilt"])
+    assert float(t.abs().max()) > 1e-4
+    slope = (tilted.normal[:, :2] / tilted.normal[:, 2:3]).mean((0, 2, 3))
+    own = (plain.normal[:, :2] / plain.normal[:, 2:3]).mean((0, 2, 3))
+    assert torch.allclose(slope - own, t.to(slope.dtype), atol=0.02)
+    strong = stationary_maps(photo, settings=PAPER, config=dataclasses.replace(cfg, lambda_tilt=1e4))
+    assert float(torch.tensor(strong.extra["tilt"]).abs().max()) < float(t.abs().max())

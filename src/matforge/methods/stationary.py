@@ -51,7 +51,7 @@ import torch
 import torch.nn.functional as F
 
 from matforge.errors import UserError
-from matforge.materials.maps import MaterialMaps, height_to_normal, linear_to_srgb, luminance
+from matforge.materials.maps import MaterialMaps, height_to_normal, linear_to_srgb, luminance, normalize
 from matforge.methods.heuristic import CLIP_LEVEL, HEIGHT_RELIEF, flat_terms, heuristic_maps
 from matforge.render.flash import PAPER, RenderSettings, light_and_view, shade, surface_points
 
@@ -60,8 +60,10 @@ RELIEF_PRIORS = ("learned", "heuristic", "both")
 #: The parameter groups the fit can optimise (:attr:`StationaryConfig.fitted`): the per-pixel diffuse,
 #: the gain on the starting height (the learned prior's; the heuristic's with ``relief_prior="heuristic"``),
 #: the gain of the heuristic's height beside the learned one (``"both"``), the per-pixel height correction,
-#: the global specular and roughness. A group left out keeps its base value (ablations: what each adds).
-FIT_GROUPS = ("diffuse", "relief_gain", "heuristic_gain", "relief_detail", "specular", "roughness")
+#: the global specular and roughness, and the global tilt (the mean normal's slope: baked normal maps of
+#: real sets can lean as a whole, which no periodic height can). A group left out keeps its base value
+#: (ablations: what each adds).
+FIT_GROUPS = ("diffuse", "relief_gain", "heuristic_gain", "relief_detail", "specular", "roughness", "tilt")
 #: What the default capture fits: everything but the relief's gains. Fitted, the gains shrink the prior's
 #: relief wherever its shape is not the photo's (a smaller wrong relief mis-renders the highlight less),
 #: down to a tenth on strongly bumped sets (notes/relief.md); the per-pixel correction stays free.
@@ -77,6 +79,7 @@ LAMBDA_STATIONARY = 1.0
 LAMBDA_BASE = 1.0
 LAMBDA_HEIGHT = 100.0
 LAMBDA_JOINT = 1.0
+LAMBDA_TILT = 0.0
 
 
 @dataclass(frozen=True)
@@ -99,6 +102,8 @@ class StationaryConfig:
             (:func:`equalise_contrast`): the heuristic's height is most contrasted under the highlight,
             the learned prior's least.
         lambda_joint: weight of :func:`joint_stationarity_loss` (the shape of the detail, not only its size).
+        lambda_tilt: weight of an L2 penalty on the fitted tilt (the mean normal's slope, when ``"tilt"``
+            is in ``fitted``): real normal maps rarely lean, so a lean needs the photo's evidence.
         free_highlight: L_base holds the diffuse only where the base's fit sees no highlight (weight
             (1 - share)², share = the fitted lobe's part of the pixel); everywhere alike when False.
         coarse_side, coarse_share: photos larger than ``coarse_side`` take the first ``coarse_share``
@@ -124,6 +129,7 @@ class StationaryConfig:
     free_highlight: bool = True
     equalise_base: bool = True
     lambda_joint: float = LAMBDA_JOINT
+    lambda_tilt: float = LAMBDA_TILT
     deshade: bool = True
     heuristic_mix: float = 0.5
     coarse_side: int | None = 512
@@ -341,6 +347,7 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
                              requires_grad=z_h is not None and "heuristic_gain" in fitted),
         "spec": torch.tensor(math.log(s_g / (1 - s_g)), device=dev, dtype=dt, requires_grad="specular" in fitted),
         "rough": torch.tensor(math.log(r_g / (1 - r_g)), device=dev, dtype=dt, requires_grad="roughness" in fitted),
+        "tilt": torch.zeros(2, device=dev, dtype=dt, requires_grad="tilt" in fitted),
     }
     deshade = config.deshade and "flat_diffuse" in base.extra
     if deshade:
@@ -353,8 +360,9 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         with torch.no_grad():
             params["diffuse"].copy_(state["diffuse_offset"] + (0.0 if deshade else d_base))
             params["dz"].copy_(state["dz"])
-            for k in ("log_gain", "h_gain", "spec", "rough"):
-                params[k].copy_(state[k])
+            for k in ("log_gain", "h_gain", "spec", "rough", "tilt"):
+                if k in state:
+                    params[k].copy_(state[k])
     opt = torch.optim.Adam([p for p in params.values() if p.requires_grad], lr=config.lr)
 
     def current() -> dict[str, torch.Tensor]:
@@ -362,6 +370,10 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         if z_h is not None:
             z = z + params["h_gain"] * z_h
         normal = height_to_normal(z, scale=1.0)
+        if params["tilt"].requires_grad:
+            # the tilt is a slope added to the relief's (x right, y up), not a plane in the height
+            t = params["tilt"].view(1, 2, 1, 1)
+            normal = normalize(torch.cat([normal[:, :2] / normal[:, 2:3] + t, torch.ones_like(z)], dim=1))
         if deshade:
             cos = (normal * l_dir).sum(dim=1, keepdim=True).clamp_min(0.05)
             diffuse = torch.sigmoid(_logit(flat_d * l_dir[:, 2:3] / cos) + params["diffuse"])
@@ -384,6 +396,7 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
                                 roughness=m["roughness"].contiguous().clone(), normal=m["normal"], height=height,
                                 extra={"method": "stationary", "settings": settings.to_dict(), "height_scale": span,
                                        "relief_gain": float(params["log_gain"].exp()) * config.relief,
+                                       "tilt": [float(v) for v in params["tilt"]],
                                        "fit": torch.tensor([[a_fit, float(torch.sigmoid(params["spec"])),
                                                              float(torch.sigmoid(params["rough"]))]])})
 
@@ -404,7 +417,7 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         l_base = (base_weight * (params["diffuse"] - (0.0 if deshade else d_base)) ** 2).mean()
         l_height = (params["dz"] ** 2).mean()
         loss = (l_render + config.lambda_stationary * l_stat + config.lambda_base * l_base
-                + config.lambda_height * l_height)
+                + config.lambda_height * l_height + config.lambda_tilt * (params["tilt"] ** 2).sum())
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
