@@ -30,7 +30,7 @@ import torch
 from matforge.eval.metrics import render_errors
 from matforge.eval.suites import _simulate, fetch_debian_package, procedural
 from matforge.materials.maps import MaterialMaps, normalize
-from matforge.methods.relief.data import texture_set_material, texture_set_pairs
+from matforge.materials.texture_sets import texture_set_material, texture_set_pairs
 from matforge.methods.stationary import DEFAULT_FITTED, StationaryConfig, stationary_maps
 from matforge.render.flash import PAPER
 
@@ -93,7 +93,7 @@ def main() -> None:
     cases = redeclipse_cases(args) if args.source == "redeclipse" else procedural_cases(args)
     rows = []
     for case, slope in cases:
-        def rmse(config: StationaryConfig) -> tuple[float, list[float]]:
+        def rmse(config: StationaryConfig, case=case) -> tuple[float, list[float]]:
             m = stationary_maps(case.photo, settings=case.settings, config=config)
             err = render_errors(m, case.maps, case.settings, lpips_net=None)["mean/rmse_srgb"]
             return err, m.extra.get("tilt", [0.0, 0.0])

@@ -14,7 +14,7 @@ LAYERS = [
     ["_version", "errors", "_callable"],
     ["devices", "threads", "progress"],
     ["materials.maps"],
-    ["materials.procedural", "materials.derived", "imaging", "quilting", "perceptual"],
+    ["materials.procedural", "materials.derived", "materials.texture_sets", "imaging", "quilting", "perceptual"],
     ["render"],
     ["io"],
     ["simulation"],

@@ -421,6 +421,22 @@ def scan(
     typer.echo(f"wrote {out}")
 
 
+def _texture_set_folder(texture_set: str | None) -> Path | None:
+    """``--texture-set``: 'redeclipse' (Debian's redeclipse-data, fetched from the package registry and
+    cached), a folder of texture sets, or None."""
+    if texture_set is None:
+        return None
+    if texture_set == "redeclipse":
+        from matforge.eval.suites import fetch_debian_package
+
+        return fetch_debian_package("redeclipse-data", ["usr/share/games/redeclipse/data/*.jpg",
+                                                         "usr/share/games/redeclipse/data/*.png"])
+    textures = Path(texture_set)
+    if not textures.is_dir():
+        raise UserError(f"--texture-set {texture_set}: no such folder; give 'redeclipse' or a folder of texture sets")
+    return textures
+
+
 def train_scan(
     out: Path = typer.Option(..., "-o", "--out", help="Run folder (data, checkpoints, model.safetensors)."),
     data: Optional[Path] = typer.Option(None, help="Simulated data folder (default OUT/data; made once)."),
@@ -439,13 +455,17 @@ def train_scan(
     backlit_p: Optional[float] = typer.Option(None, help="Override the preset's share of estimator samples given "
                                                          "the back-lit scan (0: scans alone; 1: scans with a "
                                                          "back-lit scan only)."),
+    texture_set: Optional[str] = typer.Option(None, help="Real texture sets (colour + normal map) to add as opaque "
+                                                         "layers: 'redeclipse' (Debian's redeclipse-data, 862 MB, "
+                                                         "fetched and cached) or a folder of them."),
 ) -> None:
     """Train the flatbed-scan delighting and SVBSDF networks on simulated scans."""
     from matforge.methods.flatbed.train import train_command
 
     path = train_command(out, data, preset_name=preset, stage=stage, steps=steps, batch=batch,
                          materials=materials, matsynth=str(matsynth) if matsynth else None, nproc=nproc,
-                         resume=resume, device=device, delighting_from=delighting_from, backlit_p=backlit_p)
+                         resume=resume, device=device, delighting_from=delighting_from, backlit_p=backlit_p,
+                         textures=_texture_set_folder(texture_set))
     typer.echo(f"wrote {path}")
 
 
@@ -487,16 +507,7 @@ def train_relief(
         except ValueError:
             raise UserError(f"--widths {widths!r}: give channel counts separated by commas, e.g. 16,32,48,64") from None
     cfg = dataclasses.replace(SHIP, **changes)
-    textures = None
-    if texture_set == "redeclipse":
-        from matforge.eval.suites import fetch_debian_package
-
-        textures = fetch_debian_package("redeclipse-data", ["usr/share/games/redeclipse/data/*.jpg",
-                                                            "usr/share/games/redeclipse/data/*.png"])
-    elif texture_set is not None:
-        textures = Path(texture_set)
-        if not textures.is_dir():
-            raise UserError(f"--texture-set {texture_set}: no such folder; give 'redeclipse' or a folder of texture sets")
+    textures = _texture_set_folder(texture_set)
     with progress_bar("relief prior") as bar:
         task = bar.add_task("", total=cfg.steps)
         path = train(cfg, out, resume=resume, progress=lambda i, n: bar.update(task, completed=i),

@@ -121,3 +121,27 @@ def test_missing_data_is_a_user_error(tmp_path):
     with pytest.raises(UserError, match="generate"):
         ScanDataset(tmp_path, None)
     assert not (tmp_path / INDEX_NAME).exists()
+
+
+def test_texture_sets_join_the_data_as_opaque_layers(tmp_path):
+    """Real texture sets (an image beside its ``_n`` normal map) are rendered as opaque layers (O = 1, T = 0)
+    after the procedural materials; a pair whose "normal map" is no normal map is skipped, and a folder
+    without any set is a user error."""
+    sets = tmp_path / "sets"
+    sets.mkdir()
+    n = normalize(torch.tensor([0.2, -0.1, 1.0]).view(1, 3, 1, 1)).expand(1, 3, 24, 24)[0]
+    write_png(sets / "rock.png", torch.rand(3, 24, 24) * 0.2)             # dark texture, not holes
+    write_png(sets / "rock_n.png", encode_normal(n))
+    write_png(sets / "decal.png", torch.rand(3, 24, 24))
+    write_png(sets / "decal_n.png", torch.zeros(3, 24, 24))               # points into the surface
+    index = read_index(generate_dataset(tmp_path / "data", DataConfig(materials=1, size=16, scanners_per_material=1),
+                                        textures=sets).parent)
+    assert index["materials"] == 2
+    with safe_open(str(tmp_path / "data" / index["shards"][0]["file"]), framework="pt") as f:
+        meta = json.loads(f.metadata()["materials"])
+        opacity, transmittance = f.get_tensor("opacity")[1], f.get_tensor("transmittance")[1]
+    assert [m["source"] for m in meta] == ["procedural", "texture-set"] and meta[1]["colour"].endswith("rock.png")
+    assert bool((opacity == 1).all()) and bool((transmittance == 0).all())
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(UserError, match="no texture set"):
+        generate_dataset(tmp_path / "data2", DataConfig(materials=1, size=16), textures=tmp_path / "empty")

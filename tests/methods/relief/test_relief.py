@@ -139,7 +139,8 @@ def test_texture_sets_pair_colour_and_normal_maps(tmp_path):
 
     from matforge.materials.maps import encode_normal, opengl_to_directx
     from matforge.materials.procedural import preset
-    from matforge.methods.relief.data import TEXTURE_REPEATS, texture_set_material, texture_set_pairs
+    from matforge.materials.texture_sets import texture_set_material, texture_set_pairs
+    from matforge.methods.relief.data import TEXTURE_REPEATS
 
     maps = preset("brown_leather", 64, seed=0)
 

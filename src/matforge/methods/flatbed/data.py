@@ -1,7 +1,8 @@
 """The flatbed training data: simulated scans of SVBSDFs, generated once to disk and streamed.
 
 Materials come from the procedural families (:mod:`~.families`) and, optionally, from folders in the
-MatSynth layout (:func:`load_matsynth_material`). Each material is scanned by
+MatSynth layout (:func:`load_matsynth_material`) and from real texture sets (colour image + normal map,
+:func:`~matforge.materials.texture_sets.texture_set_pairs`; read as opaque layers, :func:`texture_set_layer`). Each material is scanned by
 ``scanners_per_material`` random scanners (:func:`~.scanners.random_scanner`: a directional and a
 back-lit scan each) and once by the diffuse reference scanner, then stored with its maps.
 
@@ -11,7 +12,8 @@ On disk (``generate_dataset``)::
         shard_00000.safetensors   scan (N, K, 3, S, S), backlit_scan (N, K, 3, S, S), diffuse_scan (N, 3, S, S),
                                   diffuse (N, 3, S, S) linear albedo, normal (N, 3, S, S) OpenGL,
                                   specular, roughness, opacity, transmittance (N, 1, S, S); float16;
-                                  metadata "materials": JSON list of {source, family | folder, seed, scanners}
+                                  metadata "materials": JSON list of {source, family | folder | colour,
+                                  seed, scanners}
         ...
         index.json                written last: an interrupted generation leaves no index
 
@@ -40,6 +42,7 @@ from matforge.errors import UserError
 from matforge.io.atomic import atomic_path, atomic_write_text
 from matforge.io.images import read_image
 from matforge.materials.maps import MaterialMaps, decode_normal, luminance, normalize, srgb_to_linear
+from matforge.materials.texture_sets import texture_set_material, texture_set_pairs
 from matforge.methods.flatbed.augment import augment_sample, sample_generator
 from matforge.methods.flatbed.config import AugmentConfig, DataConfig
 from matforge.methods.flatbed.families import ALL_FAMILIES, generate_material
@@ -141,9 +144,24 @@ def load_matsynth_material(folder: str | os.PathLike, size: int) -> MaterialMaps
 # ---------------------------------------------------------------------------------------------
 # generation
 # ---------------------------------------------------------------------------------------------
-def _material(source: dict, size: int) -> MaterialMaps:
+def texture_set_layer(colour: str | os.PathLike, normal: str | os.PathLike, size: int, seed: int) -> MaterialMaps | None:
+    """A real texture set as an opaque thin layer: its colour as albedo, its normal map, a random uniform
+    specular and roughness (:func:`~matforge.materials.texture_sets.texture_set_material`), opacity 1 and
+    no transmittance; None when the files cannot be read or the map is no normal map. Real opaque textures
+    are what teach the estimator that dark texture is not a hole."""
+    maps = texture_set_material(Path(colour), Path(normal), size, torch.Generator().manual_seed(seed))
+    if maps is None:
+        return None
+    ones = torch.ones_like(maps.roughness)
+    return MaterialMaps(diffuse=maps.diffuse, specular=maps.specular, roughness=maps.roughness, normal=maps.normal,
+                        opacity=ones, transmittance=torch.zeros_like(ones), extra=maps.extra)
+
+
+def _material(source: dict, size: int) -> MaterialMaps | None:
     if source["source"] == "matsynth":
         return load_matsynth_material(source["folder"], size)
+    if source["source"] == "texture-set":
+        return texture_set_layer(source["colour"], source["normal"], size, source["seed"])
     return generate_material(source["family"], size, source["seed"])
 
 
@@ -163,9 +181,11 @@ def _render(maps: MaterialMaps, index: int, cfg: DataConfig) -> tuple[dict[str, 
 
 def generate_dataset(out_dir: str | os.PathLike, cfg: DataConfig, matsynth_root: str | os.PathLike | None = None,
                      families: tuple[str, ...] = ALL_FAMILIES, overwrite: bool = False,
-                     progress: Callable[[int, int], None] | None = None) -> Path:
-    """Render ``cfg.materials`` procedural materials (families in turn, seeds from ``cfg.seed``) and every
-    MatSynth folder under ``matsynth_root`` into shards; returns the path of ``index.json``.
+                     progress: Callable[[int, int], None] | None = None,
+                     textures: str | os.PathLike | None = None) -> Path:
+    """Render ``cfg.materials`` procedural materials (families in turn, seeds from ``cfg.seed``), every
+    MatSynth folder under ``matsynth_root`` and every texture set under ``textures`` (pairs that are no
+    readable colour + normal map are skipped) into shards; returns the path of ``index.json``.
 
     ``progress(done, total)`` is called after each material.
     """
@@ -179,6 +199,12 @@ def generate_dataset(out_dir: str | os.PathLike, cfg: DataConfig, matsynth_root:
                for i in range(cfg.materials)]
     if matsynth_root is not None:
         sources += [{"source": "matsynth", "folder": str(f)} for f in find_matsynth_materials(matsynth_root)]
+    if textures is not None:
+        pairs = texture_set_pairs(textures)
+        if not pairs:
+            raise UserError(f"{textures} holds no texture set (an image X beside a normal map X_n or X_nm)")
+        sources += [{"source": "texture-set", "colour": str(c), "normal": str(n), "seed": cfg.seed * 100_003 + k}
+                    for k, (c, n) in enumerate(pairs)]
     if not sources:
         raise UserError("the data set would be empty; ask for some procedural materials or give MatSynth folders")
     out.mkdir(parents=True, exist_ok=True)
@@ -187,18 +213,22 @@ def generate_dataset(out_dir: str | os.PathLike, cfg: DataConfig, matsynth_root:
         chunk = sources[start:start + cfg.shard_size]
         rendered, meta = [], []
         for i, source in enumerate(chunk, start):
-            sample, scanners = _render(_material(source, cfg.size), i, cfg)
-            rendered.append(sample)
-            meta.append({**source, "scanners": scanners})
+            maps = _material(source, cfg.size)
+            if maps is not None:
+                sample, scanners = _render(maps, i, cfg)
+                rendered.append(sample)
+                meta.append({**source, "scanners": scanners})
             if progress is not None:
                 progress(i + 1, len(sources))
+        if not rendered:
+            continue
         tensors = {k: torch.stack([r[k] for r in rendered]).to(torch.float16).contiguous() for k in rendered[0]}
         name = f"shard_{len(shards):05d}.safetensors"
         with atomic_path(out / name, overwrite=True) as tmp:
             save_file(tensors, str(tmp), metadata={"format": FORMAT, "materials": json.dumps(meta)})
-        shards.append({"file": name, "materials": len(chunk)})
+        shards.append({"file": name, "materials": len(rendered)})
     index = {"format": FORMAT, "size": cfg.size, "native_ppi": cfg.native_ppi,
-             "scanners_per_material": cfg.scanners_per_material, "materials": len(sources),
+             "scanners_per_material": cfg.scanners_per_material, "materials": sum(s["materials"] for s in shards),
              "config": {k: getattr(cfg, k) for k in cfg.__dataclass_fields__}, "shards": shards}
     return atomic_write_text(out / INDEX_NAME, json.dumps(index, indent=2) + "\n", overwrite=True)
 

@@ -460,19 +460,21 @@ def _stage_worker(cfg_dict: dict, data_dir: str, out_dir: str, resume: bool, dev
           delighting=delighting)
 
 
-def _generate(data_dir: Path, cfg: TrainConfig, matsynth: str | None) -> None:
+def _generate(data_dir: Path, cfg: TrainConfig, matsynth: str | None, textures: str | None = None) -> None:
     def progress(done: int, total: int) -> None:
         if done == total or done % max(1, total // 10) == 0:
             print(f"data: {done}/{total} materials rendered", flush=True)
 
-    print(f"data: rendering {cfg.data.materials} materials into {data_dir}", flush=True)
-    generate_dataset(data_dir, cfg.data, matsynth_root=matsynth, progress=progress)
+    print(f"data: rendering {cfg.data.materials} materials into {data_dir}"
+          + (f", and the texture sets of {textures}" if textures else ""), flush=True)
+    generate_dataset(data_dir, cfg.data, matsynth_root=matsynth, progress=progress, textures=textures)
 
 
 def train_command(out_dir: str | os.PathLike, data_dir: str | os.PathLike | None = None, *, preset_name: str = "small",
                   stage: str = "all", steps: int | None = None, batch: int | None = None, materials: int | None = None,
                   matsynth: str | None = None, nproc: int = 1, resume: bool = False, device: str = "auto",
-                  delighting_from: str | None = None, backlit_p: float | None = None) -> Path:
+                  delighting_from: str | None = None, backlit_p: float | None = None,
+                  textures: str | os.PathLike | None = None) -> Path:
     """``matforge train-scan``: simulate a data set (once) and train the delighting and estimator models.
 
     Args:
@@ -490,6 +492,8 @@ def train_command(out_dir: str | os.PathLike, data_dir: str | os.PathLike | None
             instead of training one, and train the estimator alone on M_D's outputs.
         backlit_p: override the preset's share of estimator samples given the back-lit scan (0: a model
             for scans alone; 1: a model for scans with a back-lit scan only).
+        textures: a folder of real texture sets (colour image + normal map) to add to the data as opaque
+            layers (:func:`~.data.texture_set_layer`).
 
     Returns the path of ``model.safetensors`` (written once both stages have weights).
     """
@@ -503,6 +507,7 @@ def train_command(out_dir: str | os.PathLike, data_dir: str | os.PathLike | None
         stages = ("estimator",)
     if nproc < 1:
         raise UserError(f"nproc must be at least 1, got {nproc}")
+    textures = None if textures is None else str(textures)
     overrides = {k: v for k, v in (("steps", steps), ("batch", batch), ("backlit_p", backlit_p)) if v is not None}
     cfgs = {}
     for s in stages:
@@ -523,7 +528,7 @@ def train_command(out_dir: str | os.PathLike, data_dir: str | os.PathLike | None
         ctx = ddp.init_distributed(device)
         try:
             if ctx.is_main and not (data / "index.json").is_file():
-                _generate(data, first, matsynth)
+                _generate(data, first, matsynth, textures)
             ddp.barrier(ctx)
             for s in stages:
                 train(cfgs[s], data, out / s, resume=resume, ctx=ctx, verbose=True, delighting=out / "delighting")
@@ -533,7 +538,7 @@ def train_command(out_dir: str | os.PathLike, data_dir: str | os.PathLike | None
             return out / MODEL_NAME
     else:
         if not (data / "index.json").is_file():
-            _generate(data, first, matsynth)
+            _generate(data, first, matsynth, textures)
         read_index(data)
         for s in stages:
             if nproc > 1:
@@ -565,11 +570,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--device", default="auto")
     p.add_argument("--delighting-from")
     p.add_argument("--backlit-p", type=float)
+    p.add_argument("--textures", help="a folder of texture sets (colour + normal map) to add")
     a = p.parse_args(argv)
     try:
         train_command(a.out, a.data, preset_name=a.preset, stage=a.stage, steps=a.steps, batch=a.batch,
                       materials=a.materials, matsynth=a.matsynth, nproc=a.nproc, resume=a.resume, device=a.device,
-                      delighting_from=a.delighting_from, backlit_p=a.backlit_p)
+                      delighting_from=a.delighting_from, backlit_p=a.backlit_p, textures=a.textures)
     except UserError as e:
         print(f"error: {e}", file=sys.stderr)
         raise SystemExit(2) from None
