@@ -142,6 +142,8 @@ def test_texture_sets_join_the_data_as_opaque_layers(tmp_path):
         opacity, transmittance = f.get_tensor("opacity")[1], f.get_tensor("transmittance")[1]
     assert [m["source"] for m in meta] == ["procedural", "texture-set"] and meta[1]["colour"].endswith("rock.png")
     assert bool((opacity == 1).all()) and bool((transmittance == 0).all())
+    items = ScanDataset(tmp_path / "data", augment=None)
+    assert [items.brdf_known(i) for i in range(len(items))] == [True, False]   # a texture set has no roughness
     (tmp_path / "empty").mkdir()
     with pytest.raises(UserError, match="no texture set"):
         generate_dataset(tmp_path / "data2", DataConfig(materials=1, size=16), textures=tmp_path / "empty")

@@ -99,3 +99,24 @@ def test_style_loss_is_lpips_alexnet_per_map():
     a, b = _maps(0, 32), _maps(1, 32)
     assert style_loss(a, a, lpips).item() == pytest.approx(0.0, abs=1e-6)
     assert style_loss(a, b, lpips).item() > 0.01
+
+
+def test_samples_without_known_brdf_leave_specular_and_roughness_out():
+    """``brdf_known`` 0 (a texture set's random specular and roughness) takes those two maps out of the L1 and
+    frequency terms for that sample; the other maps, and the known samples, are scored as before; with no
+    known sample the terms are zero but still reach the heads."""
+    pred = {k: torch.cat([a, b]) for (k, a), b in zip(_maps(0).items(), _maps(2).values())}
+    target = {k: torch.cat([a, b]) for (k, a), b in zip(_maps(1).items(), _maps(3).values())}
+    for k in ("specular", "roughness"):
+        target[k][1] = 1.0 - target[k][1]          # the unknown sample's "truth" is something else
+    w = LossWeights(style=0.0)
+    first = {k: v[:1] for k, v in pred.items()}, {k: v[:1] for k, v in target.items()}
+    _, parts = estimator_loss(pred, {**target, "brdf_known": torch.tensor([1.0, 0.0])}, w)
+    _, alone = estimator_loss(*first, w)
+    _, full = estimator_loss(pred, target, w)
+    assert parts["roughness"].item() == pytest.approx(alone["roughness"].item(), rel=1e-6)
+    assert parts["opacity"].item() == pytest.approx(full["opacity"].item(), rel=1e-6)
+    p = {k: v.clone().requires_grad_(True) for k, v in pred.items()}
+    total, none = estimator_loss(p, {**target, "brdf_known": torch.zeros(2)}, w)
+    total.backward()
+    assert none["roughness"].item() == 0.0 and p["roughness"].grad is not None

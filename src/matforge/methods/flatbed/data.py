@@ -305,11 +305,21 @@ class ScanDataset(Dataset):
         sample["normal"] = normalize(sample["normal"], dim=0)
         return sample
 
+    def brdf_known(self, i: int) -> bool:
+        """Whether item ``i``'s specular and roughness are the material's own: a texture set has neither
+        (:func:`texture_set_layer` gives it random constants its scan cannot tell)."""
+        name, j = self.locations[i // self.k]
+        key = "_meta:" + name
+        if key not in self._handles:
+            self._handles[key] = json.loads(self._file(name).metadata()["materials"])
+        return self._handles[key][j].get("source") != "texture-set"
+
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         sample = self.raw(i)
         if self.augment is not None:
             sample = augment_sample(sample, self.augment, sample_generator(self.seed, self.epoch, i), self.native_ppi)
         sample["index"] = torch.tensor(i)
+        sample["brdf_known"] = torch.tensor(float(self.brdf_known(i)))
         return sample
 
 

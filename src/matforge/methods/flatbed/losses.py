@@ -23,6 +23,8 @@ from matforge.methods.flatbed.config import LossWeights
 L1_MAPS = ("specular", "roughness", "transmittance", "opacity")
 #: Every predicted map (the style and frequency losses run on all of them).
 PREDICTED_MAPS = ("normal", "specular", "roughness", "opacity", "transmittance")
+#: The maps a texture set does not give (``target["brdf_known"]`` in :func:`estimator_loss`).
+BRDF_MAPS = ("specular", "roughness")
 
 
 def l1(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
@@ -88,15 +90,29 @@ def estimator_loss(pred: dict[str, torch.Tensor], target: dict[str, torch.Tensor
     """The estimator's total loss L_G (module docstring) and its unweighted parts.
 
     ``adversarial`` is the generator's U-Net GAN loss (or None); ``lpips`` the style network (or None).
+    ``target["brdf_known"]`` ``(B,)``, when given, marks the samples whose specular and roughness are
+    known: the others (texture sets, which have neither) leave those two maps out of the L1 and frequency
+    terms.
     """
     parts = {"angular": angular_loss(pred["normal"], target["normal"])}
     total = weights.angular * parts["angular"]
     m = weights.target_margin
+    known = target.get("brdf_known")
+    known = None if known is None or bool((known > 0.5).all()) else known > 0.5
+
+    def pair(name: str) -> tuple[torch.Tensor, torch.Tensor] | None:
+        if known is None or name not in BRDF_MAPS:
+            return pred[name], target[name]
+        return (pred[name][known], target[name][known]) if bool(known.any()) else None
+
     for name in L1_MAPS:
-        parts[name] = l1(pred[name], target[name].clamp(m, 1.0 - m) if m > 0 else target[name])
+        pt = pair(name)
+        # with no known sample the term is a zero that keeps the head in the graph (DDP wants every gradient)
+        parts[name] = (l1(pt[0], pt[1].clamp(m, 1.0 - m) if m > 0 else pt[1]) if pt is not None
+                       else 0.0 * pred[name].sum())
         total = total + getattr(weights, name) * parts[name]
     if weights.frequency > 0:
-        parts["frequency"] = sum(frequency_loss(pred[k], target[k]) for k in PREDICTED_MAPS)
+        parts["frequency"] = sum(frequency_loss(*pt) for pt in map(pair, PREDICTED_MAPS) if pt is not None)
         total = total + weights.frequency * parts["frequency"]
     if lpips is not None and weights.style > 0:
         parts["style"] = style_loss(pred, target, lpips)

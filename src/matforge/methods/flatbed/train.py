@@ -205,6 +205,8 @@ class EstimatorStage(_Stage):
         cfg, w = self.cfg, self.cfg.losses
         scan = batch["scan"]
         target = {k: batch[k] for k in PREDICTED_MAPS}
+        if "brdf_known" in batch:
+            target["brdf_known"] = batch["brdf_known"]
         albedo = self.albedo_image(scan, batch["diffuse_scan"])
         if self.takes_backlit:
             given = self.backlit_given(batch["index"], step).to(scan.device)
