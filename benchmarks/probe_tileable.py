@@ -60,7 +60,8 @@ def main() -> None:
         maps = stationary_maps(case.photo, settings=case.settings)
         variants = {"captured": maps, "all": make_tileable(maps), "normal of height": normal_of_height(maps)}
         variants.update({f"only {k}": only(maps, k) for k in maps.names()})
-        variants["true diffuse"] = MaterialMaps(**{**dict(maps.items()), "diffuse": case.maps.diffuse}, extra=maps.extra)
+        variants["true diffuse"] = MaterialMaps(**{**dict(maps.items()), "diffuse": case.maps.diffuse},
+                                                extra=maps.extra)
         tilted = stationary_maps(case.photo, settings=case.settings,
                                  config=StationaryConfig(fitted=DEFAULT_FITTED + ("tilt",)))
         variants.update({"tilt": tilted, "tilt, all": make_tileable(tilted)})

@@ -106,7 +106,8 @@ def main() -> None:
             row[f"fitted_slope_{lam:g}"] = float(torch.tensor(tilt).norm())
         rows.append(row)
         print(f"{name:24s} slope {slope:.3f} no tilt {row['no_tilt']:.4f} | "
-              + " ".join(f"λ{lam:g} {row[f'tilt_{lam:g}']:.4f} ({row[f'fitted_slope_{lam:g}']:.3f})" for lam in lambdas),
+              + " ".join(f"λ{lam:g} {row[f'tilt_{lam:g}']:.4f} ({row[f'fitted_slope_{lam:g}']:.3f})"
+                         for lam in lambdas),
               flush=True)
     summary = {}
     for key in ["no_tilt"] + [f"tilt_{lam:g}" for lam in lambdas]:

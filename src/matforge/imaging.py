@@ -1,5 +1,6 @@
 """Image operations shared by the methods: wide Gaussian blurs, local mean and deviation, hole filling
-(:func:`push_pull_fill`), and the guessed diffuse map of the per-photo GAN (EGSR 2020, paper eq. 4-7), which the heuristic method also builds on.
+(:func:`push_pull_fill`), and the guessed diffuse map of the per-photo GAN (EGSR 2020, paper eq. 4-7),
+which the heuristic method also builds on.
 
 The paper normalises the linear photo X by a strong local mean and standard deviation (after
 [AAL16]) and uses the result as the target of the diffuse map:

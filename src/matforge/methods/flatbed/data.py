@@ -2,9 +2,9 @@
 
 Materials come from the procedural families (:mod:`~.families`) and, optionally, from folders in the
 MatSynth layout (:func:`load_matsynth_material`) and from real texture sets (colour image + normal map,
-:func:`~matforge.materials.texture_sets.texture_set_pairs`; read as opaque layers, :func:`texture_set_layer`). Each material is scanned by
-``scanners_per_material`` random scanners (:func:`~.scanners.random_scanner`: a directional and a
-back-lit scan each) and once by the diffuse reference scanner, then stored with its maps.
+:func:`~matforge.materials.texture_sets.texture_set_pairs`; read as opaque layers, :func:`texture_set_layer`).
+Each material is scanned by ``scanners_per_material`` random scanners (:func:`~.scanners.random_scanner`:
+a directional and a back-lit scan each) and once by the diffuse reference scanner, then stored with its maps.
 
 On disk (``generate_dataset``)::
 
@@ -144,7 +144,8 @@ def load_matsynth_material(folder: str | os.PathLike, size: int) -> MaterialMaps
 # ---------------------------------------------------------------------------------------------
 # generation
 # ---------------------------------------------------------------------------------------------
-def texture_set_layer(colour: str | os.PathLike, normal: str | os.PathLike, size: int, seed: int) -> MaterialMaps | None:
+def texture_set_layer(colour: str | os.PathLike, normal: str | os.PathLike, size: int,
+                      seed: int) -> MaterialMaps | None:
     """A real texture set as an opaque thin layer: its colour as albedo, its normal map, a random uniform
     specular and roughness (:func:`~matforge.materials.texture_sets.texture_set_material`), opacity 1 and
     no transmittance; None when the files cannot be read or the map is no normal map. Real opaque textures

@@ -68,8 +68,9 @@ def train(cfg: ReliefConfig, out_dir: str | os.PathLike, *, resume: bool = False
           log=print, textures: str | os.PathLike | None = None) -> Path:
     """Train (or, ``resume``, go on with) the relief prior in ``out_dir``; returns the model file.
 
-    ``textures``: a folder of texture sets (colour image + normal map pairs, :func:`~matforge.materials.texture_sets.texture_set_pairs`)
-    added to the procedural materials; a resumed run must be given the same folder.
+    ``textures``: a folder of texture sets (colour image + normal map pairs,
+    :func:`~matforge.materials.texture_sets.texture_set_pairs`) added to the procedural materials; a resumed
+    run must be given the same folder.
     """
     source = None if textures is None else str(Path(textures).resolve())
     out = Path(out_dir)
