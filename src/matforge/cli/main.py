@@ -72,6 +72,11 @@ Bits = Annotated[int, typer.Option(help="16 or 8.")]
 Name = Annotated[Optional[str], typer.Option(help=NAME_HELP)]
 PresetExport = Annotated[Optional[str], typer.Option("--preset-export", help=PRESET_HELP)]
 Displacement = Annotated[Optional[float], typer.Option(help=DISPLACEMENT_HELP)]
+#: ``--texture-set`` of the training commands, resolved by :func:`_texture_set_folder`.
+TextureSet = Annotated[Optional[str], typer.Option(help="Real texture sets to add to the procedural materials "
+                                                        "(train-scan: as opaque layers): 'redeclipse' (Debian's "
+                                                        "redeclipse-data, 862 MB, fetched and cached) or a folder "
+                                                        "of X.jpg + X_n.jpg pairs.")]
 MapsDir = Annotated[Path, typer.Argument(metavar="MAPS_DIR", help="A folder of maps written by matforge (with manifest.json).")]
 
 
@@ -455,9 +460,7 @@ def train_scan(
     backlit_p: Optional[float] = typer.Option(None, help="Override the preset's share of estimator samples given "
                                                          "the back-lit scan (0: scans alone; 1: scans with a "
                                                          "back-lit scan only)."),
-    texture_set: Optional[str] = typer.Option(None, help="Real texture sets (colour + normal map) to add as opaque "
-                                                         "layers: 'redeclipse' (Debian's redeclipse-data, 862 MB, "
-                                                         "fetched and cached) or a folder of them."),
+    texture_set: TextureSet = None,
 ) -> None:
     """Train the flatbed-scan delighting and SVBSDF networks on simulated scans."""
     from matforge.methods.flatbed.train import train_command
@@ -484,9 +487,7 @@ def train_relief(
     batch: Optional[int] = typer.Option(None, help="Crops per step (the shipped prior's: 8)."),
     resume: bool = typer.Option(False, help="Continue from the run's checkpoint."),
     threads: Optional[int] = typer.Option(None, help="torch CPU threads."),
-    texture_set: Optional[str] = typer.Option(None, help="Texture sets to add to the procedural materials: "
-                                                         "'redeclipse' (Debian's redeclipse-data, 862 MB, fetched "
-                                                         "and cached) or a folder of X.jpg + X_n.jpg pairs."),
+    texture_set: TextureSet = None,
 ) -> None:
     """Train the relief prior of the default capture on simulated flash photos (the shipped one: with
     --texture-set redeclipse, ~20 minutes on 2 threads)."""
