@@ -297,19 +297,19 @@ def scan_methods(names: list[str], cases: list[ScanCase],
             gan = get("gan", "photo").recover
             out[name] = lambda c, f=gan: _at_scan_size(f(raw_albedo(c.scan), settings=c.scanner.settings()), c.scan)
         else:
-            from matforge.methods.registry import get
+            # One load per bench, not per case: the model is the same for every scan.
+            from matforge.methods.flatbed.infer import estimate
+            from matforge.methods.flatbed.model_io import load_model
 
-            recover = get("flatbed", "scan").recover
-            path = None if name == "flatbed-ship" else model_path
-            if name == "flatbed-backlit":
-                from matforge.methods.flatbed.model_io import load_model
-
-                if not load_model(path, backlit=True).takes_backlit:
+            backlit = name == "flatbed-backlit"
+            model = load_model(None if name == "flatbed-ship" else model_path, backlit=backlit)
+            if backlit:
+                if not model.takes_backlit:
                     raise UserError("flatbed-backlit needs a model trained with back-lit scans (backlit_p > 0, the "
                                     "ship preset); pass one with --model, or leave --model out for the shipped one")
-                out[name] = lambda c, f=recover, path=path: f(c.scan, config=path, backlit=c.backlit)
+                out[name] = lambda c, m=model: estimate(m, c.scan, backlit=c.backlit)[0]
             else:
-                out[name] = lambda c, f=recover, path=path: f(c.scan, config=path)
+                out[name] = lambda c, m=model: estimate(m, c.scan)[0]
     return out
 
 
