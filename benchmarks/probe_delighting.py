@@ -7,7 +7,8 @@ M_D alone (no cycle, no discriminator) trained with the paired L1 to the simulat
 Every 200 steps: the gain-aligned linear albedo RMSE of M_D(scan)^γ against the diffuse target on 26
 unaugmented items of the data, beside the raw scan's. ``--init`` ``ortho`` is the supplementary's
 orthogonal initialisation (the residual starts far from zero), ``zero`` zeroes the last layer so M_D
-starts as the identity.
+starts as the identity. ``--loss gain-l1`` takes the L1 after one least-squares gain per image (a scan
+cannot tell its scanner's exposure, and the albedo measure ignores it).
 """
 
 from __future__ import annotations
@@ -35,12 +36,22 @@ def gained_rmse(pred: torch.Tensor, true: torch.Tensor, mask: torch.Tensor, gamm
     return sum(out) / len(out)
 
 
+def gain_invariant_l1(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    """L1 of ``g · x`` against ``y``, g the least-squares gain of each image (a scale-invariant error, as in
+    Grosse et al. 2009; a gain on encoded values is one on linear values too)."""
+    g = (x * y).sum(dim=(1, 2, 3), keepdim=True) / (x * x).sum(dim=(1, 2, 3), keepdim=True).clamp_min(1e-8)
+    return (g * x - y).abs().mean()
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--data", required=True)
     p.add_argument("--steps", type=int, default=800)
     p.add_argument("--lr", type=float, default=4e-4)
     p.add_argument("--init", choices=("ortho", "zero", "default"), default="zero")
+    p.add_argument("--loss", choices=("l1", "gain-l1"), default="l1",
+                   help="l1: the plain paired L1; gain-l1: the paired L1 after one least-squares gain per image "
+                        "(exposure is unknowable from one scan) plus a tenth of the plain L1 to hold the output's level")
     a = p.parse_args()
     torch.set_num_threads(1)
     ds = ScanDataset(a.data, dataclasses.replace(SHIP.augment, hue=0.0), 0)
@@ -70,7 +81,10 @@ def main() -> None:
     for step in range(a.steps):
         batch = [ds[i] for i in torch.randint(len(ds), (4,), generator=gen).tolist()]
         x, y = torch.stack([b["scan"] for b in batch]), torch.stack([b["diffuse_scan"] for b in batch])
-        loss = (net(x) - y).abs().mean()
+        out = net(x)
+        loss = (out - y).abs().mean()
+        if a.loss == "gain-l1":
+            loss = gain_invariant_l1(out, y) + 0.1 * loss
         opt.zero_grad()
         loss.backward()
         opt.step()
