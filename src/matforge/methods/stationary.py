@@ -80,6 +80,7 @@ LAMBDA_BASE = 1.0
 LAMBDA_HEIGHT = 100.0
 LAMBDA_JOINT = 1.0
 LAMBDA_TILT = 0.0
+LAMBDA_CHROMA = 0.0
 
 
 @dataclass(frozen=True)
@@ -102,6 +103,10 @@ class StationaryConfig:
             (:func:`equalise_contrast`): the heuristic's height is most contrasted under the highlight,
             the learned prior's least.
         lambda_joint: weight of :func:`joint_stationarity_loss` (the shape of the detail, not only its size).
+        lambda_chroma: weight of L_stationary on the diffuse's chromaticity ρd / lum(ρd) (:func:`chromaticity`):
+            light the flash leaves unexplained (glints on groove walls the relief is too shallow to
+            render) is white, so in the diffuse it desaturates the detail under the highlight, which the
+            channels' contrasts barely show on a dark channel.
         lambda_tilt: weight of an L2 penalty on the fitted tilt (the mean normal's slope, when ``"tilt"``
             is in ``fitted``): real normal maps rarely lean, so a lean needs the photo's evidence.
         free_highlight: L_base holds the diffuse only where the base's fit sees no highlight (weight
@@ -130,6 +135,7 @@ class StationaryConfig:
     equalise_base: bool = True
     lambda_joint: float = LAMBDA_JOINT
     lambda_tilt: float = LAMBDA_TILT
+    lambda_chroma: float = LAMBDA_CHROMA
     deshade: bool = True
     heuristic_mix: float = 0.5
     coarse_side: int | None = 512
@@ -148,7 +154,8 @@ class StationaryConfig:
             raise UserError(f"iterations must be non-negative, got {self.iterations}")
         if not self.lr > 0:
             raise UserError(f"lr must be positive, got {self.lr}")
-        if min(self.lambda_stationary, self.lambda_base, self.lambda_height, self.lambda_joint) < 0:
+        if min(self.lambda_stationary, self.lambda_base, self.lambda_height, self.lambda_joint,
+               self.lambda_chroma) < 0:
             raise UserError("the loss weights must be non-negative")
         if not (math.isfinite(self.relief) and 0.0 <= self.relief <= 4.0):
             raise UserError(f"relief must be between 0 and 4, got {self.relief}")
@@ -224,6 +231,11 @@ def stationarity_loss(m: torch.Tensor, rings: torch.Tensor, sigma: float, with_m
     |m − G_σ(m)| (and, ``with_mean``, of the map itself), summed over the channels (:func:`ring_spread`)."""
     loss = ring_spread((m - _gauss(m, sigma)).abs(), rings)
     return loss + ring_spread(m, rings) if with_mean else loss
+
+
+def chromaticity(diffuse: torch.Tensor) -> torch.Tensor:
+    """ρd / lum(ρd) per channel ``(1, 3, H, W)``: the diffuse's colour without its brightness (1 for grey)."""
+    return diffuse / luminance(diffuse).clamp_min(1e-4)
 
 
 def joint_stationarity_loss(d: torch.Tensor, z: torch.Tensor, rings: torch.Tensor, sigma: float) -> torch.Tensor:
@@ -414,6 +426,9 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
                                     with_mean=True)
                   + stationarity_loss(m["z"], rings, sigma, with_mean=False)
                   + config.lambda_joint * joint_stationarity_loss(luminance(m["diffuse"]), m["z"], rings, sigma))
+        if config.lambda_chroma > 0:
+            l_stat = l_stat + config.lambda_chroma * stationarity_loss(chromaticity(m["diffuse"]), rings, sigma,
+                                                                       with_mean=True)
         l_base = (base_weight * (params["diffuse"] - (0.0 if deshade else d_base)) ** 2).mean()
         l_height = (params["dz"] ** 2).mean()
         loss = (l_render + config.lambda_stationary * l_stat + config.lambda_base * l_base
