@@ -256,3 +256,20 @@ def test_the_tilt_group_leans_the_normals_and_only_when_fitted(leather):
     assert torch.allclose(slope - own, t.to(slope.dtype), atol=0.02)
     strong = stationary_maps(photo, settings=PAPER, config=dataclasses.replace(cfg, lambda_tilt=1e4))
     assert float(torch.tensor(strong.extra["tilt"]).abs().max()) < float(t.abs().max())
+
+
+def test_the_chroma_term_keeps_the_flash_colour_out_of_the_diffuse(leather):
+    """White light the fit leaves in the diffuse under the highlight desaturates it there; the chromaticity's
+    stationarity term (``lambda_chroma``) removes that imprint, which the channels' own terms leave."""
+    from matforge.eval.metrics import flash_imprint
+    from matforge.methods.stationary import chromaticity
+
+    _, photo = leather
+
+    def chroma_imprint(lam: float) -> float:
+        m = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=30, lambda_chroma=lam))
+        c = chromaticity(m.diffuse)
+        return max(abs(float(v)) for ch in range(3) for v in flash_imprint(c[:, ch:ch + 1]))
+
+    assert chroma_imprint(0.0) > 0.3
+    assert chroma_imprint(3.0) < 0.15

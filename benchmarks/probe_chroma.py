@@ -1,0 +1,97 @@
+"""Probe: does a stationarity term on the diffuse's chromaticity keep the flash's white out of the diffuse?
+
+Light the flash leaves unexplained (glints on groove walls that a too shallow relief cannot render) is
+white; in the diffuse it desaturates the detail under the highlight (the bundled leather's yellowish
+grooves), which the channels' own contrast terms barely see on a dark channel. For every case of a
+suite, the default capture (200 steps) with ``StationaryConfig.lambda_chroma`` at each value of
+``--lambdas``: the novel-light render RMSE (sRGB), the worst flash imprint over the maps
+(:func:`matforge.eval.metrics.imprint_scores`) and the worst imprint of the diffuse's chromaticity
+(ρd / lum(ρd), per channel: :func:`matforge.methods.stationary.chromaticity`), and the diffuse's own error
+(linear RMSE against the true diffuse after one least-squares gain, as the scan bench scores albedo). ``--photo FILE`` runs one
+photo without ground truth instead (imprints only), prepared as ``matforge capture`` prepares it.
+
+    .venv/bin/python benchmarks/probe_chroma.py --suite procedural --seed 2 --lambdas 0,1,3,10
+    .venv/bin/python benchmarks/probe_chroma.py --photo examples/leather_flash.png --size 512
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+from pathlib import Path
+
+import torch
+
+from matforge.eval.bench import machine_info
+from matforge.eval.metrics import flash_imprint, imprint_scores, novel_light_rmse
+from matforge.eval.scans import gain_aligned_rmse
+from matforge.eval.suites import Case, load_suite
+from matforge.methods.stationary import StationaryConfig, chromaticity, stationary_maps
+
+from _suite_args import suite_parser  # noqa: E402  (beside this script)
+
+HERE = Path(__file__).resolve().parent
+
+
+def chroma_imprint(diffuse: torch.Tensor) -> float:
+    """Largest |mean| or |contrast| imprint over the three channels of the diffuse's chromaticity."""
+    c = chromaticity(diffuse)
+    return max(abs(float(v)) for ch in range(3) for v in flash_imprint(c[:, ch:ch + 1]))
+
+
+def photo_case(path: str, size: int) -> Case:
+    """The photo read and prepared as ``matforge capture --size SIZE`` does (its defaults otherwise)."""
+    from matforge.io.images import read_photo_tensor
+    from matforge.io.prepare import prepare_photo
+    from matforge.pipeline import CaptureOptions
+    from matforge.render.flash import PAPER
+
+    opts = CaptureOptions(working_size=size)
+    linear, _ = read_photo_tensor(Path(path), curve=opts.curve, min_side=64)
+    discard_border, working_size = opts.photo_preparation()
+    photo, record = prepare_photo(linear, discard_border=discard_border, working_size=working_size,
+                                  allow_upscale=False, edge_highlight="centre", fov_deg=opts.fov_deg)
+    return Case(Path(path).stem, photo, None, PAPER.replace(fov_deg=record["fov_deg"]), "")
+
+
+def main() -> None:
+    ap = suite_parser(__doc__)
+    ap.add_argument("--lambdas", default="0,1,3,10")
+    ap.add_argument("--photo", default=None)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    lambdas = [float(v) for v in args.lambdas.split(",")]
+    if args.photo:
+        cases = [photo_case(args.photo, args.size)]
+    else:
+        cases = load_suite(args.suite, size=args.size, **({"seed": args.seed} if args.suite == "procedural" else {}))
+    rows = []
+    for case in cases:
+        row = {"case": case.name}
+        for lam in lambdas:
+            m = stationary_maps(case.photo, settings=case.settings, config=StationaryConfig(lambda_chroma=lam))
+            r = {"imprint": imprint_scores(m)["imprint/max"], "chroma_imprint": chroma_imprint(m.diffuse)}
+            if case.maps is not None:
+                r["rmse"] = novel_light_rmse(m, case.settings, case.maps, case.settings)
+                r["diffuse_rmse"] = gain_aligned_rmse(m.diffuse, case.maps.diffuse, torch.ones_like(m.roughness) > 0)
+            row[str(lam)] = r
+        rows.append(row)
+        print(f"{case.name:24s} " + "  ".join(
+            f"λ{lam:g}: " + " ".join(f"{k} {v:.4f}" for k, v in row[str(lam)].items()) for lam in lambdas), flush=True)
+    keys = list(rows[0][str(lambdas[0])])
+    summary = {str(lam): {k: statistics.mean(r[str(lam)][k] for r in rows) for k in keys} for lam in lambdas}
+    if "rmse" in keys:
+        for lam in lambdas:
+            summary[str(lam)]["lower_rmse_than_0"] = sum(r[str(lam)]["rmse"] < r[str(lambdas[0])]["rmse"] for r in rows)
+    print("mean " + "  ".join(f"λ{lam}: " + " ".join(f"{k} {v:.4f}" for k, v in summary[str(lam)].items())
+                              for lam in lambdas))
+    stem = Path(args.photo).stem if args.photo else args.suite + (f"_seed{args.seed}" if args.seed else "")
+    out = HERE / "results" / f"probe_chroma_{stem}_{args.size}px.json"
+    out.write_text(json.dumps({"command": "benchmarks/probe_chroma.py " + " ".join(
+        f"--{k} {v}" for k, v in vars(args).items() if v is not None), "machine": machine_info(),
+        "summary": summary, "cases": rows}, indent=1))
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
