@@ -340,8 +340,8 @@ SHIP = TrainConfig(
 #: an earlier one (800 steps per stage, 384 materials); this preset's runs measured better normals,
 #: roughness and procedural renders but a worse albedo on real texture sets from a scan alone, so the
 #: earlier model is still the one shipped for scans alone. ``weights/ship_backlit.safetensors`` (for scans
-#: with a back-lit scan) is this preset's estimator trained on the earlier model's M_D
-#: (``benchmarks/results/notes/flatbed.md``).
+#: with a back-lit scan) is this preset's estimator trained on the earlier model's M_D, with Red Eclipse's
+#: texture sets, for 4000 steps (``benchmarks/results/notes/flatbed.md``).
 PRESETS: dict[str, TrainConfig] = {"paper": PAPER, "small": SMALL, "ship": SHIP}
 
 

@@ -36,9 +36,10 @@ MODEL_FORMAT = "matforge.flatbed.model/1"
 #: The model shipped with matforge (package data), trained by an earlier `ship` preset (see `config.PRESETS`).
 SHIPPED_MODEL = Path(__file__).parent / "weights" / "ship.safetensors"
 #: The model shipped for scans given with a back-lit scan (``matforge scan --backlit``): the shipped model's
-#: M_D with an estimator of the current `ship` preset trained on it (``train-scan --delighting-from shipped``),
-#: which takes the back-lit scan. Without one its estimator reads dark texture of real sets as holes, so a
-#: scan alone keeps :data:`SHIPPED_MODEL` (``benchmarks/results/notes/flatbed.md``).
+#: M_D with an estimator of the current `ship` preset trained on it (``train-scan --delighting-from shipped
+#: --texture-set redeclipse``, 2000 steps resumed to 4000), which takes the back-lit scan. From a scan alone
+#: it is better on albedo and normals but worse on real sets' roughness, so a scan alone keeps
+#: :data:`SHIPPED_MODEL` (``benchmarks/results/notes/flatbed.md``).
 SHIPPED_BACKLIT_MODEL = Path(__file__).parent / "weights" / "ship_backlit.safetensors"
 TRAIN_HINT = ("train one with `matforge train-scan --out runs/flatbed` (--preset small trains on a CPU in a few "
               "minutes), then pass --model runs/flatbed/model.safetensors")
