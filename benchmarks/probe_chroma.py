@@ -86,7 +86,7 @@ def main() -> None:
     print("mean " + "  ".join(f"λ{lam}: " + " ".join(f"{k} {v:.4f}" for k, v in summary[str(lam)].items())
                               for lam in lambdas))
     stem = Path(args.photo).stem if args.photo else args.suite + (f"_seed{args.seed}" if args.seed else "")
-    out = HERE / "results" / f"probe_chroma_{stem}_{args.size}px.json"
+    out = HERE / "results" / f"probe_chroma_{stem}_{args.size}px_l{','.join(f'{v:g}' for v in lambdas)}.json"
     out.write_text(json.dumps({"command": "benchmarks/probe_chroma.py " + " ".join(
         f"--{k} {v}" for k, v in vars(args).items() if v is not None), "machine": machine_info(),
         "summary": summary, "cases": rows}, indent=1))

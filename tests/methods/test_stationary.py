@@ -103,9 +103,12 @@ def test_demo_photo_scores_are_pinned():
     linear, _ = read_photo_tensor(photo, curve="srgb", min_side=64)
     prepared, _ = prepare_photo(linear, working_size=256, allow_upscale=False, edge_highlight="centre")
     heuristic = imprint_scores(heuristic_maps(prepared, settings=PAPER))
-    result = imprint_scores(stationary_maps(prepared, settings=PAPER))
+    maps = stationary_maps(prepared, settings=PAPER)
+    result = imprint_scores(maps)
     assert heuristic["imprint/max"] > 0.4
     assert result["imprint/max"] <= 0.15, result
+    # nor does its diffuse keep the flash's colour (the paler disc of white light under the highlight)
+    assert _chroma_imprint(maps.diffuse) <= 0.15
 
 
 def test_a_photo_without_any_highlight():
@@ -258,18 +261,23 @@ def test_the_tilt_group_leans_the_normals_and_only_when_fitted(leather):
     assert float(torch.tensor(strong.extra["tilt"]).abs().max()) < float(t.abs().max())
 
 
-def test_the_chroma_term_keeps_the_flash_colour_out_of_the_diffuse(leather):
-    """White light the fit leaves in the diffuse under the highlight desaturates it there; the chromaticity's
-    stationarity term (``lambda_chroma``) removes that imprint, which the channels' own terms leave."""
+def _chroma_imprint(diffuse: torch.Tensor) -> float:
+    """The largest mean or contrast imprint of the diffuse's chromaticity channels."""
     from matforge.eval.metrics import flash_imprint
     from matforge.methods.stationary import chromaticity
 
+    c = chromaticity(diffuse)
+    return max(abs(float(v)) for ch in range(3) for v in flash_imprint(c[:, ch:ch + 1]))
+
+
+def test_the_chroma_term_keeps_the_flash_colour_out_of_the_diffuse(leather):
+    """White light the fit leaves in the diffuse under the highlight desaturates it there; the chromaticity's
+    stationarity term (``lambda_chroma``) removes that imprint, which the channels' own terms leave."""
     _, photo = leather
 
     def chroma_imprint(lam: float) -> float:
-        m = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=30, lambda_chroma=lam))
-        c = chromaticity(m.diffuse)
-        return max(abs(float(v)) for ch in range(3) for v in flash_imprint(c[:, ch:ch + 1]))
+        cfg = StationaryConfig(iterations=30, lambda_chroma=lam)
+        return _chroma_imprint(stationary_maps(photo, settings=PAPER, config=cfg).diffuse)
 
     assert chroma_imprint(0.0) > 0.3
     assert chroma_imprint(3.0) < 0.15

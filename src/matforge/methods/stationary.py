@@ -26,6 +26,10 @@ diffuse, specular and roughness with the learned relief prior's height, see belo
 - the joint term: per ring, the correlation of the diffuse's detail with the height's and the
   skewness of the diffuse's detail must agree too (dark outlines and bright rims have the same
   contrast but not the same shape);
+- the chromaticity term: L_stationary of the diffuse's colour without its brightness, ρd / lum(ρd)
+  (weight ``lambda_chroma``): the flash's white light that the fit cannot render (glints on groove
+  walls a too shallow relief cannot make) would otherwise stay in the diffuse under the highlight
+  as a paler, yellower disc, which the channels' own contrasts barely show on a dark channel;
 - an L2 penalty on the per-pixel height correction, which keeps it a correction.
 
 The specular and roughness maps are stationary by construction: one global value each, fitted by
@@ -80,7 +84,10 @@ LAMBDA_BASE = 1.0
 LAMBDA_HEIGHT = 100.0
 LAMBDA_JOINT = 1.0
 LAMBDA_TILT = 0.0
-LAMBDA_CHROMA = 0.0
+#: Chosen on procedural materials of seed 2 (no bench suite): at 0.3 their diffuse's chromaticity imprint
+#: falls from 0.30 to 0.05 for a novel-light error 0.2% higher; at 1 and 3, 0.04 and 0.03 for 1.2% and 2.6%
+#: (``benchmarks/probe_chroma.py``).
+LAMBDA_CHROMA = 0.3
 
 
 @dataclass(frozen=True)
