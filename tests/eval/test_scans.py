@@ -11,8 +11,8 @@ from typer.testing import CliRunner
 
 from matforge.cli.main import app
 from matforge.errors import UserError
-from matforge.eval.scans import (classical_backlit_maps, classical_maps, constant_maps, gain_aligned_rmse, raw_maps, scan_errors,
-                                 scan_methods, scan_suite, summarise)
+from matforge.eval.scans import (classical_backlit_maps, classical_maps, constant_maps, gain_aligned_rmse, raw_maps,
+                                 relief_maps, scan_errors, scan_methods, scan_suite, summarise)
 from matforge.materials.maps import MaterialMaps, normalize
 from matforge.methods.flatbed.model_io import SHIPPED_MODEL
 from matforge.methods.flatbed.scanners import Scanner, directional_scan
@@ -69,6 +69,17 @@ def test_baselines():
     bright[..., 14:18, :] = 0.6
     n = classical_maps(bright, lamp).normal
     assert float(n[0, 1, 15, 16]) > 0.01 and abs(float(n[0, 0, 15, 16])) < 1e-6
+
+
+def test_the_relief_baseline_reads_bricks_told_the_lamp():
+    """The photo capture's relief prior, given the scanner's lamp, reads a brick scan's mortar joints: closer to
+    the true normals than a flat normal, and closer than with the lamp on the other side."""
+    case = scan_suite("scans-procedural", size=128, limit=1)[0]
+    mirrored = case.scanner.replace(azimuth_deg=(case.scanner.azimuth_deg + 180.0) % 360.0)
+    flat = scan_errors(raw_maps(case.scan), case.maps)["normal_deg"]
+    told = scan_errors(relief_maps(case.scan, case.scanner), case.maps)["normal_deg"]
+    wrong = scan_errors(relief_maps(case.scan, mirrored), case.maps)["normal_deg"]
+    assert told < 0.9 * flat and told < wrong
 
 
 def test_scan_suites_and_methods():

@@ -30,6 +30,9 @@ Baselines (:data:`BASELINES`), each what a user could do without a learned model
   scanner's lamp; its 2x maps (which follow the scan's layout) are area-averaged to the scan's size;
 - ``constant``: the best single constant of each map *per material* (the truth's median, which
   minimises the MAE; an oracle) with flat normals and the raw scan's albedo;
+- ``relief``: the raw baseline with the normals of the photo capture's learned relief prior, given the scanner's
+  lamp as its light direction (an oracle, as for ``classical``) and its height times
+  :data:`SCAN_RELIEF_SCALE`: what shape from shading learned on flash photos makes of a scan;
 - ``classical-backlit``: ``classical`` with the opacity read off the back-lit scan,
   O = 1 − b / b_empty (luminance, decoded with the scanner's tone curve; b_empty the scanner's empty bed,
   an oracle exposure): exact for holes and opaque material, low where light passes through the material;
@@ -57,7 +60,7 @@ import torch
 
 from matforge.errors import UserError
 from matforge.eval.metrics import angular_error_deg
-from matforge.materials.maps import MaterialMaps, luminance, normalize, srgb_to_linear
+from matforge.materials.maps import MaterialMaps, height_to_normal, luminance, normalize, srgb_to_linear
 from matforge.methods.flatbed.families import ALL_FAMILIES, generate_material
 from matforge.methods.flatbed.scanners import (DIFFUSE_REFERENCE, SCANNERS, Scanner, backlit_scan, directional_scan,
                                                finish)
@@ -67,9 +70,11 @@ BASELINES = ("raw", "classical", "constant", "suite-constant")
 #: Methods ``matforge bench`` runs on scan suites: the baselines, the photo heuristic given the scanner's lamp
 #: (``heuristic``), the EGSR 2020 GAN's ``fast`` preset given the lamp (``fast``) and the flatbed estimator
 #: (``flatbed``: the model given with ``--model``, else the shipped one; ``flatbed-ship``: always the shipped one;
-#: ``flatbed-backlit``: the ``--model``, else the one shipped for back-lit scans, given the back-lit scan too)
-#: and the back-lit classical baseline.
-SCAN_METHODS = BASELINES + ("classical-backlit", "heuristic", "fast", "flatbed", "flatbed-ship", "flatbed-backlit")
+#: ``flatbed-backlit``: the ``--model``, else the one shipped for back-lit scans, given the back-lit scan too),
+#: the back-lit classical baseline and ``relief`` (the raw baseline with the photo capture's relief prior told
+#: the lamp).
+SCAN_METHODS = BASELINES + ("classical-backlit", "relief", "heuristic", "fast", "flatbed", "flatbed-ship",
+                            "flatbed-backlit")
 #: First material seed of the scan suites: the held-out benchmark's (training seeds are below it).
 HELD_OUT_SEED = 10**6
 
@@ -167,6 +172,23 @@ def classical_maps(scan: torch.Tensor, scanner: Scanner) -> MaterialMaps:
     normal = normalize(torch.cat([tilt * math.cos(az), tilt * math.sin(az), torch.ones_like(tilt)], dim=1))
     maps = _constants(scan, albedo.clamp(0.0, 1.0))
     maps.normal = normal
+    return maps
+
+
+#: Factor on the relief prior's height for scans (``relief``): the best of 0.125–1 on the procedural scans, the
+#: flatbed estimator's own source (``benchmarks/probe_scan_relief.py``); the prior's full depth, learned on flash
+#: photos lit nearly head-on, overshoots under a scanner's oblique lamp.
+SCAN_RELIEF_SCALE = 0.375
+
+
+def relief_maps(scan: torch.Tensor, scanner: Scanner, scale: float = SCAN_RELIEF_SCALE) -> MaterialMaps:
+    """The raw baseline with the normals of the photo capture's learned relief prior (:mod:`matforge.methods.relief`),
+    given the scanner's lamp as the light at every pixel (an oracle, like ``classical``'s) and its height times
+    ``scale``."""
+    from matforge.methods.relief.infer import learned_height
+
+    maps = raw_maps(scan)
+    maps.normal = height_to_normal(scale * learned_height(maps.diffuse, scanner.settings()), scale=1.0)
     return maps
 
 
@@ -286,6 +308,8 @@ def scan_methods(names: list[str], cases: list[ScanCase],
             out[name] = lambda c: constant_maps(c.scan, c.maps)
         elif name == "suite-constant":
             out[name] = lambda c: constant_maps(c.scan, truths)
+        elif name == "relief":
+            out[name] = lambda c: relief_maps(c.scan, c.scanner)
         elif name == "heuristic":
             from matforge.methods.registry import get
 
