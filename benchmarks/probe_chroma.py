@@ -2,13 +2,14 @@
 
 Light the flash leaves unexplained (glints on groove walls that a too shallow relief cannot render) is
 white; in the diffuse it desaturates the detail under the highlight (the bundled leather's yellowish
-grooves), which the channels' own contrast terms barely see on a dark channel. For every case of a
-suite, the default capture (200 steps) with ``StationaryConfig.lambda_chroma`` at each value of
-``--lambdas``: the novel-light render RMSE (sRGB), the worst flash imprint over the maps
-(:func:`matforge.eval.metrics.imprint_scores`) and the worst imprint of the diffuse's chromaticity
-(ρd / lum(ρd), per channel: :func:`matforge.methods.stationary.chromaticity`), and the diffuse's own error
-(linear RMSE against the true diffuse after one least-squares gain, as the scan bench scores albedo). ``--photo FILE`` runs one
-photo without ground truth instead (imprints only), prepared as ``matforge capture`` prepares it.
+grooves), which the channels' own contrast terms barely see on a dark channel. For every case of a suite,
+the default capture (200 steps) with ``StationaryConfig.lambda_chroma`` at each value of ``--lambdas``: the
+novel-light render RMSE (sRGB), the worst flash imprint over the maps
+(:func:`matforge.eval.metrics.imprint_scores`) and the worst imprint of the diffuse's chromaticity (ρd /
+lum(ρd), per channel: :func:`matforge.methods.stationary.chromaticity`), and the diffuse's own error (linear
+RMSE against the true diffuse after one least-squares gain, as the scan bench scores albedo). ``--photo
+FILE`` runs one photo without ground truth instead (imprints only), prepared as ``matforge capture``
+prepares it.
 
     .venv/bin/python benchmarks/probe_chroma.py --suite procedural --seed 2 --lambdas 0,1,3,10
     .venv/bin/python benchmarks/probe_chroma.py --photo examples/leather_flash.png --size 512

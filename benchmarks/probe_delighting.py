@@ -51,7 +51,8 @@ def main() -> None:
     p.add_argument("--init", choices=("ortho", "zero", "default"), default="zero")
     p.add_argument("--loss", choices=("l1", "gain-l1"), default="l1",
                    help="l1: the plain paired L1; gain-l1: the paired L1 after one least-squares gain per image "
-                        "(exposure is unknowable from one scan) plus a tenth of the plain L1 to hold the output's level")
+                        "(exposure is unknowable from one scan) plus a tenth of the plain L1 to hold the "
+                        "output's level")
     a = p.parse_args()
     torch.set_num_threads(1)
     ds = ScanDataset(a.data, dataclasses.replace(SHIP.augment, hue=0.0), 0)

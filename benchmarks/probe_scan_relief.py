@@ -50,7 +50,7 @@ def main() -> None:
         photo = raw_albedo(c.scan)
         mirrored = c.scanner.replace(azimuth_deg=(c.scanner.azimuth_deg + 180.0) % 360.0)
 
-        def prior(scanner, k: float = 1.0) -> float:
+        def prior(scanner, k: float = 1.0, photo=photo, truth=truth) -> float:
             z = learned_height(photo, scanner.settings())
             return float(angular_error_deg(height_to_normal(k * z, scale=1.0), truth).mean())
 
