@@ -6,7 +6,7 @@ grooves), which the channels' own contrast terms barely see on a dark channel. F
 the default capture (200 steps) with ``StationaryConfig.lambda_chroma`` at each value of ``--lambdas``: the
 novel-light render RMSE (sRGB), the worst flash imprint over the maps
 (:func:`matforge.eval.metrics.imprint_scores`) and the worst imprint of the diffuse's chromaticity (ρd /
-lum(ρd), per channel: :func:`matforge.methods.stationary.chromaticity`), and the diffuse's own error (linear
+lum(ρd), per channel: :func:`matforge.eval.metrics.chroma_imprint`), and the diffuse's own error (linear
 RMSE against the true diffuse after one least-squares gain, as the scan bench scores albedo). ``--photo
 FILE`` runs one photo without ground truth instead (imprints only), prepared as ``matforge capture``
 prepares it.
@@ -24,20 +24,14 @@ from pathlib import Path
 import torch
 
 from matforge.eval.bench import machine_info
-from matforge.eval.metrics import flash_imprint, imprint_scores, novel_light_rmse
+from matforge.eval.metrics import chroma_imprint, imprint_scores, novel_light_rmse
 from matforge.eval.scans import gain_aligned_rmse
 from matforge.eval.suites import Case, load_suite
-from matforge.methods.stationary import StationaryConfig, chromaticity, stationary_maps
+from matforge.methods.stationary import StationaryConfig, stationary_maps
 
 from _suite_args import suite_parser  # noqa: E402  (beside this script)
 
 HERE = Path(__file__).resolve().parent
-
-
-def chroma_imprint(diffuse: torch.Tensor) -> float:
-    """Largest |mean| or |contrast| imprint over the three channels of the diffuse's chromaticity."""
-    c = chromaticity(diffuse)
-    return max(abs(float(v)) for ch in range(3) for v in flash_imprint(c[:, ch:ch + 1]))
 
 
 def photo_case(path: str, size: int) -> Case:

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from matforge.errors import UserError
-from matforge.eval.metrics import imprint_scores
+from matforge.eval.metrics import chroma_imprint, imprint_scores
 from matforge.simulation.photo import flash_photo, to_linear
 from matforge.materials.procedural import preset
 from matforge.methods.heuristic import heuristic_maps
@@ -108,7 +108,7 @@ def test_demo_photo_scores_are_pinned():
     assert heuristic["imprint/max"] > 0.4
     assert result["imprint/max"] <= 0.15, result
     # nor does its diffuse keep the flash's colour (the paler disc of white light under the highlight)
-    assert _chroma_imprint(maps.diffuse) <= 0.15
+    assert chroma_imprint(maps.diffuse) <= 0.15
 
 
 def test_a_photo_without_any_highlight():
@@ -261,23 +261,14 @@ def test_the_tilt_group_leans_the_normals_and_only_when_fitted(leather):
     assert float(torch.tensor(strong.extra["tilt"]).abs().max()) < float(t.abs().max())
 
 
-def _chroma_imprint(diffuse: torch.Tensor) -> float:
-    """The largest mean or contrast imprint of the diffuse's chromaticity channels."""
-    from matforge.eval.metrics import flash_imprint
-    from matforge.methods.stationary import chromaticity
-
-    c = chromaticity(diffuse)
-    return max(abs(float(v)) for ch in range(3) for v in flash_imprint(c[:, ch:ch + 1]))
-
-
 def test_the_chroma_term_keeps_the_flash_colour_out_of_the_diffuse(leather):
     """White light the fit leaves in the diffuse under the highlight desaturates it there; the chromaticity's
     stationarity term (``lambda_chroma``) removes that imprint, which the channels' own terms leave."""
     _, photo = leather
 
-    def chroma_imprint(lam: float) -> float:
+    def imprint_with(lam: float) -> float:
         cfg = StationaryConfig(iterations=30, lambda_chroma=lam)
-        return _chroma_imprint(stationary_maps(photo, settings=PAPER, config=cfg).diffuse)
+        return chroma_imprint(stationary_maps(photo, settings=PAPER, config=cfg).diffuse)
 
-    assert chroma_imprint(0.0) > 0.3
-    assert chroma_imprint(3.0) < 0.15
+    assert imprint_with(0.0) > 0.3
+    assert imprint_with(3.0) < 0.15

@@ -34,7 +34,7 @@ import torch.nn.functional as F
 
 from matforge.errors import UserError
 from matforge.perceptual.features import get_features, get_lpips
-from matforge.materials.maps import MaterialMaps, linear_to_srgb
+from matforge.materials.maps import MaterialMaps, chromaticity, linear_to_srgb
 from matforge.simulation.photo import NOVEL_CONDITIONS, Condition, render_novel
 from matforge.render.flash import PAPER, RenderSettings, render
 
@@ -583,6 +583,14 @@ def imprint_scores(maps: MaterialMaps, centre: tuple[float, float] | None = None
         out[f"imprint/{name}/contrast"] = float(contrast.mean())
     out["imprint/max"] = max(abs(v) for v in out.values())
     return out
+
+
+def chroma_imprint(diffuse: torch.Tensor, centre: tuple[float, float] | None = None) -> float:
+    """The largest |mean| or |contrast| :func:`flash_imprint` over the three channels of a diffuse map's
+    chromaticity (:func:`~matforge.materials.maps.chromaticity`), averaged over the batch: the flash's white light
+    left in a coloured diffuse pales it under the highlight, which the per-map scores barely see."""
+    c = chromaticity(diffuse)
+    return max(abs(float(v.mean())) for ch in range(3) for v in flash_imprint(c[:, ch:ch + 1], centre))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -104,6 +104,11 @@ def luminance(rgb: torch.Tensor) -> torch.Tensor:
     return (rgb * w).sum(dim=1, keepdim=True)
 
 
+def chromaticity(rgb: torch.Tensor) -> torch.Tensor:
+    """``rgb / luminance(rgb)`` per channel ``(B, 3, H, W)``: the colour without its brightness (1 for grey)."""
+    return rgb / luminance(rgb).clamp_min(1e-4)
+
+
 # ---------------------------------------------------------------------------------------------
 # roughness
 # ---------------------------------------------------------------------------------------------

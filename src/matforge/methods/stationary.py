@@ -55,7 +55,7 @@ import torch
 import torch.nn.functional as F
 
 from matforge.errors import UserError
-from matforge.materials.maps import MaterialMaps, height_to_normal, linear_to_srgb, luminance, normalize
+from matforge.materials.maps import MaterialMaps, chromaticity, height_to_normal, linear_to_srgb, luminance, normalize
 from matforge.methods.heuristic import CLIP_LEVEL, HEIGHT_RELIEF, flat_terms, heuristic_maps
 from matforge.render.flash import PAPER, RenderSettings, light_and_view, shade, surface_points
 
@@ -110,8 +110,8 @@ class StationaryConfig:
             (:func:`equalise_contrast`): the heuristic's height is most contrasted under the highlight,
             the learned prior's least.
         lambda_joint: weight of :func:`joint_stationarity_loss` (the shape of the detail, not only its size).
-        lambda_chroma: weight of L_stationary on the diffuse's chromaticity ρd / lum(ρd) (:func:`chromaticity`):
-            light the flash leaves unexplained (glints on groove walls the relief is too shallow to
+        lambda_chroma: weight of L_stationary on the diffuse's chromaticity ρd / lum(ρd)
+            (:func:`~matforge.materials.maps.chromaticity`): light the flash leaves unexplained (glints on groove walls the relief is too shallow to
             render) is white, so in the diffuse it desaturates the detail under the highlight, which the
             channels' contrasts barely show on a dark channel.
         lambda_tilt: weight of an L2 penalty on the fitted tilt (the mean normal's slope, when ``"tilt"``
@@ -238,11 +238,6 @@ def stationarity_loss(m: torch.Tensor, rings: torch.Tensor, sigma: float, with_m
     |m − G_σ(m)| (and, ``with_mean``, of the map itself), summed over the channels (:func:`ring_spread`)."""
     loss = ring_spread((m - _gauss(m, sigma)).abs(), rings)
     return loss + ring_spread(m, rings) if with_mean else loss
-
-
-def chromaticity(diffuse: torch.Tensor) -> torch.Tensor:
-    """ρd / lum(ρd) per channel ``(1, 3, H, W)``: the diffuse's colour without its brightness (1 for grey)."""
-    return diffuse / luminance(diffuse).clamp_min(1e-4)
 
 
 def joint_stationarity_loss(d: torch.Tensor, z: torch.Tensor, rings: torch.Tensor, sigma: float) -> torch.Tensor:

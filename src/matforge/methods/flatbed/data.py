@@ -274,10 +274,11 @@ class ScanDataset(Dataset):
             raise UserError(f"crop {augment.crop} is larger than the data's {self.index['size']} px materials; "
                             "lower the crop or generate larger materials")
         self._handles: dict[str, object] = {}
+        self._materials: dict[str, list[dict]] = {}
 
     def __getstate__(self) -> dict:
         # File handles do not cross into DataLoader worker processes; each worker opens its own.
-        return {**self.__dict__, "_handles": {}}
+        return {**self.__dict__, "_handles": {}, "_materials": {}}
 
     def set_epoch(self, epoch: int) -> None:
         """Set before iterating a new epoch so each epoch draws new augmentations."""
@@ -310,10 +311,9 @@ class ScanDataset(Dataset):
         """Whether item ``i``'s specular and roughness are the material's own: a texture set has neither
         (:func:`texture_set_layer` gives it random constants its scan cannot tell)."""
         name, j = self.locations[i // self.k]
-        key = "_meta:" + name
-        if key not in self._handles:
-            self._handles[key] = json.loads(self._file(name).metadata()["materials"])
-        return self._handles[key][j].get("source") != "texture-set"
+        if name not in self._materials:
+            self._materials[name] = json.loads(self._file(name).metadata()["materials"])
+        return self._materials[name][j].get("source") != "texture-set"
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         sample = self.raw(i)
