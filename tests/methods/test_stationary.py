@@ -272,3 +272,23 @@ def test_the_chroma_term_keeps_the_flash_colour_out_of_the_diffuse(leather):
 
     assert imprint_with(0.0) > 0.3
     assert imprint_with(3.0) < 0.15
+
+
+def _corr(a: torch.Tensor, b: torch.Tensor) -> float:
+    a, b = a.flatten() - a.mean(), b.flatten() - b.mean()
+    return float((a * b).sum() / (a.norm() * b.norm() + 1e-12))
+
+
+def test_specular_and_roughness_follow_the_material_and_stay_stationary(leather):
+    """The leather's grooves are rougher and less specular than its grain: the fitted specular and roughness
+    maps (global functions of the relief and the diffuse, fitted in the highlight) follow the truth's, and
+    keep no flash imprint; without their detail groups they are one value each."""
+    truth, photo = leather
+    maps = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=30))
+    assert _corr(maps.roughness, truth.roughness) > 0.4
+    assert _corr(maps.specular, truth.specular.mean(1, keepdim=True)) > 0.4
+    assert imprint_scores(maps)["imprint/max"] <= 0.15
+    flat = stationary_maps(photo, settings=PAPER, config=StationaryConfig(
+        iterations=30, fitted=("diffuse", "relief_detail", "specular", "roughness")))
+    for m in (flat.roughness, flat.specular):
+        assert float(m.amax()) == float(m.amin())

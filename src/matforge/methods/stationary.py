@@ -32,8 +32,12 @@ diffuse, specular and roughness with the learned relief prior's height, see belo
   as a paler, yellower disc, which the channels' own contrasts barely show on a dark channel;
 - an L2 penalty on the per-pixel height correction, which keeps it a correction.
 
-The specular and roughness maps are stationary by construction: one global value each, fitted by
-L_render where the highlight shows them. The height is a gain on a starting height plus the
+The specular and roughness maps are stationary by construction: each is a global value plus a global
+linear function (in logit space) of the relief's and the diffuse's values at each pixel
+(:func:`_brdf_features`), fitted by L_render where the highlight shows them; what a material is made of at
+a place (a groove rougher and less specular than the grain around it) shows in its relief and diffuse
+everywhere, while the highlight shows the lobe only in one place. Their maps join L_stationary, since the
+features are only as stationary as the maps they come from. The height is a gain on a starting height plus the
 per-pixel correction: the highlight constrains the relief, and L_stationary keeps its contrast the
 same everywhere. The starting height (``relief_prior``) is the learned relief prior's
 (:mod:`matforge.methods.relief`, shape from shading with the flash's known direction at every pixel),
@@ -64,14 +68,16 @@ RELIEF_PRIORS = ("learned", "heuristic", "both")
 #: The parameter groups the fit can optimise (:attr:`StationaryConfig.fitted`): the per-pixel diffuse,
 #: the gain on the starting height (the learned prior's; the heuristic's with ``relief_prior="heuristic"``),
 #: the gain of the heuristic's height beside the learned one (``"both"``), the per-pixel height correction,
-#: the global specular and roughness, and the global tilt (the mean normal's slope: baked normal maps of
-#: real sets can lean as a whole, which no periodic height can). A group left out keeps its base value
-#: (ablations: what each adds).
-FIT_GROUPS = ("diffuse", "relief_gain", "heuristic_gain", "relief_detail", "specular", "roughness", "tilt")
-#: What the default capture fits: everything but the relief's gains. Fitted, the gains shrink the prior's
-#: relief wherever its shape is not the photo's (a smaller wrong relief mis-renders the highlight less),
-#: down to a tenth on strongly bumped sets (notes/relief.md); the per-pixel correction stays free.
-DEFAULT_FITTED = ("diffuse", "relief_detail", "specular", "roughness")
+#: the global specular and roughness, the global tilt (the mean normal's slope: baked normal maps of
+#: real sets can lean as a whole, which no periodic height can), and the specular's and the roughness's
+#: dependence on the relief and the diffuse at each pixel (:func:`_brdf_features`). A group left out keeps
+#: its base value (ablations: what each adds).
+FIT_GROUPS = ("diffuse", "relief_gain", "heuristic_gain", "relief_detail", "specular", "roughness", "tilt",
+              "specular_detail", "roughness_detail")
+#: What the default capture fits: everything but the relief's gains and the tilt. Fitted, the gains shrink
+#: the prior's relief wherever its shape is not the photo's (a smaller wrong relief mis-renders the highlight
+#: less), down to a tenth on strongly bumped sets (notes/relief.md); the per-pixel correction stays free.
+DEFAULT_FITTED = ("diffuse", "relief_detail", "specular", "roughness", "specular_detail", "roughness_detail")
 
 #: Relief of the base (the heuristic's normals at half their strength, see ``benchmarks/README.md``).
 BASE_RELIEF = 0.5
@@ -86,7 +92,7 @@ LAMBDA_JOINT = 1.0
 LAMBDA_TILT = 0.0
 #: Chosen on procedural materials of seed 2 (no bench suite): at 0.3 their diffuse's chromaticity imprint
 #: falls from 0.30 to 0.05 for a novel-light error 0.2% higher; at 1 and 3, 0.04 and 0.03 for 1.2% and 2.6%
-#: (``benchmarks/probe_chroma.py``).
+#: (``benchmarks/probe_loss_weight.py --term chroma``).
 LAMBDA_CHROMA = 0.3
 
 
@@ -289,6 +295,16 @@ def learned_base(photo: torch.Tensor, settings: RenderSettings = PAPER, highpass
                                "heuristic_height": flat.height, "flat_diffuse": flat.diffuse})
 
 
+def _brdf_features(z: torch.Tensor, diffuse: torch.Tensor) -> torch.Tensor:
+    """``(1, 2, H, W)``: the height and the diffuse's log luminance, each less its mean over its
+    standard deviation, detached. The specular and roughness of a material follow what it is made of at each
+    place (a groove rougher than the grain around it), which the relief and the diffuse show everywhere
+    while the highlight shows the lobe in one place only."""
+    logl = torch.log(luminance(diffuse).clamp_min(1e-4))
+    f = torch.cat([z, logl], dim=1).detach()
+    return (f - f.mean(dim=(-2, -1), keepdim=True)) / f.std(dim=(-2, -1), keepdim=True).clamp_min(1e-6)
+
+
 def _logit(x: torch.Tensor, eps: float = 1e-3) -> torch.Tensor:
     return torch.logit(x.clamp(eps, 1.0 - eps))
 
@@ -362,6 +378,10 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         "spec": torch.tensor(math.log(s_g / (1 - s_g)), device=dev, dtype=dt, requires_grad="specular" in fitted),
         "rough": torch.tensor(math.log(r_g / (1 - r_g)), device=dev, dtype=dt, requires_grad="roughness" in fitted),
         "tilt": torch.zeros(2, device=dev, dtype=dt, requires_grad="tilt" in fitted),
+        # logit(specular) and logit(roughness) as global linear functions of the relief's and the diffuse's
+        # (normalised) values at each pixel (:func:`_brdf_features`)
+        "spec_w": torch.zeros(2, device=dev, dtype=dt, requires_grad="specular_detail" in fitted),
+        "rough_w": torch.zeros(2, device=dev, dtype=dt, requires_grad="roughness_detail" in fitted),
     }
     deshade = config.deshade and "flat_diffuse" in base.extra
     if deshade:
@@ -374,10 +394,11 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         with torch.no_grad():
             params["diffuse"].copy_(state["diffuse_offset"] + (0.0 if deshade else d_base))
             params["dz"].copy_(state["dz"])
-            for k in ("log_gain", "h_gain", "spec", "rough", "tilt"):
+            for k in ("log_gain", "h_gain", "spec", "rough", "tilt", "spec_w", "rough_w"):
                 if k in state:
                     params[k].copy_(state[k])
     opt = torch.optim.Adam([p for p in params.values() if p.requires_grad], lr=config.lr)
+    brdf_detail = params["spec_w"].requires_grad or params["rough_w"].requires_grad
 
     def current() -> dict[str, torch.Tensor]:
         z = params["log_gain"].exp() * z0 + params["dz"]
@@ -393,9 +414,16 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
             diffuse = torch.sigmoid(_logit(flat_d * l_dir[:, 2:3] / cos) + params["diffuse"])
         else:
             diffuse = torch.sigmoid(params["diffuse"])
-        # specular and roughness are global: stationary by construction, fitted where the highlight shows them
-        specular = torch.sigmoid(params["spec"]).expand_as(z)
-        roughness = torch.sigmoid(params["rough"]).clamp(0.05, 1.0).expand_as(z)
+        # specular and roughness are global functions of stationary maps: stationary by construction,
+        # fitted where the highlight shows them
+        if brdf_detail:
+            f = _brdf_features(z, diffuse)
+            specular = torch.sigmoid(params["spec"] + (params["spec_w"].view(1, 2, 1, 1) * f).sum(1, keepdim=True))
+            roughness = torch.sigmoid(params["rough"] + (params["rough_w"].view(1, 2, 1, 1) * f).sum(1, keepdim=True))
+            roughness = roughness.clamp(0.05, 1.0)
+        else:
+            specular = torch.sigmoid(params["spec"]).expand_as(z)
+            roughness = torch.sigmoid(params["rough"]).clamp(0.05, 1.0).expand_as(z)
         return dict(diffuse=diffuse, z=z, specular=specular, roughness=roughness, normal=normal)
 
     def result() -> MaterialMaps:
@@ -433,6 +461,11 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
                                                                        with_mean=True)
         l_base = (base_weight * (params["diffuse"] - (0.0 if deshade else d_base)) ** 2).mean()
         l_height = (params["dz"] ** 2).mean()
+        if brdf_detail:
+            # the features are stationary only as far as the maps they come from are: the maps they make
+            # are held to it too
+            l_stat = l_stat + stationarity_loss(torch.cat([m["specular"], m["roughness"]], dim=1), rings, sigma,
+                                                with_mean=True)
         loss = (l_render + config.lambda_stationary * l_stat + config.lambda_base * l_base
                 + config.lambda_height * l_height + config.lambda_tilt * (params["tilt"] ** 2).sum())
         opt.zero_grad(set_to_none=True)

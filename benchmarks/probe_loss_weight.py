@@ -1,18 +1,23 @@
-"""Probe: does a stationarity term on the diffuse's chromaticity keep the flash's white out of the diffuse?
+"""Probe: what does one term of the default capture's fit cost and give, at each weight?
 
-Light the flash leaves unexplained (glints on groove walls that a too shallow relief cannot render) is
-white; in the diffuse it desaturates the detail under the highlight (the bundled leather's yellowish
-grooves), which the channels' own contrast terms barely see on a dark channel. For every case of a suite,
-the default capture (200 steps) with ``StationaryConfig.lambda_chroma`` at each value of ``--lambdas``: the
-novel-light render RMSE (sRGB), the worst flash imprint over the maps
+``--term chroma`` (``StationaryConfig.lambda_chroma``): does a stationarity term on the diffuse's
+chromaticity keep the flash's white out of the diffuse? Light the flash leaves unexplained (glints on
+groove walls that a too shallow relief cannot render) is white; in the diffuse it desaturates the detail
+under the highlight (the bundled leather's yellowish grooves), which the channels' own contrast terms
+barely see on a dark channel. ``--term height`` (``lambda_height``): the L2 penalty on the per-pixel
+height correction.
+
+For every case of a suite, the default capture (200 steps) with the term's weight at each value of
+``--lambdas``: the novel-light render RMSE (sRGB), the worst flash imprint over the maps
 (:func:`matforge.eval.metrics.imprint_scores`) and the worst imprint of the diffuse's chromaticity (ρd /
 lum(ρd), per channel: :func:`matforge.eval.metrics.chroma_imprint`), and the diffuse's own error (linear
-RMSE against the true diffuse after one least-squares gain, as the scan bench scores albedo). ``--photo
+RMSE against the true diffuse after one least-squares gain, as the scan bench scores albedo) and the
+mean normal angle to the truth (degrees). ``--photo
 FILE`` runs one photo without ground truth instead (imprints only), prepared as ``matforge capture``
 prepares it.
 
-    .venv/bin/python benchmarks/probe_chroma.py --suite procedural --seed 2 --lambdas 0,1,3,10
-    .venv/bin/python benchmarks/probe_chroma.py --photo examples/leather_flash.png --size 512
+    .venv/bin/python benchmarks/probe_loss_weight.py --term chroma --suite procedural --seed 2 --lambdas 0,1,3,10
+    .venv/bin/python benchmarks/probe_loss_weight.py --term chroma --photo examples/leather_flash.png --size 512
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ from pathlib import Path
 import torch
 
 from matforge.eval.bench import machine_info
-from matforge.eval.metrics import chroma_imprint, imprint_scores, novel_light_rmse
+from matforge.eval.metrics import angular_error_deg, chroma_imprint, imprint_scores, novel_light_rmse
 from matforge.eval.scans import gain_aligned_rmse
 from matforge.eval.suites import Case, load_suite
 from matforge.methods.stationary import StationaryConfig, stationary_maps
@@ -32,6 +37,8 @@ from matforge.methods.stationary import StationaryConfig, stationary_maps
 from _suite_args import suite_parser  # noqa: E402  (beside this script)
 
 HERE = Path(__file__).resolve().parent
+#: Each ``--term``'s field of :class:`StationaryConfig`.
+TERMS = {"chroma": "lambda_chroma", "height": "lambda_height"}
 
 
 def photo_case(path: str, size: int) -> Case:
@@ -51,8 +58,11 @@ def photo_case(path: str, size: int) -> Case:
 
 def main() -> None:
     ap = suite_parser(__doc__)
+    ap.add_argument("--term", default="chroma", choices=sorted(TERMS))
     ap.add_argument("--lambdas", default="0,1,3,10")
     ap.add_argument("--photo", default=None)
+    ap.add_argument("--set", default=None, metavar="FIELD=V1,V2",
+                    help="one more StationaryConfig field for every run (``fitted=diffuse,relief_gain``: a tuple)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     lambdas = [float(v) for v in args.lambdas.split(",")]
@@ -60,15 +70,20 @@ def main() -> None:
         cases = [photo_case(args.photo, args.size)]
     else:
         cases = load_suite(args.suite, size=args.size, **({"seed": args.seed} if args.suite == "procedural" else {}))
+    fixed = {}
+    if args.set:
+        key, _, value = args.set.partition("=")
+        fixed[key] = tuple(value.split(",")) if key == "fitted" else type(getattr(StationaryConfig(), key))(value)
     rows = []
     for case in cases:
         row = {"case": case.name}
         for lam in lambdas:
-            m = stationary_maps(case.photo, settings=case.settings, config=StationaryConfig(lambda_chroma=lam))
+            m = stationary_maps(case.photo, settings=case.settings, config=StationaryConfig(**fixed, **{TERMS[args.term]: lam}))
             r = {"imprint": imprint_scores(m)["imprint/max"], "chroma_imprint": chroma_imprint(m.diffuse)}
             if case.maps is not None:
                 r["rmse"] = novel_light_rmse(m, case.settings, case.maps, case.settings)
                 r["diffuse_rmse"] = gain_aligned_rmse(m.diffuse, case.maps.diffuse, torch.ones_like(m.roughness) > 0)
+                r["normal_deg"] = float(angular_error_deg(m.normal, case.maps.normal).mean())
             row[str(lam)] = r
         rows.append(row)
         print(f"{case.name:24s} " + "  ".join(
@@ -81,8 +96,9 @@ def main() -> None:
     print("mean " + "  ".join(f"λ{lam}: " + " ".join(f"{k} {v:.4f}" for k, v in summary[str(lam)].items())
                               for lam in lambdas))
     stem = Path(args.photo).stem if args.photo else args.suite + (f"_seed{args.seed}" if args.seed else "")
-    out = HERE / "results" / f"probe_chroma_{stem}_{args.size}px_l{','.join(f'{v:g}' for v in lambdas)}.json"
-    out.write_text(json.dumps({"command": "benchmarks/probe_chroma.py " + " ".join(
+    stem += f"_{args.set.partition('=')[0]}" if args.set else ""
+    out = HERE / "results" / f"probe_{args.term}_{stem}_{args.size}px_l{','.join(f'{v:g}' for v in lambdas)}.json"
+    out.write_text(json.dumps({"command": "benchmarks/probe_loss_weight.py " + " ".join(
         f"--{k} {v}" for k, v in vars(args).items() if v is not None), "machine": machine_info(),
         "summary": summary, "cases": rows}, indent=1))
     print(f"wrote {out}")
