@@ -5,7 +5,7 @@ chromaticity keep the flash's white out of the diffuse? Light the flash leaves u
 groove walls that a too shallow relief cannot render) is white; in the diffuse it desaturates the detail
 under the highlight (the bundled leather's yellowish grooves), which the channels' own contrast terms
 barely see on a dark channel. ``--term height`` (``lambda_height``): the L2 penalty on the per-pixel
-height correction.
+height correction; ``--term floor`` (``diffuse_floor``): the floor on the starting diffuse.
 
 For every case of a suite, the default capture (200 steps) with the term's weight at each value of
 ``--lambdas``: the novel-light render RMSE (sRGB), the worst flash imprint over the maps
@@ -38,7 +38,7 @@ from _suite_args import suite_parser  # noqa: E402  (beside this script)
 
 HERE = Path(__file__).resolve().parent
 #: Each ``--term``'s field of :class:`StationaryConfig`.
-TERMS = {"chroma": "lambda_chroma", "height": "lambda_height"}
+TERMS = {"chroma": "lambda_chroma", "height": "lambda_height", "floor": "diffuse_floor"}
 
 
 def photo_case(path: str, size: int) -> Case:

@@ -9,8 +9,8 @@ from matforge.eval.metrics import chroma_imprint, imprint_scores
 from matforge.simulation.photo import flash_photo, to_linear
 from matforge.materials.procedural import preset
 from matforge.methods.heuristic import heuristic_maps
-from matforge.methods.stationary import (BASE_RELIEF, StationaryConfig, _gauss, ring_spread, ring_weights,
-                                         stationary_maps)
+from matforge.methods.stationary import (BASE_RELIEF, StationaryConfig, _gauss, learned_base, ring_spread,
+                                         ring_weights, stationary_maps)
 from matforge.render.flash import PAPER, render
 
 
@@ -79,7 +79,8 @@ def test_zero_iterations_is_the_base(leather):
     assert imprint_scores(eq)["imprint/height/contrast"] < imprint_scores(base)["imprint/height/contrast"]
 
 
-@pytest.mark.parametrize("kwargs", [{"iterations": -1}, {"lr": 0}, {"relief": 5.0}, {"lambda_base": -1.0}])
+@pytest.mark.parametrize("kwargs", [{"iterations": -1}, {"lr": 0}, {"relief": 5.0}, {"lambda_base": -1.0},
+                                    {"diffuse_floor": 1.0}])
 def test_bad_config(kwargs):
     with pytest.raises(UserError):
         StationaryConfig(**kwargs)
@@ -292,3 +293,22 @@ def test_specular_and_roughness_follow_the_material_and_stay_stationary(leather)
         iterations=30, fitted=("diffuse", "relief_detail", "specular", "roughness")))
     for m in (flat.roughness, flat.specular):
         assert float(m.amax()) == float(m.amin())
+
+
+def test_the_diffuse_floor_lifts_a_clipped_channel_under_the_highlight_only(leather):
+    """A channel of the starting diffuse clipped to 0 (the heuristic's guess under the highlight) starts from a
+    fraction of its mean where the highlight is, and stays where the base's fit sees no highlight."""
+    _, photo = leather
+    base = learned_base(photo, PAPER)
+    flat = base.extra["flat_diffuse"].clone()
+    flat[:, 2, 48:80, 48:80] = 0.0
+    flat[:, 2, :8, :8] = 0.0
+    base = dataclasses.replace(base, extra={**base.extra, "flat_diffuse": flat})
+
+    def blue(floor: float) -> tuple[float, float]:
+        m = stationary_maps(photo, settings=PAPER, base=base, config=StationaryConfig(iterations=0, diffuse_floor=floor))
+        b = m.diffuse[0, 2]
+        return float(b[56:72, 56:72].mean()), float(b[:8, :8].mean())
+
+    centre, corner = blue(0.3)
+    assert centre > 5 * blue(0.0)[0] and centre > 5 * corner

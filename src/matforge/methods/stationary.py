@@ -94,6 +94,7 @@ LAMBDA_TILT = 0.0
 #: falls from 0.30 to 0.05 for a novel-light error 0.2% higher; at 1 and 3, 0.04 and 0.03 for 1.2% and 2.6%
 #: (``benchmarks/probe_loss_weight.py --term chroma``).
 LAMBDA_CHROMA = 0.3
+DIFFUSE_FLOOR = 0.3
 
 
 @dataclass(frozen=True)
@@ -149,6 +150,7 @@ class StationaryConfig:
     lambda_joint: float = LAMBDA_JOINT
     lambda_tilt: float = LAMBDA_TILT
     lambda_chroma: float = LAMBDA_CHROMA
+    diffuse_floor: float = DIFFUSE_FLOOR
     deshade: bool = True
     heuristic_mix: float = 0.5
     coarse_side: int | None = 512
@@ -174,6 +176,8 @@ class StationaryConfig:
             raise UserError(f"relief must be between 0 and 4, got {self.relief}")
         if self.coarse_side is not None and self.coarse_side < 64:
             raise UserError(f"coarse_side must be at least 64 pixels or None, got {self.coarse_side}")
+        if not 0.0 <= self.diffuse_floor < 1.0:
+            raise UserError(f"diffuse_floor must be in [0, 1), got {self.diffuse_floor}")
         if not 0.0 <= self.coarse_share < 1.0:
             raise UserError(f"coarse_share must be in [0, 1), got {self.coarse_share}")
 
@@ -389,6 +393,10 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         # fitted correction): a change of relief changes the diffuse with it, so that the input view
         # alone cannot prefer one relief over another and the relief is decided by what can tell
         flat_d = base.extra["flat_diffuse"]
+        # the heuristic's guess clips dark channels to 0 under the highlight (its detail's z-scores reach
+        # -3 there), and a diffuse started at 0 stays there: the logit's slope is nil (gold grooves on a
+        # brown leather, where blue is clipped first)
+        flat_d = torch.maximum(flat_d, config.diffuse_floor * share * flat_d.mean(dim=(-2, -1), keepdim=True))
         params["diffuse"] = torch.zeros_like(d_base, requires_grad="diffuse" in fitted)
     if state is not None and "dz" in state:
         with torch.no_grad():
