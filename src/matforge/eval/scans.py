@@ -32,7 +32,8 @@ Baselines (:data:`BASELINES`), each what a user could do without a learned model
   minimises the MAE; an oracle) with flat normals and the raw scan's albedo;
 - ``relief``: the raw baseline with the normals of the photo capture's learned relief prior, given the scanner's
   lamp as its light direction (an oracle, as for ``classical``) and its height times
-  :data:`SCAN_RELIEF_SCALE`: what shape from shading learned on flash photos makes of a scan;
+  :data:`SCAN_RELIEF_SCALE`, and the raw albedo divided by the lamp's shading on those normals
+  (:func:`lamp_deshaded`): what shape from shading learned on flash photos makes of a scan;
 - ``classical-backlit``: ``classical`` with the opacity read off the back-lit scan,
   O = 1 − b / b_empty (luminance, decoded with the scanner's tone curve; b_empty the scanner's empty bed,
   an oracle exposure): exact for holes and opaque material, low where light passes through the material;
@@ -184,12 +185,23 @@ SCAN_RELIEF_SCALE = 0.375
 def relief_maps(scan: torch.Tensor, scanner: Scanner, scale: float = SCAN_RELIEF_SCALE) -> MaterialMaps:
     """The raw baseline with the normals of the photo capture's learned relief prior (:mod:`matforge.methods.relief`),
     given the scanner's lamp as the light at every pixel (an oracle, like ``classical``'s) and its height times
-    ``scale``."""
+    ``scale``; the albedo deshaded by the lamp on those normals."""
     from matforge.methods.relief.infer import learned_height
 
     maps = raw_maps(scan)
     maps.normal = height_to_normal(scale * learned_height(maps.diffuse, scanner.settings()), scale=1.0)
+    maps.diffuse = lamp_deshaded(maps.diffuse, maps.normal, scanner)
     return maps
+
+
+def lamp_deshaded(albedo: torch.Tensor, normal: torch.Tensor, scanner: Scanner) -> torch.Tensor:
+    """``albedo`` divided by the scanner lamp's cosine on ``normal`` relative to a flat sample's: the albedo
+    that, with those normals, scans as ``albedo`` does flat."""
+    from matforge.render.flash import light_and_view, surface_points
+
+    h, w = albedo.shape[-2:]
+    l_dir = light_and_view(surface_points(h, w, device=albedo.device, dtype=albedo.dtype), scanner.settings())[0]
+    return (albedo * l_dir[:, 2:3] / (normal * l_dir).sum(1, keepdim=True).clamp_min(0.05)).clamp(0.0, 1.0)
 
 
 def _decode(scan: torch.Tensor, scanner: Scanner) -> torch.Tensor:
