@@ -327,7 +327,7 @@ def _recover(prepared: torch.Tensor, settings, opts: CaptureOptions, record: dic
                               **({} if opts.relief_model is None else {"relief_model": str(Path(opts.relief_model).resolve())}))
     record["stationary"] = asdict(config)
     history: list = []
-    with synthesis_progress(opts.progress) as bar:
+    with stage_progress(opts.progress, "capture") as bar:
         task = bar.add_task("stationary fit", total=config.iterations) if bar is not None else None
 
         def tick(i: int, n: int) -> None:
@@ -386,13 +386,13 @@ def preview_renders(maps, settings) -> dict[str, torch.Tensor]:
     return out
 
 
-def synthesis_progress(enabled: bool):
-    """The progress display of the expansion passes and their tiles (a null context when disabled)."""
+def stage_progress(enabled: bool, title: str):
+    """The progress display of one long stage, titled ``title`` (a null context when disabled)."""
     import contextlib
 
     from matforge.progress import progress_bar
 
-    return progress_bar("synthesis") if enabled else contextlib.nullcontext(None)
+    return progress_bar(title) if enabled else contextlib.nullcontext(None)
 
 
 def gan_config(opts: CaptureOptions):
@@ -429,7 +429,7 @@ def _run_gan(prepared: torch.Tensor, stage: Path, opts: CaptureOptions, config):
                           f"its checkpoint is in {stage / 'model'}: run the same command with --resume to go on")
     train_s = time.perf_counter() - t
     t = time.perf_counter()
-    with synthesis_progress(opts.progress) as bar:
+    with stage_progress(opts.progress, "synthesis") as bar:
         # the trainer's heuristic base of this photo, not computed again
         maps = expand(result.generator, prepared, opts.scale, settings=config.render_settings(), device=device,
                       progress=bar, base=result.base)
@@ -486,7 +486,7 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
             raise UserError(f"--backlit: the back-lit scan is {backlit.shape[-1]}x{backlit.shape[-2]} px, the scan "
                             f"{scan.shape[-1]}x{scan.shape[-2]}; scan both at the same resolution and framing")
         info = {**info, "backlit": backlit_info}
-    with synthesis_progress(progress) as bar:
+    with stage_progress(progress, "scan") as bar:
         maps, extra = estimate(model, scan, tta=tta, tile=tile, precision=precision, progress=bar, backlit=backlit)
     stage = outdir.begin(out, force)
     aux = []
@@ -552,7 +552,7 @@ def expand_command(model: Path, photo: Path, out: Path, *, scale: int = 4, curve
         curve = meta.get("training", {}).get("photo_curve", "auto")  # as the model was trained
     stage = outdir.begin(out, force)
     linear, info = read_photo_tensor(photo, curve=curve, min_side=16)
-    with synthesis_progress(progress) as bar:
+    with stage_progress(progress, "synthesis") as bar:
         maps = run_expand(generator.to(dev), linear, scale, settings=settings, device=dev, progress=bar)
     export_all(maps.to("cpu"), stage, formats=list(formats), bits=bits, normal_convention=normal_convention,
                config={"model": str(model), "photo": {"path": str(photo), **info}, "scale": scale},
