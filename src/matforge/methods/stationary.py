@@ -94,6 +94,10 @@ LAMBDA_TILT = 0.0
 #: falls from 0.30 to 0.05 for a novel-light error 0.2% higher; at 1 and 3, 0.04 and 0.03 for 1.2% and 2.6%
 #: (``benchmarks/probe_loss_weight.py --term chroma``).
 LAMBDA_CHROMA = 0.3
+#: The starting diffuse under the highlight is at least this times the lobe's share of the pixel times the
+#: channel's mean (:attr:`StationaryConfig.diffuse_floor`); on procedural materials of seed 2 it leaves the
+#: novel-light error as it is (0.0481) and lowers the chromaticity imprint (0.049 to 0.044; the demo photo's
+#: 0.13 to 0.05; ``benchmarks/probe_loss_weight.py --term floor``).
 DIFFUSE_FLOOR = 0.3
 
 
@@ -121,6 +125,10 @@ class StationaryConfig:
             (:func:`~matforge.materials.maps.chromaticity`): light the flash leaves unexplained (glints on groove walls the relief is too shallow to
             render) is white, so in the diffuse it desaturates the detail under the highlight, which the
             channels' contrasts barely show on a dark channel.
+        diffuse_floor: the flat-lit diffuse the fit starts from is at least ``diffuse_floor`` · share · its
+            channel's mean, share the base's fitted lobe's part of the pixel: the heuristic's guess clips dark
+            channels to 0 under the highlight, where no logit step brings them back (and away from it, where
+            L_base holds the diffuse, a floor would keep a material's own dark gaps out).
         lambda_tilt: weight of an L2 penalty on the fitted tilt (the mean normal's slope, when ``"tilt"``
             is in ``fitted``): real normal maps rarely lean, so a lean needs the photo's evidence.
         free_highlight: L_base holds the diffuse only where the base's fit sees no highlight (weight
@@ -424,14 +432,13 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
             diffuse = torch.sigmoid(params["diffuse"])
         # specular and roughness are global functions of stationary maps: stationary by construction,
         # fitted where the highlight shows them
+        spec, rough = params["spec"], params["rough"]
         if brdf_detail:
             f = _brdf_features(z, diffuse)
-            specular = torch.sigmoid(params["spec"] + (params["spec_w"].view(1, 2, 1, 1) * f).sum(1, keepdim=True))
-            roughness = torch.sigmoid(params["rough"] + (params["rough_w"].view(1, 2, 1, 1) * f).sum(1, keepdim=True))
-            roughness = roughness.clamp(0.05, 1.0)
-        else:
-            specular = torch.sigmoid(params["spec"]).expand_as(z)
-            roughness = torch.sigmoid(params["rough"]).clamp(0.05, 1.0).expand_as(z)
+            spec = spec + (params["spec_w"].view(1, 2, 1, 1) * f).sum(1, keepdim=True)
+            rough = rough + (params["rough_w"].view(1, 2, 1, 1) * f).sum(1, keepdim=True)
+        specular = torch.sigmoid(spec).expand_as(z)
+        roughness = torch.sigmoid(rough).clamp(0.05, 1.0).expand_as(z)
         return dict(diffuse=diffuse, z=z, specular=specular, roughness=roughness, normal=normal)
 
     def result() -> MaterialMaps:
@@ -446,6 +453,9 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
                                 roughness=m["roughness"].contiguous().clone(), normal=m["normal"], height=height,
                                 extra={"method": "stationary", "settings": settings.to_dict(), "height_scale": span,
                                        "relief_gain": float(params["log_gain"].exp()) * config.relief,
+                                       # logit-space weights of the (height, log luminance) features
+                                       "brdf_detail": {"specular": [float(v) for v in params["spec_w"]],
+                                                       "roughness": [float(v) for v in params["rough_w"]]},
                                        "tilt": [float(v) for v in params["tilt"]],
                                        "fit": torch.tensor([[a_fit, float(torch.sigmoid(params["spec"])),
                                                              float(torch.sigmoid(params["rough"]))]])})
