@@ -78,7 +78,8 @@ def main() -> None:
     for case in cases:
         row = {"case": case.name}
         for lam in lambdas:
-            m = stationary_maps(case.photo, settings=case.settings, config=StationaryConfig(**fixed, **{TERMS[args.term]: lam}))
+            config = StationaryConfig(**fixed, **{TERMS[args.term]: lam})
+            m = stationary_maps(case.photo, settings=case.settings, config=config)
             r = {"imprint": imprint_scores(m)["imprint/max"], "chroma_imprint": chroma_imprint(m.diffuse)}
             if case.maps is not None:
                 r["rmse"] = novel_light_rmse(m, case.settings, case.maps, case.settings)

@@ -337,7 +337,8 @@ def _recover(prepared: torch.Tensor, settings, opts: CaptureOptions, record: dic
         maps = method.recover(prepared, settings=settings, config=config, progress=tick, history=history)
     record["stationary_history"] = history[-1][1] if history else {}
     record["stationary_result"] = {"relief": maps.extra["relief_gain"], "specular": float(maps.extra["fit"][0, 1]),
-                                   "roughness": float(maps.extra["fit"][0, 2]), "brdf_detail": maps.extra["brdf_detail"]}
+                                   "roughness": float(maps.extra["fit"][0, 2]),
+                                   "brdf_detail": maps.extra["brdf_detail"]}
     return maps
 
 

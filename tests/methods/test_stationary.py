@@ -306,7 +306,8 @@ def test_the_diffuse_floor_lifts_a_clipped_channel_under_the_highlight_only(leat
     base = dataclasses.replace(base, extra={**base.extra, "flat_diffuse": flat})
 
     def blue(floor: float) -> tuple[float, float]:
-        m = stationary_maps(photo, settings=PAPER, base=base, config=StationaryConfig(iterations=0, diffuse_floor=floor))
+        cfg = StationaryConfig(iterations=0, diffuse_floor=floor)
+        m = stationary_maps(photo, settings=PAPER, base=base, config=cfg)
         b = m.diffuse[0, 2]
         return float(b[56:72, 56:72].mean()), float(b[:8, :8].mean())
 

@@ -122,9 +122,9 @@ class StationaryConfig:
             the learned prior's least.
         lambda_joint: weight of :func:`joint_stationarity_loss` (the shape of the detail, not only its size).
         lambda_chroma: weight of L_stationary on the diffuse's chromaticity ρd / lum(ρd)
-            (:func:`~matforge.materials.maps.chromaticity`): light the flash leaves unexplained (glints on groove walls the relief is too shallow to
-            render) is white, so in the diffuse it desaturates the detail under the highlight, which the
-            channels' contrasts barely show on a dark channel.
+            (:func:`~matforge.materials.maps.chromaticity`): light the flash leaves unexplained (glints on
+            groove walls the relief is too shallow to render) is white, so in the diffuse it desaturates the
+            detail under the highlight, which the channels' contrasts barely show on a dark channel.
         diffuse_floor: the flat-lit diffuse the fit starts from is at least ``diffuse_floor`` · share · its
             channel's mean, share the base's fitted lobe's part of the pixel: the heuristic's guess clips dark
             channels to 0 under the highlight, where no logit step brings them back (and away from it, where
