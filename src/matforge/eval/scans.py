@@ -197,11 +197,11 @@ def relief_maps(scan: torch.Tensor, scanner: Scanner, scale: float = SCAN_RELIEF
 def lamp_deshaded(albedo: torch.Tensor, normal: torch.Tensor, scanner: Scanner) -> torch.Tensor:
     """``albedo`` divided by the scanner lamp's cosine on ``normal`` relative to a flat sample's: the albedo
     that, with those normals, scans as ``albedo`` does flat."""
-    from matforge.render.flash import light_and_view, surface_points
+    from matforge.render.flash import deshade, light_and_view, surface_points
 
     h, w = albedo.shape[-2:]
     l_dir = light_and_view(surface_points(h, w, device=albedo.device, dtype=albedo.dtype), scanner.settings())[0]
-    return (albedo * l_dir[:, 2:3] / (normal * l_dir).sum(1, keepdim=True).clamp_min(0.05)).clamp(0.0, 1.0)
+    return deshade(albedo, normal, l_dir, 0.05).clamp(0.0, 1.0)
 
 
 def _decode(scan: torch.Tensor, scanner: Scanner) -> torch.Tensor:

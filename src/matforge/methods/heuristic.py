@@ -45,7 +45,7 @@ import torch.nn.functional as F
 from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps, height_to_normal, luminance
 from matforge.imaging import SIGMA_EPS, blur, local_statistics, minmax_per_channel
-from matforge.render.flash import PAPER, RenderSettings, light_and_view, shade, surface_points
+from matforge.render.flash import PAPER, RenderSettings, deshade, light_and_view, shade, surface_points
 
 #: Roughness values tried by the highlight fit.
 ROUGHNESS_GRID = torch.linspace(0.1, 0.9, 33)
@@ -216,7 +216,7 @@ def _one(photo: torch.Tensor, settings: RenderSettings, relief: float) -> dict[s
     # Tilted normals receive less flash light; brighten the diffuse to keep the photo's shading.
     l, _, _ = light_and_view(surface_points(h, w, pixel_centers=settings.pixel_centers, device=photo.device,
                                             dtype=photo.dtype), settings)
-    diffuse = (diffuse * l[:, 2:3] / (normal * l).sum(dim=1, keepdim=True).clamp_min(1e-2)).clamp(0.0, 1.0)
+    diffuse = deshade(diffuse, normal, l, 1e-2).clamp(0.0, 1.0)
 
     # Step 5: smooth modulations of the global specular and roughness.
     sigma_m = max(1.0, w / 64.0)

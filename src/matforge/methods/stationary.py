@@ -61,7 +61,7 @@ import torch.nn.functional as F
 from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps, chromaticity, height_to_normal, linear_to_srgb, luminance, normalize
 from matforge.methods.heuristic import CLIP_LEVEL, HEIGHT_RELIEF, flat_terms, heuristic_maps
-from matforge.render.flash import PAPER, RenderSettings, light_and_view, shade, surface_points
+from matforge.render.flash import PAPER, RenderSettings, deshade, light_and_view, shade, surface_points
 
 #: Where the starting height comes from (:class:`StationaryConfig`).
 RELIEF_PRIORS = ("learned", "heuristic", "both")
@@ -299,7 +299,7 @@ def learned_base(photo: torch.Tensor, settings: RenderSettings = PAPER, highpass
     normal = height_to_normal(height * span, scale=1.0)
     l, _, _ = light_and_view(surface_points(h, w, pixel_centers=settings.pixel_centers, device=photo.device,
                                             dtype=photo.dtype), settings)
-    diffuse = (flat.diffuse * l[:, 2:3] / (normal * l).sum(dim=1, keepdim=True).clamp_min(1e-2)).clamp(0.0, 1.0)
+    diffuse = deshade(flat.diffuse, normal, l, 1e-2).clamp(0.0, 1.0)
     return MaterialMaps(diffuse=diffuse, specular=flat.specular, roughness=flat.roughness, normal=normal,
                         height=height,
                         extra={**flat.extra, "method": "learned-base", "height_scale": span, "height_offset": float(lo),
@@ -395,8 +395,8 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         "spec_w": torch.zeros(2, device=dev, dtype=dt, requires_grad="specular_detail" in fitted),
         "rough_w": torch.zeros(2, device=dev, dtype=dt, requires_grad="roughness_detail" in fitted),
     }
-    deshade = config.deshade and "flat_diffuse" in base.extra
-    if deshade:
+    follows_relief = config.deshade and "flat_diffuse" in base.extra
+    if follows_relief:
         # the diffuse is the photo's flat-lit diffuse divided by the current relief's shading (times a
         # fitted correction): a change of relief changes the diffuse with it, so that the input view
         # alone cannot prefer one relief over another and the relief is decided by what can tell
@@ -408,7 +408,7 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         params["diffuse"] = torch.zeros_like(d_base, requires_grad="diffuse" in fitted)
     if state is not None and "dz" in state:
         with torch.no_grad():
-            params["diffuse"].copy_(state["diffuse_offset"] + (0.0 if deshade else d_base))
+            params["diffuse"].copy_(state["diffuse_offset"] + (0.0 if follows_relief else d_base))
             params["dz"].copy_(state["dz"])
             for k in ("log_gain", "h_gain", "spec", "rough", "tilt", "spec_w", "rough_w"):
                 if k in state:
@@ -425,9 +425,8 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
             # the tilt is a slope added to the relief's (x right, y up), not a plane in the height
             t = params["tilt"].view(1, 2, 1, 1)
             normal = normalize(torch.cat([normal[:, :2] / normal[:, 2:3] + t, torch.ones_like(z)], dim=1))
-        if deshade:
-            cos = (normal * l_dir).sum(dim=1, keepdim=True).clamp_min(0.05)
-            diffuse = torch.sigmoid(_logit(flat_d * l_dir[:, 2:3] / cos) + params["diffuse"])
+        if follows_relief:
+            diffuse = torch.sigmoid(_logit(deshade(flat_d, normal, l_dir, 0.05)) + params["diffuse"])
         else:
             diffuse = torch.sigmoid(params["diffuse"])
         # specular and roughness are global functions of stationary maps: stationary by construction,
@@ -477,7 +476,7 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         if config.lambda_chroma > 0:
             l_stat = l_stat + config.lambda_chroma * stationarity_loss(chromaticity(m["diffuse"]), rings, sigma,
                                                                        with_mean=True)
-        l_base = (base_weight * (params["diffuse"] - (0.0 if deshade else d_base)) ** 2).mean()
+        l_base = (base_weight * (params["diffuse"] - (0.0 if follows_relief else d_base)) ** 2).mean()
         l_height = (params["dz"] ** 2).mean()
         if brdf_detail:
             # the features are stationary only as far as the maps they come from are: the maps they make
@@ -498,7 +497,7 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
             progress(step + 1, config.iterations)
     if state is not None:
         state.update({k: v.detach().clone() for k, v in params.items() if k != "diffuse"})
-        state["diffuse_offset"] = (params["diffuse"] - (0.0 if deshade else d_base)).detach().clone()
+        state["diffuse_offset"] = (params["diffuse"] - (0.0 if follows_relief else d_base)).detach().clone()
     return result()
 
 

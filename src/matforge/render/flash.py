@@ -159,6 +159,13 @@ def light_and_view(points: torch.Tensor, settings: RenderSettings,
     return l, v, falloff
 
 
+def deshade(albedo: torch.Tensor, normal: torch.Tensor, l_dir: torch.Tensor, min_cos: float) -> torch.Tensor:
+    """``albedo`` times the light's cosine on a flat sample over its cosine on ``normal`` (floored at
+    ``min_cos``; all ``(B, ·, H, W)``, ``l_dir`` from :func:`light_and_view`): the albedo which, with those
+    normals, is lit as ``albedo`` is flat, i.e. the diffuse shading of the relief taken out of an image."""
+    return albedo * l_dir[:, 2:3] / (normal * l_dir).sum(dim=1, keepdim=True).clamp_min(min_cos)
+
+
 def shade(diffuse: torch.Tensor, specular: torch.Tensor, roughness: torch.Tensor, normal: torch.Tensor,
           points: torch.Tensor, settings: RenderSettings = PAPER,
           light_position: torch.Tensor | None = None) -> torch.Tensor:
