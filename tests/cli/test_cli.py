@@ -320,6 +320,9 @@ def test_default_capture_is_stationary_square_and_scored(stationary_result):
     scores = config["scores"]["result"]
     assert {"imprint/diffuse/contrast", "imprint/height/mean", "seam/normal"} <= set(scores)
     assert "imprint/max" in config["scores"]["photo_size"]
+    # the fitted weights of the specular's and the roughness's features are on record
+    weights = config["stationary_result"]["brdf_detail"]
+    assert all(len(weights[k]) == 2 and any(w != 0.0 for w in weights[k]) for k in ("specular", "roughness"))
     page = (stationary_result / "report.html").read_text()
     assert "Flash imprint and seams" in page and "imprint_profiles" in page
 
