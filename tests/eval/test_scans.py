@@ -11,12 +11,12 @@ from typer.testing import CliRunner
 
 from matforge.cli.main import app
 from matforge.errors import UserError
-from matforge.eval.scans import (classical_backlit_maps, classical_maps, constant_maps, gain_aligned_rmse,
-                                 lamp_deshaded, raw_maps, relief_maps, scan_errors, scan_methods, scan_suite,
+from matforge.eval.scans import (classical_backlit_maps, classical_maps, constant_maps, decode_scan,
+                                 gain_aligned_rmse, lamp_deshaded, raw_maps, relief_maps, scan_errors, scan_methods, scan_suite,
                                  summarise)
 from matforge.materials.maps import MaterialMaps, normalize
 from matforge.methods.flatbed.model_io import SHIPPED_MODEL
-from matforge.methods.flatbed.scanners import Scanner, directional_scan
+from matforge.methods.flatbed.scanners import SCANNERS, Scanner, directional_scan, finish
 
 
 def _maps(size: int = 32, albedo: float = 0.4, roughness: float = 0.5, opacity: float = 1.0) -> MaterialMaps:
@@ -164,3 +164,14 @@ def test_the_gan_trains_under_the_scanners_lamp_and_is_scored_at_the_scans_size(
     assert maps.diffuse.shape[-1] == 128
     scored = _at_scan_size(maps, case.scan)
     assert scored.diffuse.shape[-2:] == (64, 64) and math.isfinite(scan_errors(scored, case.maps)["albedo_rmse"])
+
+
+@pytest.mark.parametrize("name", ["cis_office", "ccd_document", "cis_portable"])
+def test_decode_scan_undoes_the_scanners_own_tone_curve(name):
+    """sRGB and γ 1.8 / 2.4 scanners: the decoded scan is the linear light again (no processing, a neutral
+    cast); the reference γ 2.2 of the raw baseline is not, which is part of the raw scan's albedo error."""
+    scanner = SCANNERS[name].replace(kelvin=6504.0, sharpen=0.0, noise=0.0, jpeg_quality=0, blur_sigma=0.0)
+    linear = torch.linspace(0.02, 0.9, 64).view(1, 1, 8, 8).repeat(1, 3, 1, 1)
+    encoded = finish(linear, scanner)
+    assert torch.allclose(decode_scan(encoded, scanner), linear, atol=2e-3)
+    assert (encoded ** 2.2 - linear).abs().max() > 0.005

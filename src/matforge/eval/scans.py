@@ -204,7 +204,7 @@ def lamp_deshaded(albedo: torch.Tensor, normal: torch.Tensor, scanner: Scanner) 
     return deshade(albedo, normal, l_dir, 0.05).clamp(0.0, 1.0)
 
 
-def _decode(scan: torch.Tensor, scanner: Scanner) -> torch.Tensor:
+def decode_scan(scan: torch.Tensor, scanner: Scanner) -> torch.Tensor:
     """A scan back to linear with the scanner's own tone curve."""
     x = scan.clamp(0.0, 1.0)
     return srgb_to_linear(x) if scanner.tone == "srgb" else x ** scanner.gamma
@@ -214,8 +214,8 @@ def classical_backlit_maps(scan: torch.Tensor, backlit: torch.Tensor, scanner: S
     """:func:`classical_maps` with O = 1 − b / b_empty from the back-lit scan (module docstring)."""
     maps = classical_maps(scan, scanner)
     e = scanner.settings().intensity * 2.0 ** scanner.exposure
-    empty = luminance(_decode(finish(torch.full_like(backlit, e), scanner), scanner)).mean().clamp_min(1e-4)
-    through = luminance(_decode(backlit, scanner)) / empty
+    empty = luminance(decode_scan(finish(torch.full_like(backlit, e), scanner), scanner)).mean().clamp_min(1e-4)
+    through = luminance(decode_scan(backlit, scanner)) / empty
     maps.opacity = (1.0 - through).clamp(0.0, 1.0)
     return maps
 
