@@ -73,7 +73,13 @@ def main() -> None:
     fixed = {}
     if args.set:
         key, _, value = args.set.partition("=")
-        fixed[key] = tuple(value.split(",")) if key == "fitted" else type(getattr(StationaryConfig(), key))(value)
+        kind = type(getattr(StationaryConfig(), key))
+        if key == "fitted":
+            fixed[key] = tuple(value.split(","))
+        elif kind is bool:   # bool("0") would be True
+            fixed[key] = value.lower() in ("1", "true", "yes")
+        else:
+            fixed[key] = kind(value)
     rows = []
     for case in cases:
         row = {"case": case.name}

@@ -165,7 +165,7 @@ def test_large_photos_go_coarse_to_fine(leather):
     assert out.shape == (1, 128, 128)
     assert [i for i, _ in ticks] == list(range(1, 13)) and {n for _, n in ticks} == {12}
     assert state["dz"].shape[-2:] == (128, 128) and float(state["dz"].abs().max()) > 0.0
-    assert float(state["log_gain"]) == 0.0   # the default leaves the relief's gain at the prior's
+    assert float(state["log_gain"]) != 0.0   # the default fits the relief's gain, carried from the copy
     fine_only = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=3, coarse_side=None))
     assert not torch.equal(out.diffuse, fine_only.diffuse)
 
@@ -196,7 +196,8 @@ def test_deshaded_diffuse_follows_the_relief(leather):
 
     _, photo = leather
     snaps = {0: None}
-    cfg = StationaryConfig(iterations=30, fitted=("relief_gain",), lr=0.05)
+    # the deshaded diffuse alone: the one from the photo follows the lobe's change with the relief too
+    cfg = StationaryConfig(iterations=30, fitted=("relief_gain",), lr=0.05, from_photo=False)
     result = stationary_maps(photo, settings=PAPER, config=cfg, snapshots=snaps)
     start = snaps[0]
     assert not torch.equal(result.normal, start.normal) and not torch.equal(result.diffuse, start.diffuse)
@@ -306,10 +307,28 @@ def test_the_diffuse_floor_lifts_a_clipped_channel_under_the_highlight_only(leat
     base = dataclasses.replace(base, extra={**base.extra, "flat_diffuse": flat})
 
     def blue(floor: float) -> tuple[float, float]:
-        cfg = StationaryConfig(iterations=0, diffuse_floor=floor)
+        # the deshaded start alone (with the diffuse from the photo it is the part under the highlight)
+        cfg = StationaryConfig(iterations=0, diffuse_floor=floor, from_photo=False)
         m = stationary_maps(photo, settings=PAPER, base=base, config=cfg)
         b = m.diffuse[0, 2]
         return float(b[56:72, 56:72].mean()), float(b[:8, :8].mean())
 
     centre, corner = blue(0.3)
     assert centre > 5 * blue(0.0)[0] and centre > 5 * corner
+
+
+def test_from_photo_renders_the_photo_away_from_the_highlight(leather):
+    """``from_photo`` (the default): away from the highlight the diffuse is the one that renders the input
+    view exactly under the current relief and lobe (the deshaded diffuse does not, where the lobe or the
+    relief's glints show), and a relief changed by its fitted gain keeps it so."""
+    _, photo = leather
+    far = torch.zeros(128, 128, dtype=torch.bool)
+    far[:20, :20] = far[-20:, -20:] = True
+    for cfg in (StationaryConfig(iterations=0, from_photo=True),
+                StationaryConfig(iterations=20, from_photo=True, fitted=("relief_gain",), lr=0.05)):
+        m = stationary_maps(photo, settings=PAPER, config=cfg)
+        off = (render(m, PAPER) - photo).abs().amax(1)[0]
+        usable = ((m.diffuse > 0.002) & (m.diffuse < 0.998)).all(1)[0] & far
+        assert float(off[usable].mean()) < 2e-3
+    held = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=0, from_photo=False))
+    assert float((render(held, PAPER) - photo).abs().amax(1)[0][far].mean()) > 2e-3

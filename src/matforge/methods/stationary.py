@@ -23,6 +23,11 @@ diffuse, specular and roughness with the learned relief prior's height, see belo
   the other terms decide. With ``deshade`` (the default) the diffuse is the flat-lit diffuse divided
   by the shading of the *current* relief, times a fitted correction, and L_base holds the correction:
   the diffuse follows the relief, so that it does not keep the shading of the starting relief.
+  With ``from_photo`` (the default) the diffuse it starts from is, away from the highlight, the one
+  that renders the photo exactly under the current relief *and lobe* (the render is linear in the
+  diffuse): it follows the lobe too, so that a lobe the fit changes from the base's does not leave the
+  base's guess of the specular in the diffuse, and L_render, with nothing left to say there, no longer
+  pulls the relief flat.
 - the joint term: per ring, the correlation of the diffuse's detail with the height's and the
   skewness of the diffuse's detail must agree too (dark outlines and bright rims have the same
   contrast but not the same shape);
@@ -43,8 +48,8 @@ same everywhere. The starting height (``relief_prior``) is the learned relief pr
 (:mod:`matforge.methods.relief`, shape from shading with the flash's known direction at every pixel),
 the heuristic's (dark = deep, at half its relief, its contrast first equalised over the rings, since the
 heuristic reads the highlight's sparkle as relief) or, the default, both, each with its own gain. The
-default keeps the gains at their starting values and fits the per-pixel correction
-(:data:`DEFAULT_FITTED`): fitted, the gains shrink a relief whose shape is not quite the photo's.
+default fits both gains and the per-pixel correction (:data:`DEFAULT_FITTED`); without ``from_photo`` the
+gains must stay frozen: there L_render shrinks a relief whose shape is not quite the photo's.
 
 The result is pixel-aligned with the photo (1x); :mod:`matforge.sizing` makes it larger.
 """
@@ -74,10 +79,15 @@ RELIEF_PRIORS = ("learned", "heuristic", "both")
 #: its base value (ablations: what each adds).
 FIT_GROUPS = ("diffuse", "relief_gain", "heuristic_gain", "relief_detail", "specular", "roughness", "tilt",
               "specular_detail", "roughness_detail")
-#: What the default capture fits: everything but the relief's gains and the tilt. Fitted, the gains shrink
-#: the prior's relief wherever its shape is not the photo's (a smaller wrong relief mis-renders the highlight
-#: less), down to a tenth on strongly bumped sets (notes/relief.md); the per-pixel correction stays free.
-DEFAULT_FITTED = ("diffuse", "relief_detail", "specular", "roughness", "specular_detail", "roughness_detail")
+#: What the default capture fits: everything but the tilt. The relief's gains are fitted since the diffuse
+#: comes from the photo (:attr:`StationaryConfig.from_photo`); with the diffuse held to the base's instead
+#: they shrink the prior's relief wherever its shape is not the photo's (a smaller wrong relief mis-renders
+#: the highlight less), down to a tenth on strongly bumped sets (notes/relief.md), so that configuration
+#: fits :data:`HELD_FITTED`.
+DEFAULT_FITTED = ("diffuse", "relief_gain", "heuristic_gain", "relief_detail", "specular", "roughness",
+                  "specular_detail", "roughness_detail")
+#: The default until session 15: the relief's gains frozen (with ``from_photo=False``).
+HELD_FITTED = tuple(g for g in DEFAULT_FITTED if g not in ("relief_gain", "heuristic_gain"))
 
 #: Relief of the base (the heuristic's normals at half their strength, see ``benchmarks/README.md``).
 BASE_RELIEF = 0.5
@@ -142,6 +152,14 @@ class StationaryConfig:
             instead of a free map started from the base's: a diffuse that keeps the shading of the
             starting relief makes every other relief render the photo worse, and the fit then flattens
             the relief rather than move the shading out of the diffuse.
+        from_photo: away from the highlight, the diffuse the fit starts each step from is the one that
+            renders the photo exactly under the current relief and lobe (the render is linear in the
+            diffuse, photo = A · ρd + B, so ρd = (photo − B) / A), blended toward the deshaded flat-lit
+            diffuse by the base's highlight share (where the lobe dominates, (photo − B) / A divides the
+            photo's noise and the lobe's error by little); then L_render no longer pulls the relief
+            flat there, and the relief's gains can be fitted (``relief_gain``, ``heuristic_gain``) by
+            what the other terms say of the diffuse (chosen on procedural materials of seed 2, 0.0481
+            to 0.0466; ``benchmarks/probe_from_photo.py``, ``benchmarks/results/notes/capture_maps.md``).
         relief_model: the learned relief prior's weights (a ``matforge train-relief`` run's
             ``relief.safetensors``); None: ``$MATFORGE_RELIEF_MODEL``, else the shipped prior.
     """
@@ -160,6 +178,7 @@ class StationaryConfig:
     lambda_chroma: float = LAMBDA_CHROMA
     diffuse_floor: float = DIFFUSE_FLOOR
     deshade: bool = True
+    from_photo: bool = True
     heuristic_mix: float = 0.5
     coarse_side: int | None = 512
     coarse_share: float = 0.75
@@ -426,11 +445,13 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
             t = params["tilt"].view(1, 2, 1, 1)
             normal = normalize(torch.cat([normal[:, :2] / normal[:, 2:3] + t, torch.ones_like(z)], dim=1))
         if follows_relief:
-            diffuse = torch.sigmoid(_logit(deshade(flat_d, normal, l_dir, 0.05)) + params["diffuse"])
+            start = deshade(flat_d, normal, l_dir, 0.05).clamp(1e-3, 1.0 - 1e-3)
+            diffuse = torch.sigmoid(_logit(start) + params["diffuse"])
         else:
             diffuse = torch.sigmoid(params["diffuse"])
         # specular and roughness are global functions of stationary maps: stationary by construction,
-        # fitted where the highlight shows them
+        # fitted where the highlight shows them (their features come from the deshaded diffuse, which does
+        # not depend on the lobe; the diffuse from the photo does)
         spec, rough = params["spec"], params["rough"]
         if brdf_detail:
             f = _brdf_features(z, diffuse)
@@ -438,7 +459,18 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
             rough = rough + (params["rough_w"].view(1, 2, 1, 1) * f).sum(1, keepdim=True)
         specular = torch.sigmoid(spec).expand_as(z)
         roughness = torch.sigmoid(rough).clamp(0.05, 1.0).expand_as(z)
-        return dict(diffuse=diffuse, z=z, specular=specular, roughness=roughness, normal=normal)
+        out = dict(diffuse=diffuse, z=z, specular=specular, roughness=roughness, normal=normal)
+        if config.from_photo and follows_relief:
+            # the render is linear in the diffuse, A · ρd + B: the diffuse that renders the photo is
+            # (photo − B) / A, trusted by the share of the pixel the lobe leaves to it; clipped pixels
+            # do not tell it
+            b_term = shade(torch.zeros_like(diffuse), specular, roughness, normal, points, settings)
+            a_term = shade(torch.ones_like(diffuse), specular, roughness, normal, points, settings) - b_term
+            implied = ((photo - b_term) / a_term.clamp_min(1e-6)).clamp(1e-3, 1.0 - 1e-3)
+            implied = torch.where(clipped > 0, start, (1.0 - share) * implied + share * start)
+            out["diffuse"] = torch.sigmoid(_logit(implied) + params["diffuse"])
+            out["render_terms"] = (a_term, b_term)
+        return out
 
     def result() -> MaterialMaps:
         with torch.no_grad():
@@ -463,7 +495,10 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         snapshots[0] = result()
     for step in range(config.iterations):
         m = current()
-        img = shade(m["diffuse"], m["specular"], m["roughness"], m["normal"], points, settings)
+        if "render_terms" in m:
+            img = m["render_terms"][0] * m["diffuse"] + m["render_terms"][1]
+        else:
+            img = shade(m["diffuse"], m["specular"], m["roughness"], m["normal"], points, settings)
         rendered = linear_to_srgb(img.clamp(0.0, 1.0))
         diff = rendered - target
         # clipped pixels only bound the render from below
