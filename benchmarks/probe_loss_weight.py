@@ -103,7 +103,7 @@ def main() -> None:
     print("mean " + "  ".join(f"λ{lam}: " + " ".join(f"{k} {v:.4f}" for k, v in summary[str(lam)].items())
                               for lam in lambdas))
     stem = Path(args.photo).stem if args.photo else args.suite + (f"_seed{args.seed}" if args.seed else "")
-    stem += f"_{args.set.partition('=')[0]}" if args.set else ""
+    stem += f"_{args.set.replace('=', '')}" if args.set else ""
     out = HERE / "results" / f"probe_{args.term}_{stem}_{args.size}px_l{','.join(f'{v:g}' for v in lambdas)}.json"
     out.write_text(json.dumps({"command": "benchmarks/probe_loss_weight.py " + " ".join(
         f"--{k} {v}" for k, v in vars(args).items() if v is not None), "machine": machine_info(),
