@@ -1,4 +1,5 @@
-"""The command-line options the stationary-fit benchmarks share (imported by the scripts beside it)."""
+"""The command-line options the stationary-fit benchmarks share, and how they write their records
+(imported by the scripts beside it)."""
 
 from __future__ import annotations
 
@@ -16,3 +17,18 @@ def suite_parser(doc: str | None) -> argparse.ArgumentParser:
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--threads", type=int, default=1)
     return ap
+
+
+def write_record(out, script: str, args: argparse.Namespace, **payload) -> None:
+    """Write a script's JSON record to ``out``: the command that reproduces it (``script`` with ``args``), the
+    machine, then ``payload``; and say where it went."""
+    import json
+    from pathlib import Path
+
+    from matforge.eval.bench import machine_info
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    command = f"benchmarks/{script} " + " ".join(f"--{k} {v}" for k, v in vars(args).items() if v is not None)
+    out.write_text(json.dumps({"command": command, "machine": machine_info(), **payload}, indent=1))
+    print(f"wrote {out}")

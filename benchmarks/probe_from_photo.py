@@ -22,13 +22,12 @@ from pathlib import Path
 
 import torch
 
-from matforge.eval.bench import machine_info
 from matforge.eval.metrics import imprint_scores, render_errors
 from matforge.eval.suites import load_suite
 from matforge.methods.heuristic import heuristic_maps
 from matforge.methods.stationary import HELD_FITTED, StationaryConfig, stationary_maps
 
-from _suite_args import suite_parser  # noqa: E402  (beside this script)
+from _suite_args import suite_parser, write_record  # noqa: E402  (beside this script)
 
 HERE = Path(__file__).resolve().parent
 CONFIGS = {"held": StationaryConfig(from_photo=False, fitted=HELD_FITTED), "from_photo": StationaryConfig()}
@@ -61,10 +60,7 @@ def main() -> None:
     print(json.dumps(summary))
     stem = args.suite + (f"_seed{args.seed}" if args.seed else "") + ("" if args.size == 256 else f"_{args.size}px")
     out = HERE / "results" / f"probe_from_photo_{stem}.json"
-    out.write_text(json.dumps({"command": "benchmarks/probe_from_photo.py " + " ".join(
-        f"--{k} {v}" for k, v in vars(args).items() if v is not None), "machine": machine_info(),
-        "summary": summary, "cases": rows}, indent=1))
-    print(f"wrote {out}")
+    write_record(out, "probe_from_photo.py", args, summary=summary, cases=rows)
 
 
 if __name__ == "__main__":

@@ -22,19 +22,17 @@ prepares it.
 
 from __future__ import annotations
 
-import json
 import statistics
 from pathlib import Path
 
 import torch
 
-from matforge.eval.bench import machine_info
 from matforge.eval.metrics import angular_error_deg, chroma_imprint, imprint_scores, novel_light_rmse
 from matforge.eval.scans import gain_aligned_rmse
 from matforge.eval.suites import Case, load_suite
 from matforge.methods.stationary import StationaryConfig, stationary_maps
 
-from _suite_args import suite_parser  # noqa: E402  (beside this script)
+from _suite_args import suite_parser, write_record  # noqa: E402  (beside this script)
 
 HERE = Path(__file__).resolve().parent
 #: Each ``--term``'s field of :class:`StationaryConfig`.
@@ -105,10 +103,7 @@ def main() -> None:
     stem = Path(args.photo).stem if args.photo else args.suite + (f"_seed{args.seed}" if args.seed else "")
     stem += f"_{args.set.replace('=', '')}" if args.set else ""
     out = HERE / "results" / f"probe_{args.term}_{stem}_{args.size}px_l{','.join(f'{v:g}' for v in lambdas)}.json"
-    out.write_text(json.dumps({"command": "benchmarks/probe_loss_weight.py " + " ".join(
-        f"--{k} {v}" for k, v in vars(args).items() if v is not None), "machine": machine_info(),
-        "summary": summary, "cases": rows}, indent=1))
-    print(f"wrote {out}")
+    write_record(out, "probe_loss_weight.py", args, summary=summary, cases=rows)
 
 
 if __name__ == "__main__":

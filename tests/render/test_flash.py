@@ -18,6 +18,7 @@ from matforge.render.flash import (
     parse_vector,
     render,
     shade,
+    shade_terms,
     surface_points,
 )
 
@@ -238,3 +239,18 @@ def test_parse_vector():
     assert parse_vector(" 0.5, -1,2 ") == (0.5, -1.0, 2.0)
     with pytest.raises(ValueError, match="three"):
         parse_vector("1,2")
+
+
+@pytest.mark.parametrize("settings", [PAPER, PAPER.replace(diffuse_model="energy")])
+def test_shade_terms_split_the_render_into_its_diffuse_and_lobe(settings):
+    """shade(ρd, ...) = a · ρd + b for any ρd, on a bumped, glossy sample (both diffuse models)."""
+    g = torch.Generator().manual_seed(3)
+    h = w = 24
+    normal = height_to_normal(torch.rand(1, 1, h, w, generator=g, dtype=torch.float64) * 4.0, scale=1.0)
+    spec = torch.full((1, 1, h, w), 0.3, dtype=torch.float64)
+    rough = 0.2 + 0.6 * torch.rand(1, 1, h, w, generator=g, dtype=torch.float64)
+    points = surface_points(h, w, dtype=torch.float64)
+    a, b = shade_terms(spec, rough, normal, points, settings)
+    diffuse = torch.rand(1, 3, h, w, generator=g, dtype=torch.float64)
+    assert torch.allclose(a * diffuse + b, shade(diffuse, spec, rough, normal, points, settings), atol=1e-12)
+    assert float(b.max()) > 0.01 and float(a.min()) > 0.0

@@ -66,7 +66,8 @@ import torch.nn.functional as F
 from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps, chromaticity, height_to_normal, linear_to_srgb, luminance, normalize
 from matforge.methods.heuristic import CLIP_LEVEL, HEIGHT_RELIEF, flat_terms, heuristic_maps
-from matforge.render.flash import PAPER, RenderSettings, deshade, light_and_view, shade, surface_points
+from matforge.render.flash import (PAPER, RenderSettings, deshade, light_and_view, shade, shade_terms,
+                                   surface_points)
 
 #: Where the starting height comes from (:class:`StationaryConfig`).
 RELIEF_PRIORS = ("learned", "heuristic", "both")
@@ -464,8 +465,7 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
             # the render is linear in the diffuse, A · ρd + B: the diffuse that renders the photo is
             # (photo − B) / A, trusted by the share of the pixel the lobe leaves to it; clipped pixels
             # do not tell it
-            b_term = shade(torch.zeros_like(diffuse), specular, roughness, normal, points, settings)
-            a_term = shade(torch.ones_like(diffuse), specular, roughness, normal, points, settings) - b_term
+            a_term, b_term = shade_terms(specular, roughness, normal, points, settings)
             implied = ((photo - b_term) / a_term.clamp_min(1e-6)).clamp(1e-3, 1.0 - 1e-3)
             implied = torch.where(clipped > 0, start, (1.0 - share) * implied + share * start)
             out["diffuse"] = torch.sigmoid(_logit(implied) + params["diffuse"])

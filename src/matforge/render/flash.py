@@ -182,6 +182,22 @@ def shade(diffuse: torch.Tensor, specular: torch.Tensor, roughness: torch.Tensor
     return scale * (diff + spec) * n_dot_l * falloff
 
 
+def shade_terms(specular: torch.Tensor, roughness: torch.Tensor, normal: torch.Tensor, points: torch.Tensor,
+                settings: RenderSettings = PAPER, light_position: torch.Tensor | None = None
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`shade` is linear in the diffuse albedo: ``(a, b)``, ``(B, 3, H, W)`` linear, with
+    ``shade(diffuse, ...) = a · diffuse + b`` (a: the image of a white diffuse alone, b: of the lobe alone),
+    from one evaluation of the BRDF; for solving the diffuse that renders a given image."""
+    l, v, falloff = light_and_view(points, settings, light_position)
+    white = torch.ones(normal.shape[0], 3, *normal.shape[-2:], dtype=normal.dtype, device=normal.device)
+    diff, spec = cook_torrance(white, specular, roughness, normal, l, v,
+                               distribution=settings.distribution, visibility=settings.visibility,
+                               fresnel=settings.fresnel, diffuse_model=settings.diffuse_model)
+    weight = settings.intensity * (2.0 ** settings.exposure) * math.pi \
+        * (normal * l).sum(dim=1, keepdim=True).clamp_min(1e-8) * falloff
+    return diff * weight, spec * weight
+
+
 def render(maps: MaterialMaps, settings: RenderSettings = PAPER,
            light_position: torch.Tensor | None = None, points: torch.Tensor | None = None) -> torch.Tensor:
     """Render :class:`MaterialMaps` as seen by the camera of ``settings``; linear ``(B, 3, H, W)``.
