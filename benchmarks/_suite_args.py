@@ -19,6 +19,15 @@ def suite_parser(doc: str | None) -> argparse.ArgumentParser:
     return ap
 
 
+def scan_suite_parser(doc: str | None) -> argparse.ArgumentParser:
+    """A parser for the scan-suite probes: ``--suite`` (scans-supertuxkart) and ``--size`` (256); a script adds
+    its own."""
+    ap = argparse.ArgumentParser(description=(doc or "").split("\n")[0])
+    ap.add_argument("--suite", default="scans-supertuxkart")
+    ap.add_argument("--size", type=int, default=256)
+    return ap
+
+
 def write_record(out, script: str, args: argparse.Namespace, **payload) -> None:
     """Write a script's JSON record to ``out``: the command that reproduces it (``script`` with ``args``), the
     machine, then ``payload``; and say where it went."""
@@ -32,3 +41,22 @@ def write_record(out, script: str, args: argparse.Namespace, **payload) -> None:
     command = f"benchmarks/{script} " + " ".join(f"--{k} {v}" for k, v in vars(args).items() if v is not None)
     out.write_text(json.dumps({"command": command, "machine": machine_info(), **payload}, indent=1))
     print(f"wrote {out}")
+
+
+def config_fields(assignment: str | None) -> dict:
+    """``FIELD=VALUE`` as keyword arguments of :class:`matforge.methods.stationary.StationaryConfig`, typed by
+    the field's default (``fitted=diffuse,relief_gain`` gives a tuple; booleans read ``1``/``true``/``yes``);
+    {} for None."""
+    from matforge.methods.stationary import StationaryConfig
+
+    if not assignment:
+        return {}
+    key, _, value = assignment.partition("=")
+    if not hasattr(StationaryConfig(), key):
+        raise SystemExit(f"--set: StationaryConfig has no field {key!r}")
+    kind = type(getattr(StationaryConfig(), key))
+    if key == "fitted":
+        return {key: tuple(value.split(","))}
+    if kind is bool:   # bool("0") would be True
+        return {key: value.lower() in ("1", "true", "yes")}
+    return {key: kind(value)}

@@ -32,7 +32,7 @@ from matforge.eval.scans import gain_aligned_rmse
 from matforge.eval.suites import Case, load_suite
 from matforge.methods.stationary import StationaryConfig, stationary_maps
 
-from _suite_args import suite_parser, write_record  # noqa: E402  (beside this script)
+from _suite_args import config_fields, suite_parser, write_record  # noqa: E402  (beside this script)
 
 HERE = Path(__file__).resolve().parent
 #: Each ``--term``'s field of :class:`StationaryConfig`.
@@ -68,16 +68,7 @@ def main() -> None:
         cases = [photo_case(args.photo, args.size)]
     else:
         cases = load_suite(args.suite, size=args.size, **({"seed": args.seed} if args.suite == "procedural" else {}))
-    fixed = {}
-    if args.set:
-        key, _, value = args.set.partition("=")
-        kind = type(getattr(StationaryConfig(), key))
-        if key == "fitted":
-            fixed[key] = tuple(value.split(","))
-        elif kind is bool:   # bool("0") would be True
-            fixed[key] = value.lower() in ("1", "true", "yes")
-        else:
-            fixed[key] = kind(value)
+    fixed = config_fields(args.set)
     rows = []
     for case in cases:
         row = {"case": case.name}

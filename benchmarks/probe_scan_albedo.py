@@ -10,14 +10,14 @@ high-frequency rest; the channel means after the gain beside the truth's.
 
 from __future__ import annotations
 
-import argparse
-
 import kornia
 import torch
 
 from matforge.eval.scans import _thin, gain_aligned_rmse, least_squares_gain, raw_albedo, scan_suite
 from matforge.methods.flatbed.infer import estimate
 from matforge.methods.flatbed.model_io import load_model
+
+from _suite_args import scan_suite_parser  # noqa: E402  (beside this script)
 
 
 def per_channel_rmse(p: torch.Tensor, t: torch.Tensor, m: torch.Tensor) -> float:
@@ -26,9 +26,7 @@ def per_channel_rmse(p: torch.Tensor, t: torch.Tensor, m: torch.Tensor) -> float
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--suite", default="scans-supertuxkart")
-    ap.add_argument("--size", type=int, default=256)
+    ap = scan_suite_parser(__doc__)
     ap.add_argument("--model", default=None, help="a model.safetensors (default: the shipped model)")
     ap.add_argument("--sigma", type=float, default=6.0)
     a = ap.parse_args()

@@ -6,8 +6,10 @@ the reference γ 2.2, its white-balance cast divided out, its processing off (sh
 optical blur), its glass off, the material's specular off, and its relief flat (what is left then is the
 lamp's cosine and the lid seen through thin material). Each is scored as the scan bench scores albedo (linear
 RMSE over the opaque part after one least-squares gain). Beside them, the processing's parts one at a time
-(from the decoded, white-balanced scan). The flatbed issue asks for the albedo 40% below the raw scan's: the
-table says which of the scanner's effects a method has to undo to get there.
+(from the decoded, white-balanced scan), and the scan itself with the scanner's own sharpening inverted
+before it is decoded and white-balanced (the unsharp mask's exact inverse in the Fourier domain, told the
+scanner's amount: what a user who knows the scanner software's setting could undo). The flatbed issue asks
+for the albedo 40% below the raw scan's: the table says which of the scanner's effects a method has to undo to get there.
 
     .venv/bin/python benchmarks/probe_scan_albedo_budget.py --suite scans-supertuxkart
     .venv/bin/python benchmarks/probe_scan_albedo_budget.py --suite scans-procedural
@@ -17,7 +19,6 @@ Writes ``benchmarks/results/flatbed_campaign/probe_scan_albedo_budget_{suite}.tx
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import statistics
 from pathlib import Path
@@ -25,7 +26,9 @@ from pathlib import Path
 import torch
 
 from matforge.eval.scans import decode_scan, gain_aligned_rmse, raw_albedo, scan_suite
-from matforge.methods.flatbed.scanners import blackbody_tint, directional_scan
+from matforge.methods.flatbed.scanners import blackbody_tint, directional_scan, unsharpen
+
+from _suite_args import scan_suite_parser  # noqa: E402  (beside this script)
 
 OUT = Path(__file__).resolve().parent / "results" / "flatbed_campaign"
 PROCESSING = {"sharpening": {"sharpen": 0.0}, "noise": {"noise": 0.0}, "JPEG": {"jpeg_quality": 0},
@@ -49,6 +52,8 @@ def budget(case) -> dict[str, float]:
            "+ white balance": error(decode_scan(case.scan, scanner) / tint)}
     for name, change in PROCESSING.items():
         row[f"({name} off alone)"] = error(rescanned(**change))
+    row["(the scan's sharpening inverted, told its amount)"] = error(
+        decode_scan(unsharpen(case.scan, scanner.sharpen), scanner) / tint)
     off = {k: v for change in PROCESSING.values() for k, v in change.items()}
     row["+ processing off"] = error(rescanned(**off))
     off["glass_reflectance"] = 0.0
@@ -61,9 +66,7 @@ def budget(case) -> dict[str, float]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--suite", default="scans-supertuxkart")
-    ap.add_argument("--size", type=int, default=256)
+    ap = scan_suite_parser(__doc__)
     a = ap.parse_args()
     torch.set_num_threads(1)
     lines, rows = [], []

@@ -13,7 +13,6 @@ albedo 40% below the raw scan's.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import statistics
 
@@ -23,11 +22,11 @@ from matforge.eval.scans import lamp_deshaded, raw_maps, scan_errors, scan_suite
 from matforge.materials.maps import height_to_normal
 from matforge.methods.relief.infer import learned_height
 
+from _suite_args import scan_suite_parser  # noqa: E402  (beside this script)
+
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--suite", default="scans-supertuxkart")
-    ap.add_argument("--size", type=int, default=256)
+    ap = scan_suite_parser(__doc__)
     ap.add_argument("--scales", default="0.375,1", help="factors on the prior's height (comma-separated)")
     a = ap.parse_args()
     torch.set_num_threads(1)

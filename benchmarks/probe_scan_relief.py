@@ -16,7 +16,6 @@ standard deviations (how much relief it commits to).
 
 from __future__ import annotations
 
-import argparse
 import statistics
 
 import torch
@@ -28,6 +27,8 @@ from matforge.methods.flatbed.infer import estimate
 from matforge.methods.flatbed.model_io import load_model
 from matforge.methods.relief.infer import learned_height
 
+from _suite_args import scan_suite_parser  # noqa: E402  (beside this script)
+
 
 def correlation(a: torch.Tensor, b: torch.Tensor) -> float:
     a, b = a - a.mean(), b - b.mean()
@@ -35,9 +36,7 @@ def correlation(a: torch.Tensor, b: torch.Tensor) -> float:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--suite", default="scans-supertuxkart")
-    ap.add_argument("--size", type=int, default=256)
+    ap = scan_suite_parser(__doc__)
     ap.add_argument("--model", default=None)
     ap.add_argument("--scales", default="1", help="factors on the prior's height (comma-separated)")
     a = ap.parse_args()

@@ -77,8 +77,21 @@ def test_holes_are_less_opaque_than_threads(result, lace):
     assert holes < threads - 0.2, (float(holes), float(threads))
 
 
+def test_unsharpen_is_applied_and_recorded(tmp_path, lace):
+    """``--unsharpen`` changes what the model sees (the scanner's unsharp mask undone) and the manifest says so."""
+    outs = {}
+    for amount in ("0", "0.6"):
+        outs[amount] = tmp_path / f"u{amount}"
+        r = invoke("scan", lace[0], "-o", outs[amount], "--no-tta", "--unsharpen", amount)
+        assert r.exit_code == 0, r.output
+    manifest = json.loads((outs["0.6"] / "manifest.json").read_text())
+    assert manifest["config"]["unsharpen"] == 0.6
+    delit = {k: torch.from_numpy(read_image(o / "delit.png")[0]) for k, o in outs.items()}
+    assert (delit["0.6"] - delit["0"]).abs().mean() > 1e-3
+
+
 def test_bad_input_is_one_line(tmp_path, lace, result):
-    """A missing scan, a corrupt file, a bad --precision or --tile, an existing result without --force: one line,
+    """A missing scan, a corrupt file, a bad --precision, --tile or --unsharpen, an existing result without --force: one line,
     exit code 2."""
     assert_one_line_error(invoke("scan", tmp_path / "nope.png", "-o", tmp_path / "a"), "not found")
     corrupt = tmp_path / "corrupt.png"
@@ -86,6 +99,7 @@ def test_bad_input_is_one_line(tmp_path, lace, result):
     assert_one_line_error(invoke("scan", corrupt, "-o", tmp_path / "b"), "corrupt.png")
     assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "c", "--precision", "fp8"), "--precision")
     assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "d", "--tile", "32"), "--tile")
+    assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "e", "--unsharpen", "-1"), "--unsharpen")
     assert_one_line_error(invoke("scan", lace[0], "-o", result), "--force")
 
 

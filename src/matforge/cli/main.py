@@ -413,6 +413,9 @@ def scan(
     tile: int = typer.Option(512, help="Tile side in pixels for large scans (overlapping, blended); 0: no tiling."),
     precision: str = typer.Option("auto", help="auto (fp16 on CUDA, fp32 on CPU), fp32, fp16 or bf16."),
     formats: str = typer.Option("png", help="Comma-separated: png, exr, gltf, usd."),
+    unsharpen: float = typer.Option(0.0, help="The unsharp-mask amount your scanner software applied (radius "
+                                              "1 px), undone before the model; 0: none. Better still: scan with "
+                                              "sharpening off."),
     bits: Bits = 16,
     normal: Normal = "opengl",
     device: Device = "auto",
@@ -422,7 +425,8 @@ def scan(
     from matforge.pipeline import scan_command
 
     scan_command(scan_path, out, model, backlit_path=backlit, tta=tta, tile=tile, precision=precision, formats=_formats(formats),
-                 bits=bits, normal_convention=normal, device=device, force=force, progress=True)
+                 bits=bits, normal_convention=normal, device=device, force=force, progress=True,
+                 unsharpen=unsharpen)
     typer.echo(f"wrote {out}")
 
 

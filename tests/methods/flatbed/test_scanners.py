@@ -11,7 +11,7 @@ from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps
 from matforge.methods.flatbed.scanners import (DIFFUSE_REFERENCE, LID_ALBEDO, SCANNERS, Scanner, backlit_scan,
                                                blackbody_tint, diffuse_scan, directional_scan, hemisphere_directions,
-                                               random_scanner, simulate_scans)
+                                               random_scanner, simulate_scans, unsharpen)
 
 
 def _flat(albedo: float = 0.5, specular: float = 0.0, roughness: float = 0.5, opacity: float = 1.0,
@@ -169,6 +169,22 @@ def test_processing_sharpens_adds_seeded_noise_and_jpeg():
     jpeg = directional_scan(maps, Scanner("s", jpeg_quality=70))
     assert torch.equal(jpeg, torch.round(jpeg * 255) / 255)
     assert 0 < (jpeg - plain).abs().mean() < 0.02
+
+
+def test_unsharpen_undoes_the_scanners_sharpening():
+    """The inverse of the unsharp mask gives back the unsharpened scan up to the 8-bit rounding after it (far
+    closer than the sharpened scan is), also at the borders; amount 0 is the identity, a negative one an error."""
+    maps = _flat(0.5, size=48)
+    g = torch.Generator().manual_seed(3)
+    maps.diffuse = (0.3 + 0.3 * torch.rand(1, 3, 48, 48, generator=g)).clamp(0.0, 1.0)
+    plain = directional_scan(maps, Scanner("s"))
+    sharp = directional_scan(maps, Scanner("s", sharpen=1.0))
+    undone = unsharpen(sharp, 1.0)
+    assert (undone - plain).abs().mean() < 0.1 * (sharp - plain).abs().mean()
+    assert (undone - plain)[..., :3, :].abs().mean() < 0.1 * (sharp - plain)[..., :3, :].abs().mean()
+    assert unsharpen(sharp, 0.0) is sharp
+    with pytest.raises(UserError, match="non-negative"):
+        unsharpen(sharp, -0.5)
 
 
 def test_scanner_round_trips_through_a_dict():

@@ -1,0 +1,67 @@
+"""Probe: the default capture's novel-light error against its steps, with one option changed.
+
+For every case of a suite, one run of 800 steps of :func:`matforge.methods.stationary.stationary_maps`
+(snapshots at 0, 100, 200, 400 and 800 steps) with ``--set FIELD=VALUE`` (a field of
+:class:`~matforge.methods.stationary.StationaryConfig`; none: the default), and prints the novel-light render
+RMSE (sRGB, as ``bench_stationary.py`` scores it) at each, the worst flash imprint over the maps at 200
+steps and the relief's fitted gain. The curve the bench prints is the default's; this one asks whether a
+change makes the error fall with more steps.
+
+    .venv/bin/python benchmarks/probe_fit_curve.py --suite procedural --seed 2     # ~15 min, 1 thread
+    # the relief's gains frozen (the default's groups less relief_gain and heuristic_gain)
+    .venv/bin/python benchmarks/probe_fit_curve.py --suite procedural --seed 2 \
+        --set fitted=diffuse,relief_detail,specular,roughness,specular_detail,roughness_detail
+    .venv/bin/python benchmarks/probe_fit_curve.py --suite supertuxkart
+"""
+
+from __future__ import annotations
+
+import statistics
+from pathlib import Path
+
+import torch
+
+from matforge.eval.metrics import imprint_scores, render_errors
+from matforge.eval.suites import load_suite
+from matforge.methods.stationary import StationaryConfig, stationary_maps
+
+from _suite_args import config_fields, suite_parser, write_record  # noqa: E402  (beside this script)
+
+HERE = Path(__file__).resolve().parent
+STEPS = (0, 100, 200, 400, 800)
+DEFAULT_STEPS = StationaryConfig().iterations
+
+
+def main() -> None:
+    ap = suite_parser(__doc__)
+    ap.add_argument("--set", default=None, metavar="FIELD=VALUE", help="one StationaryConfig field for every run")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    fixed = config_fields(args.set)
+    cases = load_suite(args.suite, size=args.size, **({"seed": args.seed} if args.suite == "procedural" else {}))
+    rows = []
+    print(f"{'case':22s} " + " ".join(f"{k:>7d}" for k in STEPS) + f"  imprint@{DEFAULT_STEPS}  relief gain")
+    for case in cases:
+        snaps = {k: None for k in STEPS}
+        stationary_maps(case.photo, settings=case.settings, config=StationaryConfig(**fixed, iterations=max(STEPS)),
+                        snapshots=snaps)
+        row = {"case": case.name,
+               "rmse": {str(k): render_errors(m, case.maps, case.settings, lpips_net=None)["mean/rmse_srgb"]
+                        for k, m in snaps.items()},
+               "imprint": imprint_scores(snaps[DEFAULT_STEPS])["imprint/max"],
+               "relief_gain": snaps[DEFAULT_STEPS].extra["relief_gain"]}
+        rows.append(row)
+        print(f"{case.name[:22]:22s} " + " ".join(f"{row['rmse'][str(k)]:7.4f}" for k in STEPS)
+              + f"  {row['imprint']:10.2f}  {row['relief_gain']:.2f}", flush=True)
+    summary = {"rmse": {str(k): statistics.mean(r["rmse"][str(k)] for r in rows) for k in STEPS},
+               "imprint_within_0.15": sum(r["imprint"] <= 0.15 for r in rows), "cases": len(rows)}
+    print(f"{'mean':22s} " + " ".join(f"{summary['rmse'][str(k)]:7.4f}" for k in STEPS)
+          + f"  within ±0.15 on {summary['imprint_within_0.15']}/{len(rows)}")
+    stem = args.suite + (f"_seed{args.seed}" if args.suite == "procedural" else "")
+    stem += "_" + args.set.replace("=", "_").replace(",", "+") if args.set else ""
+    write_record(HERE / "results" / f"probe_fit_curve_{stem}.json", "probe_fit_curve.py", args, summary=summary,
+                 cases=rows)
+
+
+if __name__ == "__main__":
+    main()
