@@ -19,6 +19,13 @@ def suite_parser(doc: str | None) -> argparse.ArgumentParser:
     return ap
 
 
+def suite_cases(args: argparse.Namespace) -> list:
+    """The cases of ``--suite`` at ``--size`` (``--seed`` for the procedural suite, whose materials it draws)."""
+    from matforge.eval.suites import load_suite
+
+    return load_suite(args.suite, size=args.size, **({"seed": args.seed} if args.suite == "procedural" else {}))
+
+
 def scan_suite_parser(doc: str | None) -> argparse.ArgumentParser:
     """A parser for the scan-suite probes: ``--suite`` (scans-supertuxkart) and ``--size`` (256); a script adds
     its own."""

@@ -17,10 +17,9 @@ import statistics
 
 import torch
 
-from matforge.eval.suites import load_suite
 from matforge.methods.stationary import DEFAULT_FITTED, StationaryConfig, stationary_maps
 
-from _suite_args import suite_parser  # noqa: E402  (beside this script)
+from _suite_args import suite_cases, suite_parser  # noqa: E402  (beside this script)
 
 ONE_VALUE = tuple(g for g in DEFAULT_FITTED if g not in ("specular_detail", "roughness_detail"))
 
@@ -35,7 +34,7 @@ def main() -> None:
     args = suite_parser(__doc__).parse_args()
     torch.set_num_threads(args.threads)
     rows = []
-    for case in load_suite(args.suite, size=args.size, **({"seed": args.seed} if args.suite == "procedural" else {})):
+    for case in suite_cases(args):
         m = stationary_maps(case.photo, settings=case.settings)
         one = stationary_maps(case.photo, settings=case.settings, config=StationaryConfig(fitted=ONE_VALUE))
         t = case.maps

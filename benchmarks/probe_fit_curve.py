@@ -22,10 +22,9 @@ from pathlib import Path
 import torch
 
 from matforge.eval.metrics import imprint_scores, render_errors
-from matforge.eval.suites import load_suite
 from matforge.methods.stationary import StationaryConfig, stationary_maps
 
-from _suite_args import config_fields, suite_parser, write_record  # noqa: E402  (beside this script)
+from _suite_args import config_fields, suite_cases, suite_parser, write_record  # noqa: E402  (beside this script)
 
 HERE = Path(__file__).resolve().parent
 STEPS = (0, 100, 200, 400, 800)
@@ -38,7 +37,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     fixed = config_fields(args.set)
-    cases = load_suite(args.suite, size=args.size, **({"seed": args.seed} if args.suite == "procedural" else {}))
+    cases = suite_cases(args)
     rows = []
     print(f"{'case':22s} " + " ".join(f"{k:>7d}" for k in STEPS) + f"  imprint@{DEFAULT_STEPS}  relief gain")
     for case in cases:

@@ -22,21 +22,32 @@ from pathlib import Path
 import torch
 
 from matforge.eval.metrics import render_errors
-from matforge.eval.suites import load_suite
 from matforge.materials.maps import chromaticity, linear_to_srgb, luminance
 from matforge.methods import stationary as st
 from matforge.methods.heuristic import CLIP_LEVEL, fit_highlight
 from matforge.render.flash import shade, surface_points
 
-from _suite_args import suite_parser, write_record  # noqa: E402  (beside this script)
+from _suite_args import suite_cases, suite_parser, write_record  # noqa: E402  (beside this script)
 
 HERE = Path(__file__).resolve().parent
 SPECULARS = (0.005, 0.01, 0.02, 0.04, 0.08, 0.16)
 ROUGHNESSES = (0.15, 0.25, 0.4, 0.55, 0.7, 0.85)
 
 
-def _logit(x: float) -> float:
-    return math.log(x / (1.0 - x))
+def base_with_lobe(case, lobe: tuple[float, float] | None = None, base=None):
+    """The default capture's base (iteration 0) of ``case``'s photo with its own global lobe (None) or with
+    ``lobe`` (specular, roughness), the diffuse from the photo recomputed for it; ``base``: the learned base, when
+    the caller already has it."""
+    photo = case.photo.clamp_min(0.0)
+    h, w = photo.shape[-2:]
+    state = None
+    if lobe is not None:
+        state = {"dz": torch.zeros(1, 1, h, w), "diffuse_offset": torch.zeros(1, 3, h, w),
+                 **{k: torch.tensor(math.log(v / (1.0 - v))) for k, v in zip(("spec", "rough"), lobe)}}
+    snaps = {0: None}
+    st.stationary_maps(photo, settings=case.settings, config=st.StationaryConfig(iterations=0), base=base,
+                       state=state, snapshots=snaps)
+    return snaps[0]
 
 
 def objective(m, photo, settings) -> float:
@@ -76,21 +87,15 @@ def main() -> None:
     ap = suite_parser(__doc__)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    cases = load_suite(args.suite, size=args.size, **({"seed": args.seed} if args.suite == "procedural" else {}))
+    cases = suite_cases(args)
     rows = []
     for case in cases:
         photo = case.photo.clamp_min(0.0)
         base = st.learned_base(photo, case.settings)
-        h, w = photo.shape[-2:]
         grid = {}
         for s in SPECULARS:
             for r in ROUGHNESSES:
-                state = {"dz": torch.zeros(1, 1, h, w), "diffuse_offset": torch.zeros(1, 3, h, w),
-                         "spec": torch.tensor(_logit(s)), "rough": torch.tensor(_logit(r))}
-                snaps = {0: None}
-                st.stationary_maps(photo, settings=case.settings, config=st.StationaryConfig(iterations=0), base=base,
-                                   state=state, snapshots=snaps)
-                m = snaps[0]
+                m = base_with_lobe(case, (s, r), base)
                 grid[(s, r)] = (render_errors(m, case.maps, case.settings, lpips_net=None)["mean/rmse_srgb"],
                                 objective(m, photo, case.settings))
         by_rmse = min(grid, key=lambda k: grid[k][0])

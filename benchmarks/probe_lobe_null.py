@@ -17,7 +17,6 @@ best with F0 held there.
 
 from __future__ import annotations
 
-import math
 import statistics
 from pathlib import Path
 
@@ -25,13 +24,12 @@ import torch
 import torch.nn.functional as F
 
 from matforge.eval.metrics import render_errors
-from matforge.eval.suites import load_suite
 from matforge.materials.maps import luminance
-from matforge.methods import stationary as st
 from matforge.methods.heuristic import (CLIP_LEVEL, FIT_SIDE, ROUGHNESS_GRID, SPEC_RANGE, _box_least_squares,
                                         fit_highlight, flat_terms)
 
-from _suite_args import suite_parser, write_record  # noqa: E402  (beside this script)
+from _suite_args import suite_cases, suite_parser, write_record  # noqa: E402  (beside this script)
+from probe_lobe import base_with_lobe  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 #: Where the null's lobes are moved to (fractions of the image: rows, columns).
@@ -67,18 +65,8 @@ def lobe_gains(photo: torch.Tensor, settings, shift=(0.0, 0.0)) -> tuple[torch.T
 
 
 def base_error(case, lobe: tuple[float, float] | None) -> float:
-    """The default capture's base (iteration 0) with its own lobe (None) or with ``lobe`` (specular, roughness)."""
-    photo = case.photo.clamp_min(0.0)
-    h, w = photo.shape[-2:]
-    state = None
-    if lobe is not None:
-        state = {"dz": torch.zeros(1, 1, h, w), "diffuse_offset": torch.zeros(1, 3, h, w),
-                 "spec": torch.tensor(math.log(lobe[0] / (1 - lobe[0]))),
-                 "rough": torch.tensor(math.log(lobe[1] / (1 - lobe[1])))}
-    snaps = {0: None}
-    st.stationary_maps(photo, settings=case.settings, config=st.StationaryConfig(iterations=0), snapshots=snaps,
-                       state=state)
-    return render_errors(snaps[0], case.maps, case.settings, lpips_net=None)["mean/rmse_srgb"]
+    """The novel-light error of the default capture's base with its own lobe (None) or with ``lobe``."""
+    return render_errors(base_with_lobe(case, lobe), case.maps, case.settings, lpips_net=None)["mean/rmse_srgb"]
 
 
 def main() -> None:
@@ -86,7 +74,7 @@ def main() -> None:
     ap.add_argument("--ratio", type=float, default=2.0, help="fall back below this ratio of the gain to the null's")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    cases = load_suite(args.suite, size=args.size, **({"seed": args.seed} if args.suite == "procedural" else {}))
+    cases = suite_cases(args)
     rows = []
     for case in cases:
         photo = case.photo.clamp_min(0.0)

@@ -29,10 +29,10 @@ import torch
 
 from matforge.eval.metrics import angular_error_deg, chroma_imprint, imprint_scores, novel_light_rmse
 from matforge.eval.scans import gain_aligned_rmse
-from matforge.eval.suites import Case, load_suite
+from matforge.eval.suites import Case
 from matforge.methods.stationary import StationaryConfig, stationary_maps
 
-from _suite_args import config_fields, suite_parser, write_record  # noqa: E402  (beside this script)
+from _suite_args import config_fields, suite_cases, suite_parser, write_record  # noqa: E402  (beside this script)
 
 HERE = Path(__file__).resolve().parent
 #: Each ``--term``'s field of :class:`StationaryConfig`.
@@ -67,7 +67,7 @@ def main() -> None:
     if args.photo:
         cases = [photo_case(args.photo, args.size)]
     else:
-        cases = load_suite(args.suite, size=args.size, **({"seed": args.seed} if args.suite == "procedural" else {}))
+        cases = suite_cases(args)
     fixed = config_fields(args.set)
     rows = []
     for case in cases:

@@ -40,8 +40,10 @@ def main() -> None:
         undone = dataclasses.replace(case, scan=unsharpen(case.scan, case.scanner.sharpen))
         row = {"case": case.name, "sharpen": case.scanner.sharpen}
         for name, fn in methods.items():
-            for tag, c in (("", case), (" unsharpened", undone)):
-                row[name + tag] = {k: scan_errors(fn(c), case.maps)[k] for k in MEASURES}
+            row[name] = {k: scan_errors(fn(case), case.maps)[k] for k in MEASURES}
+            # a scan its scanner did not sharpen is the same both ways
+            row[name + " unsharpened"] = row[name] if undone.scan is case.scan else {
+                k: scan_errors(fn(undone), case.maps)[k] for k in MEASURES}
         rows.append(row)
         lines.append(f"{case.name:44s} sharpen {row['sharpen']:.1f}  " + "  ".join(
             f"{k}: " + " ".join(f"{v:.4f}" for v in row[k].values()) for k in row if k not in ("case", "sharpen")))
