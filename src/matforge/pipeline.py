@@ -437,10 +437,24 @@ def _run_gan(prepared: torch.Tensor, stage: Path, opts: CaptureOptions, config):
     return maps.to("cpu"), config.to_dict(), {"train_s": train_s, "synthesis_s": time.perf_counter() - t}
 
 
+def _unsharpen_option(value: float | str) -> float | str:
+    """``--unsharpen``: an amount in [0, 5] (a number or its text) or ``"auto"``; anything else a one-line error."""
+    if isinstance(value, str) and value.strip().lower() == "auto":
+        return "auto"
+    try:
+        amount = float(value)
+    except (TypeError, ValueError):
+        amount = math.nan
+    if not (math.isfinite(amount) and 0.0 <= amount <= 5.0):
+        raise UserError(f"--unsharpen must be an unsharp-mask amount between 0 (none) and 5, or auto, got {value!r}")
+    return amount
+
+
 def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model_path: str | os.PathLike | None = None,
                  *, backlit_path: str | os.PathLike | None = None, tta: bool = True, tile: int | None = None, precision: str = "auto",
                  formats: tuple[str, ...] = ("png",), bits: int = 16, normal_convention: str = "opengl",
-                 device: str = "auto", force: bool = False, progress: bool = False, unsharpen: float = 0.0) -> Path:
+                 device: str = "auto", force: bool = False, progress: bool = False,
+                 unsharpen: float | str = 0.0) -> Path:
     """``matforge scan``: estimate albedo, normal, specular, roughness, opacity and transmittance from a scan.
 
     Args:
@@ -457,7 +471,10 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
         force: replace an existing result.
         progress: show a progress bar over the tiles.
         unsharpen: the unsharp-mask amount the scanner's software applied (radius 1 px), undone before the model
-            (:func:`matforge.methods.flatbed.scanners.unsharpen`; also on the back-lit scan); 0: none.
+            (:func:`matforge.methods.flatbed.scanners.unsharpen`; also on the back-lit scan); 0: none; ``"auto"``:
+            the amount :func:`~matforge.methods.flatbed.scanners.estimate_sharpening` reads from the scan (a blind
+            estimate, often wrong by about the amount itself: a known amount is better told). The manifest records
+            what was asked (``unsharpen``) and the amount undone (``unsharpen_amount``).
 
     Returns ``out_dir``.
     """
@@ -467,11 +484,11 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
     from matforge.methods.flatbed.infer import DEFAULT_TILE, MIN_TILE, PRECISIONS, estimate, read_scan
     from matforge.methods.flatbed.model_io import (SHIPPED_BACKLIT_MODEL, SHIPPED_MODEL, file_sha256, load_model,
                                                    resolve_model_path)
+    from matforge.methods.flatbed.scanners import estimate_sharpening
     from matforge.methods.flatbed.scanners import unsharpen as undo_sharpening
 
     out = Path(out_dir)
-    if not (math.isfinite(unsharpen) and 0.0 <= unsharpen <= 5.0):
-        raise UserError(f"--unsharpen must be an unsharp-mask amount between 0 (none) and 5, got {unsharpen}")
+    unsharpen = _unsharpen_option(unsharpen)
     tile = DEFAULT_TILE if tile is None else tile
     outdir.check_target(out, force)
     if precision not in PRECISIONS:
@@ -482,14 +499,16 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
     path = resolve_model_path(model_path, backlit=backlit_path is not None)
     model = load_model(path, dev)
     scan, info = read_scan(scan_path, model.gamma)
-    scan = undo_sharpening(scan, unsharpen)
+    amount = estimate_sharpening(scan) if unsharpen == "auto" else unsharpen
+    scan = undo_sharpening(scan, amount)
     backlit = None
     if backlit_path is not None:
         if not model.takes_backlit:
             raise UserError(f"--backlit: the model {path.name} was trained without back-lit scans; leave --backlit "
                             "out or pass a model trained with them (--model)")
         backlit, backlit_info = read_scan(backlit_path, model.gamma)
-        backlit = undo_sharpening(backlit, unsharpen)
+        # the same software sharpened both scans, so the amount read from the directional one undoes both
+        backlit = undo_sharpening(backlit, amount)
         if backlit.shape[-2:] != scan.shape[-2:]:
             raise UserError(f"--backlit: the back-lit scan is {backlit.shape[-1]}x{backlit.shape[-2]} px, the scan "
                             f"{scan.shape[-1]}x{scan.shape[-2]}; scan both at the same resolution and framing")
@@ -513,7 +532,8 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
                     "sha256": file_sha256(path)}
     export_all(maps, stage, formats=list(formats), bits=bits, normal_convention=normal_convention,
                config={"model": model_record, "tta": tta, "tile": tile, "precision": precision,
-                       "backlit": backlit is not None, "unsharpen": unsharpen, "device": str(dev), "estimator": model.configs["estimator"].to_dict()["network"]},
+                       "backlit": backlit is not None, "unsharpen": unsharpen, "unsharpen_amount": amount,
+                       "device": str(dev), "estimator": model.configs["estimator"].to_dict()["network"]},
                extra={"scan": info, "auxiliary": aux}, overwrite=True)
     finish_result(stage, maps, config={"model": model_record, "tta": tta, "tile": tile, "precision": precision},
                   title="matforge scan")

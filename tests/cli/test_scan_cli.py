@@ -13,7 +13,8 @@ from matforge.cli.main import app
 from matforge.io.images import read_image, write_png
 from matforge.methods.flatbed.families import generate_material
 from matforge.methods.flatbed.model_io import SHIPPED_MODEL
-from matforge.methods.flatbed.scanners import directional_scan, random_scanner
+from matforge.methods.flatbed.infer import read_scan
+from matforge.methods.flatbed.scanners import directional_scan, estimate_sharpening, random_scanner
 
 runner = CliRunner()
 
@@ -85,14 +86,25 @@ def test_unsharpen_is_applied_and_recorded(tmp_path, lace):
         r = invoke("scan", lace[0], "-o", outs[amount], "--no-tta", "--unsharpen", amount)
         assert r.exit_code == 0, r.output
     manifest = json.loads((outs["0.6"] / "manifest.json").read_text())
-    assert manifest["config"]["unsharpen"] == 0.6
+    assert manifest["config"]["unsharpen"] == 0.6 and manifest["config"]["unsharpen_amount"] == 0.6
     delit = {k: torch.from_numpy(read_image(o / "delit.png")[0]) for k, o in outs.items()}
     assert (delit["0.6"] - delit["0"]).abs().mean() > 1e-3
 
 
+def test_unsharpen_auto_records_the_estimated_amount(tmp_path, lace):
+    """``--unsharpen auto`` undoes the amount :func:`estimate_sharpening` reads from the scan as the command reads it,
+    and the manifest records both "auto" and that amount."""
+    out = tmp_path / "auto"
+    r = invoke("scan", lace[0], "-o", out, "--no-tta", "--unsharpen", "auto")
+    assert r.exit_code == 0, r.output
+    config = json.loads((out / "manifest.json").read_text())["config"]
+    assert config["unsharpen"] == "auto"
+    assert config["unsharpen_amount"] == pytest.approx(estimate_sharpening(read_scan(lace[0], 2.2)[0]))
+
+
 def test_bad_input_is_one_line(tmp_path, lace, result):
-    """A missing scan, a corrupt file, a bad --precision, --tile or --unsharpen, an existing result without --force: one line,
-    exit code 2."""
+    """A missing scan, a corrupt file, a bad --precision, --tile or --unsharpen (negative, NaN, a word other than auto),
+    an existing result without --force: one line, exit code 2."""
     assert_one_line_error(invoke("scan", tmp_path / "nope.png", "-o", tmp_path / "a"), "not found")
     corrupt = tmp_path / "corrupt.png"
     corrupt.write_bytes(b"\x89PNG\r\n\x1a\n" + b"\0" * 40)
@@ -100,6 +112,8 @@ def test_bad_input_is_one_line(tmp_path, lace, result):
     assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "c", "--precision", "fp8"), "--precision")
     assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "d", "--tile", "32"), "--tile")
     assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "e", "--unsharpen", "-1"), "--unsharpen")
+    assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "f", "--unsharpen", "nan"), "--unsharpen")
+    assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "g", "--unsharpen", "sharp"), "--unsharpen", "auto")
     assert_one_line_error(invoke("scan", lace[0], "-o", result), "--force")
 
 

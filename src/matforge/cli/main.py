@@ -413,9 +413,10 @@ def scan(
     tile: int = typer.Option(512, help="Tile side in pixels for large scans (overlapping, blended); 0: no tiling."),
     precision: str = typer.Option("auto", help="auto (fp16 on CUDA, fp32 on CPU), fp32, fp16 or bf16."),
     formats: str = typer.Option("png", help="Comma-separated: png, exr, gltf, usd."),
-    unsharpen: float = typer.Option(0.0, help="The unsharp-mask amount your scanner software applied (radius "
-                                              "1 px), undone before the model; 0: none. Better still: scan with "
-                                              "sharpening off."),
+    unsharpen: str = typer.Option("0", help="The unsharp-mask amount your scanner software applied (radius 1 px), "
+                                            "undone before the model; 0: none; auto: estimated from the scan "
+                                            "(blind, often off by about the amount: tell it when you know it). "
+                                            "Better still: scan with sharpening off."),
     bits: Bits = 16,
     normal: Normal = "opengl",
     device: Device = "auto",

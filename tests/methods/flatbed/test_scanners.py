@@ -10,8 +10,9 @@ import torch
 from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps
 from matforge.methods.flatbed.scanners import (DIFFUSE_REFERENCE, LID_ALBEDO, SCANNERS, Scanner, backlit_scan,
-                                               blackbody_tint, diffuse_scan, directional_scan, hemisphere_directions,
-                                               random_scanner, simulate_scans, unsharpen)
+                                               blackbody_tint, diffuse_scan, directional_scan, estimate_sharpening,
+                                               finish, front_light, hemisphere_directions, random_scanner,
+                                               simulate_scans, unsharpen)
 
 
 def _flat(albedo: float = 0.5, specular: float = 0.0, roughness: float = 0.5, opacity: float = 1.0,
@@ -185,6 +186,53 @@ def test_unsharpen_undoes_the_scanners_sharpening():
     assert unsharpen(sharp, 0.0) is sharp
     with pytest.raises(UserError, match="non-negative"):
         unsharpen(sharp, -0.5)
+
+
+def _power_law_texture(seed: int, size: int = 256, beta: float = 2.0) -> MaterialMaps:
+    """A matte layer whose albedo is a random field of power spectrum 1/f^β: the texture
+    :func:`estimate_sharpening`'s fit assumes (a power law, before the scanner's optics and processing)."""
+    g = torch.Generator().manual_seed(seed)
+    fy, fx = torch.fft.fftfreq(size).view(-1, 1), torch.fft.fftfreq(size).view(1, -1)
+    f = (fy * fy + fx * fx).sqrt().clamp_min(1.0 / size)
+    field = torch.fft.ifft2(torch.fft.fft2(torch.randn(1, 3, size, size, generator=g)) * f ** (-beta / 2)).real
+    field = 0.8 * field[:, :1] + 0.2 * field                     # mostly grey, a little colour
+    maps = _flat(size=size, roughness=0.6)
+    maps.diffuse = (0.45 + 0.12 * (field - field.mean()) / field.std()).clamp(0.02, 0.95)
+    return maps
+
+
+def test_estimate_sharpening_reads_the_amount_of_a_power_law_texture():
+    """On power-law textures scanned by the lossless profile (``ccd_archive``) with its sharpening set to 0, 0.6
+    and 1: no mask reads below 0.1, the estimate rises with the amount, and its mean over three textures is
+    within 0.35 of the truth (measured: 0.01, 0.42 and 0.73, one texture's own estimates 0.21-1.15 for 0.6-1.0:
+    a blind estimate misreads a texture's slope as sharpening, ``benchmarks/results/notes/flatbed.md``)."""
+    torch.set_num_threads(1)
+    amounts = (0.0, 0.6, 1.0)
+    scanner = SCANNERS["ccd_archive"]
+    estimates = []
+    for seed in (7, 8, 9):
+        light = front_light(_power_law_texture(seed), scanner)
+        scans = [finish(light, scanner.replace(sharpen=a), torch.Generator().manual_seed(seed)) for a in amounts]
+        per_amount = [estimate_sharpening(scan) for scan in scans]
+        assert per_amount[0] < 0.1 and per_amount[0] < per_amount[1] < per_amount[2], per_amount
+        estimates.append(per_amount)
+    means = torch.tensor(estimates).mean(0)
+    assert (means - torch.tensor(amounts)).abs().max() < 0.35, means
+
+
+def test_estimate_sharpening_leaves_unsharpened_noisy_jpeg_scans_alone():
+    """Scans their scanner did not sharpen read (nearly) no mask, also with noise and JPEG: the office profile with
+    its sharpening off (noise 0.006, JPEG 85; measured at most 0.21) and the portable one (blur 0.8 px, noise 0.01,
+    JPEG 80; measured 0). Deterministic: the same scan gives the same amount."""
+    torch.set_num_threads(1)
+    for seed in (7, 8, 9):
+        maps = _power_law_texture(seed)
+        office = directional_scan(maps, SCANNERS["cis_office"].replace(sharpen=0.0))
+        assert estimate_sharpening(office) < 0.25
+        assert estimate_sharpening(directional_scan(maps, SCANNERS["cis_portable"])) < 0.05
+    assert estimate_sharpening(office) == estimate_sharpening(office.clone())
+    with pytest.raises(UserError, match="sides of at least 16"):
+        estimate_sharpening(office[..., :8, :8])
 
 
 def test_scanner_round_trips_through_a_dict():

@@ -305,6 +305,92 @@ def unsharpen(encoded: torch.Tensor, amount: float) -> torch.Tensor:
     return out[..., pad:pad + h, pad:pad + w].clamp(0.0, 1.0)
 
 
+#: Lowest frequency (cycles per pixel) of :func:`estimate_sharpening`'s fit: below it an annulus holds too few
+#: Fourier coefficients to average, and the Hann window's own spread dominates.
+SHARPENING_FIT_LOW = 0.02
+#: Step of :func:`estimate_sharpening`'s grid of amounts.
+SHARPENING_GRID_STEP = 0.01
+
+
+def radial_power_spectrum(encoded: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The radially averaged power spectrum of a scan's luminance, ``(f, P(f))`` for f = k / n, k = 1 … n / 2
+    (cycles per pixel, n the shorter side), averaged over the batch.
+
+    Luminance takes Rec. 709's weights on the *encoded* values (one channel: itself): the unsharp mask acts on
+    each encoded channel alike, so it acts on any fixed mix of them alike. The scan is Hann-windowed first: a scan
+    is not periodic, and its borders' jumps would otherwise add a 1/f² leak along the axes.
+    """
+    if encoded.ndim != 4 or min(encoded.shape[-2:]) < 16:
+        raise UserError(f"a scan must be (B, C, H, W) with sides of at least 16 px, got {tuple(encoded.shape)}")
+    x = encoded.double()
+    if x.shape[1] == 3:
+        x = (x * x.new_tensor([0.2126, 0.7152, 0.0722]).view(1, 3, 1, 1)).sum(1, keepdim=True)
+    else:
+        x = x.mean(1, keepdim=True)
+    h, w = x.shape[-2:]
+    window = torch.hann_window(h, periodic=False, dtype=x.dtype).view(-1, 1) * \
+        torch.hann_window(w, periodic=False, dtype=x.dtype).view(1, -1)
+    x = (x - x.mean(dim=(-2, -1), keepdim=True)) * window
+    power = torch.fft.fft2(x).abs().pow(2).mean(dim=(0, 1))
+    fy = torch.fft.fftfreq(h, dtype=x.dtype).view(-1, 1)
+    fx = torch.fft.fftfreq(w, dtype=x.dtype).view(1, -1)
+    n = min(h, w)
+    ring = torch.round((fy * fy + fx * fx).sqrt() * n).long().flatten()
+    keep = (ring >= 1) & (ring <= n // 2)
+    total = torch.zeros(n // 2 + 1, dtype=x.dtype).index_add_(0, ring[keep], power.flatten()[keep])
+    count = torch.zeros(n // 2 + 1, dtype=x.dtype).index_add_(0, ring[keep], torch.ones_like(total[ring[keep]]))
+    k = torch.arange(1, n // 2 + 1, dtype=x.dtype)
+    return k / n, total[1:] / count[1:].clamp_min(1.0)
+
+
+def estimate_sharpening(encoded: torch.Tensor, max_amount: float = 5.0) -> float:
+    """A blind estimate of the unsharp-mask amount a of :func:`finish` (σ 1 px) from an encoded scan
+    ``(B, C, H, W)``, for :func:`unsharpen`.
+
+    The scan's luminance spectrum (:func:`radial_power_spectrum`) is fitted over f ∈ [:data:`SHARPENING_FIT_LOW`,
+    ½] by the log power of an unsharpened texture — a power law with a Gaussian roll-off for the optics,
+    c − β log f − γ f² with γ ≥ 0 — plus the mask's 2 log(1 + a (1 − exp(−2π² f²))); a is taken on a grid over
+    [0, ``max_amount``], c, β and γ by linear least squares at each. γ is kept non-negative because blur, JPEG
+    and resampling only take high frequencies away: sharpening is then the one way the fit can make a spectrum
+    fall less steeply toward Nyquist than a blurred power law. Deterministic (no random draws; float64).
+
+    Assumes the mask was applied to the encoded scan with σ 1 px (the scanner model's; another radius or a mask
+    applied in linear values is misread), and that the unsharpened texture's log spectrum is close to that
+    smooth model. **It fails where the texture itself is not**: a texture whose spectrum flattens toward Nyquist
+    (grain, a noise floor) reads as sharpened, one that falls fast (blurred optics, heavy JPEG) hides a real
+    mask, and periodic patterns (bricks, weaves) put peaks where the fit expects a smooth curve. Over the band the
+    mask is close to a change of the power law's slope (a = 1 differs from the best c − β log f by 0.09 in log
+    power, rms), so the estimate rests on a texture's slope being typical. On the SuperTuxKart and procedural
+    materials scanned by the :data:`SCANNERS` profiles (``benchmarks/probe_sharpening_estimate.py``) it reads
+    up to 0.38 on average, 1.5 at most, where there is no mask (0-0.02 through the blurred portable profile,
+    which also hides every mask), and is off by 0.5-0.8 on average for a = 0.6; a known amount is better told
+    (``matforge scan --unsharpen AMOUNT``).
+
+    Returns the amount, 0 when the fit prefers no mask.
+    """
+    if not (math.isfinite(max_amount) and max_amount > 0):
+        raise UserError(f"max_amount must be a positive number, got {max_amount}")
+    f, power = radial_power_spectrum(encoded)
+    # The band runs up to Nyquist: cut at 0.35 cycles/px, above a noise floor, the fit read 0.70 on average
+    # instead of 0.19 on unsharpened scans of procedural materials (flatbed.md, session 18).
+    band = f >= SHARPENING_FIT_LOW
+    f, log_power = f[band], power[band].clamp_min(1e-30).log()
+    amounts = torch.arange(0.0, max_amount + 1e-9, SHARPENING_GRID_STEP, dtype=f.dtype)
+    mask = 2.0 * torch.log1p(amounts.view(-1, 1) * (1.0 - torch.exp(-2.0 * math.pi ** 2 * f * f)).view(1, -1))
+    texture = (log_power.view(1, -1) - mask).unsqueeze(-1)                      # (amounts, f, 1)
+    with_rolloff = torch.stack([torch.ones_like(f), -f.log(), -f * f], dim=1)
+    best = None
+    for basis in (with_rolloff, with_rolloff[:, :2]):
+        a = basis.expand(len(amounts), *basis.shape)
+        coef = torch.linalg.lstsq(a, texture).solution
+        residual = (a @ coef - texture).pow(2).sum(dim=(1, 2))
+        if basis.shape[1] == 3:
+            # γ < 0 would be an anti-blur, which only the mask may supply: those fits drop the roll-off
+            residual = torch.where(coef[:, 2, 0] >= 0, residual, torch.full_like(residual, math.inf))
+        best = residual if best is None else torch.minimum(best, residual)
+    return float(amounts[int(best.argmin())])
+
+
 def finish(linear: torch.Tensor, scanner: Scanner, gen: torch.Generator | None = None) -> torch.Tensor:
     """A linear render through the scanner's processing: white-balance tint, optical blur, clipping, the tone
     curve, sharpening, noise, 8-bit quantisation and JPEG (the last three only when the scanner has them)."""
