@@ -45,25 +45,37 @@ def write_record(out, script: str, args: argparse.Namespace, **payload) -> None:
 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    command = f"benchmarks/{script} " + " ".join(f"--{k} {v}" for k, v in vars(args).items() if v is not None)
+    command = f"benchmarks/{script} " + " ".join(f"--{k} {x}" for k, v in vars(args).items() if v is not None
+                                                 for x in (v if isinstance(v, list) else [v]))
     out.write_text(json.dumps({"command": command, "machine": machine_info(), **payload}, indent=1))
     print(f"wrote {out}")
 
 
-def config_fields(assignment: str | None) -> dict:
-    """``FIELD=VALUE`` as keyword arguments of :class:`matforge.methods.stationary.StationaryConfig`, typed by
-    the field's default (``fitted=diffuse,relief_gain`` gives a tuple; booleans read ``1``/``true``/``yes``);
-    {} for None."""
+def config_fields(assignments: list[str] | str | None) -> dict:
+    """``FIELD=VALUE`` (one, or a list of them: ``--set`` given more than once) as keyword arguments of
+    :class:`matforge.methods.stationary.StationaryConfig`, typed by the field's default
+    (``fitted=diffuse,relief_gain`` gives a tuple; booleans read ``1``/``true``/``yes``); {} for None."""
     from matforge.methods.stationary import StationaryConfig
 
-    if not assignment:
+    if not assignments:
         return {}
-    key, _, value = assignment.partition("=")
-    if not hasattr(StationaryConfig(), key):
-        raise SystemExit(f"--set: StationaryConfig has no field {key!r}")
-    kind = type(getattr(StationaryConfig(), key))
-    if key == "fitted":
-        return {key: tuple(value.split(","))}
-    if kind is bool:   # bool("0") would be True
-        return {key: value.lower() in ("1", "true", "yes")}
-    return {key: kind(value)}
+    out: dict = {}
+    for assignment in [assignments] if isinstance(assignments, str) else assignments:
+        key, _, value = assignment.partition("=")
+        if not hasattr(StationaryConfig(), key):
+            raise SystemExit(f"--set: StationaryConfig has no field {key!r}")
+        kind = type(getattr(StationaryConfig(), key))
+        if key == "fitted":
+            out[key] = tuple(value.split(","))
+        elif kind is bool:   # bool("0") would be True
+            out[key] = value.lower() in ("1", "true", "yes")
+        elif kind is type(None):   # an optional field off by default: a number, or "none"
+            out[key] = None if value.lower() == "none" else float(value)
+        else:
+            out[key] = kind(value)
+    return out
+
+
+def set_stem(assignments: list[str] | None) -> str:
+    """The part of a record's file name that names the ``--set`` options ("" for none)."""
+    return "".join("_" + a.replace("=", "_").replace(",", "+") for a in assignments or [])

@@ -24,7 +24,7 @@ import torch
 from matforge.eval.metrics import imprint_scores, render_errors
 from matforge.methods.stationary import StationaryConfig, stationary_maps
 
-from _suite_args import config_fields, suite_cases, suite_parser, write_record  # noqa: E402  (beside this script)
+from _suite_args import config_fields, set_stem, suite_cases, suite_parser, write_record  # noqa: E402  (beside this script)
 
 HERE = Path(__file__).resolve().parent
 STEPS = (0, 100, 200, 400, 800)
@@ -33,7 +33,8 @@ DEFAULT_STEPS = StationaryConfig().iterations
 
 def main() -> None:
     ap = suite_parser(__doc__)
-    ap.add_argument("--set", default=None, metavar="FIELD=VALUE", help="one StationaryConfig field for every run")
+    ap.add_argument("--set", action="append", default=None, metavar="FIELD=VALUE",
+                    help="a StationaryConfig field for every run (repeat for several)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     fixed = config_fields(args.set)
@@ -57,7 +58,7 @@ def main() -> None:
     print(f"{'mean':22s} " + " ".join(f"{summary['rmse'][str(k)]:7.4f}" for k in STEPS)
           + f"  within ±0.15 on {summary['imprint_within_0.15']}/{len(rows)}")
     stem = args.suite + (f"_seed{args.seed}" if args.suite == "procedural" else "")
-    stem += "_" + args.set.replace("=", "_").replace(",", "+") if args.set else ""
+    stem += set_stem(args.set)
     write_record(HERE / "results" / f"probe_fit_curve_{stem}.json", "probe_fit_curve.py", args, summary=summary,
                  cases=rows)
 

@@ -332,3 +332,35 @@ def test_from_photo_renders_the_photo_away_from_the_highlight(leather):
         assert float(off[usable].mean()) < 2e-3
     held = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=0, from_photo=False))
     assert float((render(held, PAPER) - photo).abs().amax(1)[0][far].mean()) > 2e-3
+
+
+def test_the_gain_prior_holds_the_reliefs_gains(leather):
+    """``lambda_gain`` pulls the fitted relief gains toward their starting values: with a strong prior they move
+    less than without one, and it is refused when negative."""
+    _, photo = leather
+    cfg = StationaryConfig(iterations=40, fitted=("relief_gain", "heuristic_gain"), lr=0.05)
+    free = stationary_maps(photo, settings=PAPER, config=cfg).extra["relief_gain"]
+    held_cfg = dataclasses.replace(cfg, lambda_gain=10.0)
+    held = stationary_maps(photo, settings=PAPER, config=held_cfg).extra["relief_gain"]
+    start = cfg.relief
+    assert abs(free - start) > 0.05
+    assert abs(held - start) < 0.5 * abs(free - start)
+    with pytest.raises(UserError, match="non-negative"):
+        StationaryConfig(lambda_gain=-1.0)
+
+
+def test_the_correction_reach_keeps_the_diffuse_where_the_photo_shows_it(leather):
+    """With ``correction_reach`` the diffuse's fitted correction acts where a lobe of that roughness stands out:
+    far from the highlight the fitted diffuse stays the one from the photo; near it the fit still changes it."""
+    _, photo = leather
+    snaps = {0: None}
+    cfg = StationaryConfig(iterations=30, fitted=("diffuse",))
+    free = stationary_maps(photo, settings=PAPER, config=cfg, snapshots=snaps)
+    start = snaps[0].diffuse
+    reached = stationary_maps(photo, settings=PAPER, config=dataclasses.replace(cfg, correction_reach=0.3))
+    corner, centre = (..., slice(0, 24), slice(0, 24)), (..., slice(52, 76), slice(52, 76))
+    moved = {k: float((m.diffuse - start)[corner].abs().mean()) for k, m in (("free", free), ("reached", reached))}
+    assert moved["reached"] < 0.2 * moved["free"]
+    assert float((reached.diffuse - start)[centre].abs().mean()) > 0.5 * float((free.diffuse - start)[centre].abs().mean())
+    with pytest.raises(UserError, match="correction_reach"):
+        StationaryConfig(correction_reach=0.0)

@@ -101,6 +101,7 @@ LAMBDA_BASE = 1.0
 LAMBDA_HEIGHT = 100.0
 LAMBDA_JOINT = 1.0
 LAMBDA_TILT = 0.0
+LAMBDA_GAIN = 0.0
 #: Chosen on procedural materials of seed 2 (no bench suite): at 0.3 their diffuse's chromaticity imprint
 #: falls from 0.30 to 0.05 for a novel-light error 0.2% higher; at 1 and 3, 0.04 and 0.03 for 1.2% and 2.6%
 #: (``benchmarks/probe_loss_weight.py --term chroma``).
@@ -140,6 +141,14 @@ class StationaryConfig:
             channel's mean, share the base's fitted lobe's part of the pixel: the heuristic's guess clips dark
             channels to 0 under the highlight, where no logit step brings them back (and away from it, where
             L_base holds the diffuse, a floor would keep a material's own dark gaps out).
+        correction_reach: with a roughness r, the diffuse's fitted correction acts in proportion to where a lobe
+            of roughness r stands out from the diffuse (its ratio to a flat sample's irradiance, 1 at its peak), or
+            the base's highlight share where that is larger; None: everywhere alike. Away from the highlight the
+            photo gives the diffuse, and there the rings' terms move it off the photo (``benchmarks/results/notes/
+            capture_maps.md``, session 18).
+        lambda_gain: weight of an L2 penalty on the fitted relief gains, log g for the prior's and
+            (g − ``heuristic_mix``) / ``heuristic_mix`` for the heuristic's: a prior that holds them where the
+            photo's evidence has become too weak to move them.
         lambda_tilt: weight of an L2 penalty on the fitted tilt (the mean normal's slope, when ``"tilt"``
             is in ``fitted``): real normal maps rarely lean, so a lean needs the photo's evidence.
         free_highlight: L_base holds the diffuse only where the base's fit sees no highlight (weight
@@ -176,6 +185,8 @@ class StationaryConfig:
     equalise_base: bool = True
     lambda_joint: float = LAMBDA_JOINT
     lambda_tilt: float = LAMBDA_TILT
+    lambda_gain: float = LAMBDA_GAIN
+    correction_reach: float | None = None
     lambda_chroma: float = LAMBDA_CHROMA
     diffuse_floor: float = DIFFUSE_FLOOR
     deshade: bool = True
@@ -198,7 +209,7 @@ class StationaryConfig:
         if not self.lr > 0:
             raise UserError(f"lr must be positive, got {self.lr}")
         if min(self.lambda_stationary, self.lambda_base, self.lambda_height, self.lambda_joint,
-               self.lambda_chroma) < 0:
+               self.lambda_chroma, self.lambda_gain) < 0:
             raise UserError("the loss weights must be non-negative")
         if not (math.isfinite(self.relief) and 0.0 <= self.relief <= 4.0):
             raise UserError(f"relief must be between 0 and 4, got {self.relief}")
@@ -206,6 +217,8 @@ class StationaryConfig:
             raise UserError(f"coarse_side must be at least 64 pixels or None, got {self.coarse_side}")
         if not 0.0 <= self.diffuse_floor < 1.0:
             raise UserError(f"diffuse_floor must be in [0, 1), got {self.diffuse_floor}")
+        if self.correction_reach is not None and not 0.05 <= self.correction_reach <= 1.0:
+            raise UserError(f"correction_reach must be a roughness in [0.05, 1] or None, got {self.correction_reach}")
         if not 0.0 <= self.coarse_share < 1.0:
             raise UserError(f"coarse_share must be in [0, 1), got {self.coarse_share}")
 
@@ -400,6 +413,11 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
     irr, lobe = flat_terms(h, w, torch.tensor([r_g]), settings, photo)
     share = (s_g * lobe / (s_g * lobe + max(float(fit[0, 0]) if fit is not None else 0.1, 1e-3) * irr)).clamp(0, 1)
     base_weight = (1.0 - share) ** 2 if config.free_highlight else torch.ones_like(share)
+    reach = 1.0
+    if config.correction_reach is not None:
+        irr_r, lobe_r = flat_terms(h, w, torch.tensor([config.correction_reach]), settings, photo)
+        ratio = lobe_r / irr_r.clamp_min(1e-12)
+        reach = torch.maximum(ratio / ratio.amax(), share)
     fitted = set(config.fitted)
     params = {
         "diffuse": d_base.clone().requires_grad_("diffuse" in fitted),
@@ -447,7 +465,7 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
             normal = normalize(torch.cat([normal[:, :2] / normal[:, 2:3] + t, torch.ones_like(z)], dim=1))
         if follows_relief:
             start = deshade(flat_d, normal, l_dir, 0.05).clamp(1e-3, 1.0 - 1e-3)
-            diffuse = torch.sigmoid(_logit(start) + params["diffuse"])
+            diffuse = torch.sigmoid(_logit(start) + reach * params["diffuse"])
         else:
             diffuse = torch.sigmoid(params["diffuse"])
         # specular and roughness are global functions of stationary maps: stationary by construction,
@@ -468,7 +486,7 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
             a_term, b_term = shade_terms(specular, roughness, normal, points, settings)
             implied = ((photo - b_term) / a_term.clamp_min(1e-6)).clamp(1e-3, 1.0 - 1e-3)
             implied = torch.where(clipped > 0, start, (1.0 - share) * implied + share * start)
-            out["diffuse"] = torch.sigmoid(_logit(implied) + params["diffuse"])
+            out["diffuse"] = torch.sigmoid(_logit(implied) + reach * params["diffuse"])
             out["render_terms"] = (a_term, b_term)
         return out
 
@@ -520,6 +538,9 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
                                                 with_mean=True)
         loss = (l_render + config.lambda_stationary * l_stat + config.lambda_base * l_base
                 + config.lambda_height * l_height + config.lambda_tilt * (params["tilt"] ** 2).sum())
+        if config.lambda_gain > 0:
+            h_change = (params["h_gain"] - config.heuristic_mix) / max(config.heuristic_mix, 0.1)
+            loss = loss + config.lambda_gain * (params["log_gain"] ** 2 + h_change ** 2)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
