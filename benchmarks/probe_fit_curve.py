@@ -24,7 +24,8 @@ import torch
 from matforge.eval.metrics import imprint_scores, render_errors
 from matforge.methods.stationary import StationaryConfig, stationary_maps
 
-from _suite_args import config_fields, set_stem, suite_cases, suite_parser, write_record  # noqa: E402  (beside this script)
+from _suite_args import (config_fields, set_stem, suite_cases, suite_parser,  # noqa: E402  (beside this script)
+                         write_record)
 
 HERE = Path(__file__).resolve().parent
 STEPS = (0, 100, 200, 400, 800)

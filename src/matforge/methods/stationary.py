@@ -415,8 +415,8 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
     base_weight = (1.0 - share) ** 2 if config.free_highlight else torch.ones_like(share)
     reach = 1.0
     if config.correction_reach is not None:
-        irr_r, lobe_r = flat_terms(h, w, torch.tensor([config.correction_reach]), settings, photo)
-        ratio = lobe_r / irr_r.clamp_min(1e-12)
+        # the irradiance of a flat sample does not depend on the roughness: the base's fit's is reused
+        ratio = flat_terms(h, w, torch.tensor([config.correction_reach]), settings, photo)[1] / irr.clamp_min(1e-12)
         reach = torch.maximum(ratio / ratio.amax(), share)
     fitted = set(config.fitted)
     params = {

@@ -337,8 +337,8 @@ def radial_power_spectrum(encoded: torch.Tensor) -> tuple[torch.Tensor, torch.Te
     n = min(h, w)
     ring = torch.round((fy * fy + fx * fx).sqrt() * n).long().flatten()
     keep = (ring >= 1) & (ring <= n // 2)
-    total = torch.zeros(n // 2 + 1, dtype=x.dtype).index_add_(0, ring[keep], power.flatten()[keep])
-    count = torch.zeros(n // 2 + 1, dtype=x.dtype).index_add_(0, ring[keep], torch.ones_like(total[ring[keep]]))
+    total = torch.bincount(ring[keep], weights=power.flatten()[keep], minlength=n // 2 + 1)
+    count = torch.bincount(ring[keep], minlength=n // 2 + 1).to(x.dtype)
     k = torch.arange(1, n // 2 + 1, dtype=x.dtype)
     return k / n, total[1:] / count[1:].clamp_min(1.0)
 
