@@ -13,8 +13,9 @@ For every case of a suite (simulated flash photos with ground truth, :mod:`matfo
 
 Scores: novel-light render RMSE (sRGB; the four point lights and the novel view of
 ``simulation.photo.novel_lights``), the worst flash imprint over the diffuse, specular, roughness and height
-(mean and local contrast; ``eval.metrics.flash_imprint``) and, for the tileable maps, the worst seam
-score. Prints a table per suite and writes ``benchmarks/results/stationary_{suite}[_seed{N}].json``.
+(mean and local contrast; ``eval.metrics.flash_imprint``), the worst difference between those and the true
+maps' own scores (``eval.metrics.imprint_vs_truth``: a texture is not the same everywhere, and a faithful capture
+scores what its truth scores) and, for the tileable maps, the worst seam score. Prints a table per suite and writes ``benchmarks/results/stationary_{suite}[_seed{N}].json``.
 
     .venv/bin/python benchmarks/bench_stationary.py --suite procedural             # about 15 min, 1 thread
     .venv/bin/python benchmarks/bench_stationary.py --suite procedural --seed 1    # materials not tuned on
@@ -32,7 +33,7 @@ from pathlib import Path
 import torch
 
 from matforge.eval.bench import machine_info
-from matforge.eval.metrics import imprint_scores, render_errors, seam_scores
+from matforge.eval.metrics import imprint_scores, imprint_vs_truth, render_errors, seam_scores
 from matforge.eval.suites import load_suite
 from matforge.methods.heuristic import heuristic_maps
 from matforge.methods.stationary import StationaryConfig, stationary_maps
@@ -57,7 +58,7 @@ def main() -> None:
     cases = load_suite(args.suite, size=args.size, seed=args.seed)
     rows = []
     print(f"{'case':18s} {'heuristic':>9s} {'heur-prior':>10s} " + " ".join(f"{('st' + str(k)) if k else 'base':>8s}" for k in STEPS)
-          + f" {'tileable':>8s} | imprint heur/base/st{DEFAULT_STEPS} | seam tileable | s")
+          + f" {'tileable':>8s} | imprint heur/base/st{DEFAULT_STEPS} (truth; st{DEFAULT_STEPS} vs truth) | seam tileable | s")
     for case in cases:
         t = time.perf_counter()
         snaps = {k: None for k in STEPS}
@@ -76,11 +77,13 @@ def main() -> None:
                "seam_tileable": seam_scores(tiled), "seam_stationary": seam_scores(snaps[DEFAULT_STEPS]),
                "truth_imprint": imprint_scores(case.maps), "seconds_800_steps": seconds,
                "relief": snaps[DEFAULT_STEPS].extra["relief_gain"]}
+        row["imprint_vs_truth"] = {k: imprint_vs_truth(v, row["truth_imprint"]) for k, v in row["imprint"].items()}
         rows.append(row)
         imp = row["imprint"]
         print(f"{case.name:18s} {row['heuristic']:9.4f} {row['heuristic_prior']:10.4f} " + " ".join(f"{row['steps'][str(k)]:8.4f}" for k in STEPS)
               + f" {row['tileable']:8.4f} | {imp['heuristic']['imprint/max']:.2f}/{imp['base']['imprint/max']:.2f}/"
-              f"{imp['stationary']['imprint/max']:.2f} | {max(row['seam_tileable'].values()):.2f} | {seconds:.0f}",
+              f"{imp['stationary']['imprint/max']:.2f} ({row['truth_imprint']['imprint/max']:.2f}; "
+              f"{row['imprint_vs_truth']['stationary']:.2f}) | {max(row['seam_tileable'].values()):.2f} | {seconds:.0f}",
               flush=True)
 
     def mean(f) -> float:
@@ -102,6 +105,12 @@ def main() -> None:
         print(f"  {k:4d} steps: {m:.4f} ({(m / h - 1) * 100:+.1f}% vs heuristic, {(m / hp - 1) * 100:+.1f}% vs the "
               f"heuristic prior's 200 steps), lower than the heuristic on {wins}/{len(rows)}"
               + (f", imprint within ±0.15 on {ok}/{len(rows)}" if ok is not None else ""))
+    summary["imprint_vs_truth_within_0.15"] = {k: sum(r["imprint_vs_truth"][k] <= 0.15 for r in rows)
+                                               for k in ("heuristic", "base", "stationary")}
+    summary["truth_imprint_within_0.15"] = sum(r["truth_imprint"]["imprint/max"] <= 0.15 for r in rows)
+    print(f"  the true maps' own imprint within ±0.15 on {summary['truth_imprint_within_0.15']}/{len(rows)}; "
+          "imprint within ±0.15 of the truth's, heuristic / base / stationary: "
+          + " / ".join(f"{v}/{len(rows)}" for v in summary["imprint_vs_truth_within_0.15"].values()))
     tl = mean(lambda r: r["tileable"])
     d = mean(lambda r: r["steps"][str(DEFAULT_STEPS)])
     seams = [max(r["seam_tileable"].values()) for r in rows]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -277,6 +278,22 @@ def test_imprint_scores_cover_four_maps():
     with pytest.raises(UserError):
         from matforge.eval.metrics import flash_imprint
         flash_imprint(torch.zeros(1, 3, 64, 64))
+
+
+def test_imprint_vs_truth_is_zero_for_the_truth_and_sees_an_added_imprint():
+    """A map with its own bright centre scores an imprint; against itself it differs by nothing, and a capture
+    that adds the flash to it differs by what was added."""
+    from matforge.eval.metrics import imprint_scores, imprint_vs_truth
+    from matforge.materials.procedural import preset
+
+    truth = preset("denim", 96, seed=0)
+    yy, xx = torch.meshgrid(torch.arange(96.0), torch.arange(96.0), indexing="ij")
+    spot = 1.0 + 0.6 * torch.exp(-((yy - 47.5) ** 2 + (xx - 47.5) ** 2) / 120.0)
+    bright = dataclasses.replace(truth, diffuse=(truth.diffuse * spot).clamp(0, 1))
+    assert imprint_scores(bright)["imprint/max"] > 0.15
+    assert imprint_vs_truth(imprint_scores(bright), imprint_scores(bright)) == 0.0
+    added = imprint_vs_truth(imprint_scores(bright), imprint_scores(truth))
+    assert abs(added - imprint_scores(bright)["imprint/diffuse/mean"]) < 0.1 and added > 0.15
 
 
 def test_novel_light_rmse_and_the_cross_position_statistic():

@@ -9,8 +9,8 @@ from matforge.eval.metrics import chroma_imprint, imprint_scores
 from matforge.simulation.photo import flash_photo, to_linear
 from matforge.materials.procedural import preset
 from matforge.methods.heuristic import heuristic_maps
-from matforge.methods.stationary import (BASE_RELIEF, StationaryConfig, _gauss, learned_base, ring_spread,
-                                         ring_weights, stationary_maps)
+from matforge.methods.stationary import (BASE_RELIEF, StationaryConfig, _gauss, calibrated_stationarity,
+                                         learned_base, placebo_rings, ring_spread, ring_weights, stationary_maps)
 from matforge.render.flash import PAPER, render
 
 
@@ -364,3 +364,28 @@ def test_the_correction_reach_keeps_the_diffuse_where_the_photo_shows_it(leather
     assert float((reached.diffuse - start)[centre].abs().mean()) > 0.5 * float((free.diffuse - start)[centre].abs().mean())
     with pytest.raises(UserError, match="correction_reach"):
         StationaryConfig(correction_reach=0.0)
+
+
+def test_placebo_rings_penalise_a_feature_at_the_highlight_not_one_elsewhere():
+    """Around the placebo centres a texture's own features show as they do around the highlight: a bright spot
+    on the highlight is penalised, the same spot a placebo's distance away (a feature of the material) is not."""
+    rings = placebo_rings(96, 96, None, 0.25)
+    assert rings.shape[0] == 5 and torch.allclose(rings[0], ring_weights(96, 96, None))
+    yy, xx = torch.meshgrid(torch.arange(96.0), torch.arange(96.0), indexing="ij")
+
+    def spot(cy: float) -> torch.Tensor:
+        return (1.0 + torch.exp(-((yy - cy) ** 2 + (xx - 47.5) ** 2) / 50.0)).view(1, 1, 96, 96)
+
+    on_flash, elsewhere = ring_spread(spot(47.5), rings), ring_spread(spot(47.5 - 24.0), rings)
+    assert on_flash.shape == (5,)
+    assert float(calibrated_stationarity(on_flash)) > 0.5 * float(on_flash[0]) > 0
+    assert float(calibrated_stationarity(elsewhere)) == 0.0
+
+
+def test_the_placebo_fit_still_removes_the_flash_from_a_stationary_material(leather):
+    _, photo = leather
+    base = heuristic_maps(photo, settings=PAPER, relief=BASE_RELIEF)
+    result = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=60, placebo=0.25), base=base)
+    assert imprint_scores(result)["imprint/max"] < 0.2 * imprint_scores(base)["imprint/max"]
+    with pytest.raises(UserError, match="placebo"):
+        StationaryConfig(placebo=0.9)

@@ -102,8 +102,8 @@ import torch.nn.functional as F
 
 from matforge.errors import UserError
 from matforge.eval import baselines
-from matforge.eval.metrics import (cross_map_consistency, gram_features, imprint_scores, map_errors, render_errors,
-                                   seam_scores, swd_features, synthesis_renders, vgg_features)
+from matforge.eval.metrics import (cross_map_consistency, gram_features, imprint_scores, imprint_vs_truth, map_errors,
+                                   render_errors, seam_scores, swd_features, synthesis_renders, vgg_features)
 from matforge.eval.suites import SUITES, STK_SETS, Case, load_suite
 from matforge.perceptual.weights import FETCH_HINT, weight_path
 from matforge.materials.maps import MaterialMaps, luminance
@@ -451,6 +451,8 @@ class Scorer:
         self.case = case
         self.lpips_net = "alex" if weights_available("alex") else None
         self.truth_features = None
+        self.truth_imprint = (imprint_scores(case.maps) if case.maps is not None and min(case.maps.shape[1:]) >= 32
+                              else None)
         if case.maps is not None and weights_available("vgg"):
             with torch.no_grad():
                 self.truth_features = vgg_features(synthesis_renders(case.maps, case.settings))
@@ -481,7 +483,10 @@ class Scorer:
         metrics["seam/max"] = max(seams.values())
         if min(result.maps.shape[1:]) >= 32:
             # the flash is at the photo's centre; a 2x synthesis keeps the photo's pixels in its centre
-            metrics.update(imprint_scores(result.aligned if result.aligned is not None else result.maps))
+            scores = imprint_scores(result.aligned if result.aligned is not None else result.maps)
+            metrics.update(scores)
+            if self.truth_imprint is not None and result.aligned is not None:
+                metrics["imprint_vs_truth"] = imprint_vs_truth(scores, self.truth_imprint)
         return {k: (None if v is None or not math.isfinite(v) else float(v)) for k, v in metrics.items()}
 
 

@@ -585,6 +585,13 @@ def imprint_scores(maps: MaterialMaps, centre: tuple[float, float] | None = None
     return out
 
 
+def imprint_vs_truth(scores: dict[str, float], truth_scores: dict[str, float]) -> float:
+    """The largest |difference| between two :func:`imprint_scores` (a result's and its true maps') over the
+    scores both have: a texture is not the same everywhere, and at the photo's centre its true maps have a
+    score of their own, which is what a faithful capture scores."""
+    return max(abs(v - truth_scores[k]) for k, v in scores.items() if k != "imprint/max" and k in truth_scores)
+
+
 def chroma_imprint(diffuse: torch.Tensor, centre: tuple[float, float] | None = None) -> float:
     """The largest |mean| or |contrast| :func:`flash_imprint` over the three channels of a diffuse map's
     chromaticity (:func:`~matforge.materials.maps.chromaticity`), averaged over the batch: the flash's white light

@@ -51,6 +51,7 @@ COLUMNS: tuple[tuple[str, str, int], ...] = (
     ("seam", "seam", 3),
     ("seam/max", "worst seam", 3),
     ("imprint/max", "worst imprint", 2),
+    ("imprint_vs_truth", "imprint vs truth's", 2),
     ("imprint/diffuse/contrast", "imprint diffuse", 2),
     ("imprint/specular/contrast", "imprint specular", 2),
     ("imprint/roughness/contrast", "imprint roughness", 2),

@@ -149,6 +149,12 @@ class StationaryConfig:
         lambda_gain: weight of an L2 penalty on the fitted relief gains, log g for the prior's and
             (g − ``heuristic_mix``) / ``heuristic_mix`` for the heuristic's: a prior that holds them where the
             photo's evidence has become too weak to move them.
+        placebo: L_stationary judged against the same terms around four other centres, ``placebo`` · the
+            short side above, below, left and right of the highlight (their value taken as given): only what
+            the rings around the highlight show beyond what rings anywhere else show is penalised. A texture
+            is not stationary at every scale (on a 256² photo, half of the SuperTuxKart sets' true maps score
+            an imprint above 0.15), and rings that must be alike pull the maps off the photo where the
+            material itself varies. None: the rings around the highlight alone, held to no spread at all.
         lambda_tilt: weight of an L2 penalty on the fitted tilt (the mean normal's slope, when ``"tilt"``
             is in ``fitted``): real normal maps rarely lean, so a lean needs the photo's evidence.
         free_highlight: L_base holds the diffuse only where the base's fit sees no highlight (weight
@@ -187,6 +193,7 @@ class StationaryConfig:
     lambda_tilt: float = LAMBDA_TILT
     lambda_gain: float = LAMBDA_GAIN
     correction_reach: float | None = None
+    placebo: float | None = None
     lambda_chroma: float = LAMBDA_CHROMA
     diffuse_floor: float = DIFFUSE_FLOOR
     deshade: bool = True
@@ -219,6 +226,8 @@ class StationaryConfig:
             raise UserError(f"diffuse_floor must be in [0, 1), got {self.diffuse_floor}")
         if self.correction_reach is not None and not 0.05 <= self.correction_reach <= 1.0:
             raise UserError(f"correction_reach must be a roughness in [0.05, 1] or None, got {self.correction_reach}")
+        if self.placebo is not None and not 0.05 <= self.placebo <= 0.5:
+            raise UserError(f"placebo must be a fraction of the short side in [0.05, 0.5] or None, got {self.placebo}")
         if not 0.0 <= self.coarse_share < 1.0:
             raise UserError(f"coarse_share must be in [0, 1), got {self.coarse_share}")
 
@@ -257,13 +266,29 @@ def ring_weights(h: int, w: int, centre: tuple[float, float] | None, rings: int 
     return m / m.sum(dim=(-2, -1), keepdim=True)
 
 
+def placebo_rings(h: int, w: int, centre: tuple[float, float] | None, offset: float,
+                  device=None, dtype=torch.float32) -> torch.Tensor:
+    """``(5, rings, gh, gw)``: the :func:`ring_weights` around the highlight, then around four placebo centres
+    ``offset`` · the short side above, below, left and right of it (:attr:`StationaryConfig.placebo`)."""
+    cy, cx = ((h - 1) / 2.0, (w - 1) / 2.0) if centre is None else centre
+    d = offset * min(h, w)
+    return torch.stack([ring_weights(h, w, (cy + dy, cx + dx), device=device, dtype=dtype)
+                        for dy, dx in ((0.0, 0.0), (-d, 0.0), (d, 0.0), (0.0, -d), (0.0, d))])
+
+
+def calibrated_stationarity(l_stat: torch.Tensor) -> torch.Tensor:
+    """L_stationary over :func:`placebo_rings` ``(5,)``: what the highlight's rings show beyond the placebos'
+    mean, which is taken as given (a map cannot lower its loss by varying more elsewhere)."""
+    return (l_stat[0] - l_stat[1:].mean().detach()).clamp_min(0.0)
+
+
 def equalise_contrast(x: torch.Tensor, rings: torch.Tensor, sigma: float) -> torch.Tensor:
     """``x`` ``(1, 1, H, W)`` with its detail x − G_σ(x) rescaled, ring by ring, to the mean contrast of
     all rings: a map whose contrast depends on the distance to the flash made stationary in that
     respect (the gain varies smoothly, the pattern is kept)."""
     smooth = _gauss(x, sigma)
     detail = x - smooth
-    ring_contrast = _ring_means(detail.abs(), rings)[0].clamp_min(1e-12)
+    ring_contrast = _ring_means(detail.abs(), rings)[..., 0, :].clamp_min(1e-12)
     membership = rings / rings.amax(dim=(-2, -1), keepdim=True)      # each ring's own shape, peak 1
     gain = (membership * (ring_contrast.mean() / ring_contrast).view(-1, 1, 1)).sum(0) / membership.sum(0)
     gain = F.interpolate(gain.view(1, 1, *gain.shape), size=x.shape[-2:], mode="bilinear", align_corners=False)
@@ -271,9 +296,10 @@ def equalise_contrast(x: torch.Tensor, rings: torch.Tensor, sigma: float) -> tor
 
 
 def _ring_means(field: torch.Tensor, rings: torch.Tensor) -> torch.Tensor:
-    """Means of each channel of ``field`` ``(1, C, h, w)`` (pooled to the rings' grid) over each ring, ``(C, rings)``."""
+    """Means of each channel of ``field`` ``(1, C, h, w)`` (pooled to the rings' grid) over each ring, ``(C, rings)``;
+    for several sets of rings ``(S, rings, gh, gw)``, ``(S, C, rings)``."""
     pooled = F.adaptive_avg_pool2d(field, rings.shape[-2:])[0]
-    return torch.einsum("chw,rhw->cr", pooled, rings)
+    return torch.einsum("chw,...rhw->...cr", pooled, rings)
 
 
 def ring_spread(field: torch.Tensor, rings: torch.Tensor) -> torch.Tensor:
@@ -281,7 +307,7 @@ def ring_spread(field: torch.Tensor, rings: torch.Tensor) -> torch.Tensor:
     summed over the channels. Means first, then the log: a log before averaging would let a few strong
     cells hide among weak ones (a geometric mean stays level while the mean rises)."""
     means = torch.log(_ring_means(field, rings) + 1e-6)
-    return ((means - means.mean(dim=1, keepdim=True)) ** 2).mean(dim=1).sum()
+    return ((means - means.mean(dim=-1, keepdim=True)) ** 2).mean(dim=-1).sum(dim=-1)
 
 
 def stationarity_loss(m: torch.Tensor, rings: torch.Tensor, sigma: float, with_mean: bool) -> torch.Tensor:
@@ -297,10 +323,11 @@ def joint_stationarity_loss(d: torch.Tensor, z: torch.Tensor, rings: torch.Tenso
     detail (dark outlines and bright rims have the same contrast, not the same skew); their variance
     over the rings."""
     dd, dz = d - _gauss(d, sigma), z - _gauss(z, sigma)
-    v_d, v_z = _ring_means(dd * dd, rings)[0], _ring_means(dz * dz, rings)[0]
-    corr = _ring_means(dd * dz, rings)[0] / torch.sqrt(v_d * v_z + 1e-12)
-    skew = _ring_means(dd ** 3, rings)[0] / (v_d + 1e-12) ** 1.5
-    return ((corr - corr.mean()) ** 2).mean() + 0.1 * ((skew - skew.mean()) ** 2).mean()
+    v_d, v_z = _ring_means(dd * dd, rings)[..., 0, :], _ring_means(dz * dz, rings)[..., 0, :]
+    corr = _ring_means(dd * dz, rings)[..., 0, :] / torch.sqrt(v_d * v_z + 1e-12)
+    skew = _ring_means(dd ** 3, rings)[..., 0, :] / (v_d + 1e-12) ** 1.5
+    return (((corr - corr.mean(dim=-1, keepdim=True)) ** 2).mean(dim=-1)
+            + 0.1 * ((skew - skew.mean(dim=-1, keepdim=True)) ** 2).mean(dim=-1))
 
 
 #: The learned height loses what varies more slowly than a Gaussian of this fraction of the short side.
@@ -393,6 +420,7 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
     short = min(h, w)
     sigma = short / 64.0   # the blur of the flash-imprint score
     rings = ring_weights(h, w, centre, device=dev, dtype=dt)
+    stat_rings = rings if config.placebo is None else placebo_rings(h, w, centre, config.placebo, device=dev, dtype=dt)
     clipped = (photo.amax(dim=1, keepdim=True) >= CLIP_LEVEL).to(dt)
     target = linear_to_srgb(photo.clamp(0.0, 1.0))
 
@@ -522,20 +550,22 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         # clipped pixels only bound the render from below
         l_render = torch.where(clipped > 0, (-diff).clamp_min(0.0), diff.abs()).mean()
         # each colour channel and the luminance: channels can keep their contrast while their sum does not
-        l_stat = (stationarity_loss(torch.cat([m["diffuse"], luminance(m["diffuse"])], dim=1), rings, sigma,
+        l_stat = (stationarity_loss(torch.cat([m["diffuse"], luminance(m["diffuse"])], dim=1), stat_rings, sigma,
                                     with_mean=True)
-                  + stationarity_loss(m["z"], rings, sigma, with_mean=False)
-                  + config.lambda_joint * joint_stationarity_loss(luminance(m["diffuse"]), m["z"], rings, sigma))
+                  + stationarity_loss(m["z"], stat_rings, sigma, with_mean=False)
+                  + config.lambda_joint * joint_stationarity_loss(luminance(m["diffuse"]), m["z"], stat_rings, sigma))
         if config.lambda_chroma > 0:
-            l_stat = l_stat + config.lambda_chroma * stationarity_loss(chromaticity(m["diffuse"]), rings, sigma,
+            l_stat = l_stat + config.lambda_chroma * stationarity_loss(chromaticity(m["diffuse"]), stat_rings, sigma,
                                                                        with_mean=True)
         l_base = (base_weight * (params["diffuse"] - (0.0 if follows_relief else d_base)) ** 2).mean()
         l_height = (params["dz"] ** 2).mean()
         if brdf_detail:
             # the features are stationary only as far as the maps they come from are: the maps they make
             # are held to it too
-            l_stat = l_stat + stationarity_loss(torch.cat([m["specular"], m["roughness"]], dim=1), rings, sigma,
+            l_stat = l_stat + stationarity_loss(torch.cat([m["specular"], m["roughness"]], dim=1), stat_rings, sigma,
                                                 with_mean=True)
+        if config.placebo is not None:
+            l_stat = calibrated_stationarity(l_stat)
         loss = (l_render + config.lambda_stationary * l_stat + config.lambda_base * l_base
                 + config.lambda_height * l_height + config.lambda_tilt * (params["tilt"] ** 2).sum())
         if config.lambda_gain > 0:
