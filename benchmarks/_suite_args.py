@@ -53,26 +53,30 @@ def write_record(out, script: str, args: argparse.Namespace, **payload) -> None:
 
 def config_fields(assignments: list[str] | str | None) -> dict:
     """``FIELD=VALUE`` (one, or a list of them: ``--set`` given more than once) as keyword arguments of
-    :class:`matforge.methods.stationary.StationaryConfig`, typed by the field's default
-    (``fitted=diffuse,relief_gain`` gives a tuple; booleans read ``1``/``true``/``yes``); {} for None."""
+    :class:`matforge.methods.stationary.StationaryConfig`, typed by the field's annotation
+    (``fitted=diffuse,relief_gain`` gives a tuple; booleans read ``1``/``true``/``yes``; ``none`` sets an optional
+    field to None); {} for None."""
+    import dataclasses
+
     from matforge.methods.stationary import StationaryConfig
 
     if not assignments:
         return {}
+    fields = {f.name: str(f.type) for f in dataclasses.fields(StationaryConfig)}
     out: dict = {}
     for assignment in [assignments] if isinstance(assignments, str) else assignments:
         key, _, value = assignment.partition("=")
-        if not hasattr(StationaryConfig(), key):
+        if key not in fields:
             raise SystemExit(f"--set: StationaryConfig has no field {key!r}")
-        kind = type(getattr(StationaryConfig(), key))
+        annotation = fields[key]
         if key == "fitted":
             out[key] = tuple(value.split(","))
-        elif kind is bool:   # bool("0") would be True
+        elif value.lower() == "none" and "None" in annotation:
+            out[key] = None
+        elif annotation.startswith("bool"):   # bool("0") would be True
             out[key] = value.lower() in ("1", "true", "yes")
-        elif kind is type(None):   # an optional field off by default: a number, or "none"
-            out[key] = None if value.lower() == "none" else float(value)
         else:
-            out[key] = kind(value)
+            out[key] = {"int": int, "float": float}.get(annotation.split(" |")[0], str)(value)
     return out
 
 

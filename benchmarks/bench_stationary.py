@@ -15,7 +15,8 @@ Scores: novel-light render RMSE (sRGB; the four point lights and the novel view 
 ``simulation.photo.novel_lights``), the worst flash imprint over the diffuse, specular, roughness and height
 (mean and local contrast; ``eval.metrics.flash_imprint``), the worst difference between those and the true
 maps' own scores (``eval.metrics.imprint_vs_truth``: a texture is not the same everywhere, and a faithful capture
-scores what its truth scores) and, for the tileable maps, the worst seam score. Prints a table per suite and writes ``benchmarks/results/stationary_{suite}[_seed{N}].json``.
+scores what its truth scores) and, for the tileable maps, the worst seam score. Prints a table per suite and
+writes ``benchmarks/results/stationary_{suite}[_seed{N}].json``.
 
     .venv/bin/python benchmarks/bench_stationary.py --suite procedural             # about 15 min, 1 thread
     .venv/bin/python benchmarks/bench_stationary.py --suite procedural --seed 1    # materials not tuned on
@@ -83,7 +84,8 @@ def main() -> None:
         print(f"{case.name:18s} {row['heuristic']:9.4f} {row['heuristic_prior']:10.4f} " + " ".join(f"{row['steps'][str(k)]:8.4f}" for k in STEPS)
               + f" {row['tileable']:8.4f} | {imp['heuristic']['imprint/max']:.2f}/{imp['base']['imprint/max']:.2f}/"
               f"{imp['stationary']['imprint/max']:.2f} ({row['truth_imprint']['imprint/max']:.2f}; "
-              f"{row['imprint_vs_truth']['stationary']:.2f}) | {max(row['seam_tileable'].values()):.2f} | {seconds:.0f}",
+              f"{row['imprint_vs_truth']['stationary']:.2f}) | {max(row['seam_tileable'].values()):.2f} | "
+              f"{seconds:.0f}",
               flush=True)
 
     def mean(f) -> float:

@@ -338,7 +338,7 @@ def test_the_gain_prior_holds_the_reliefs_gains(leather):
     """``lambda_gain`` pulls the fitted relief gains toward their starting values: with a strong prior they move
     less than without one, and it is refused when negative."""
     _, photo = leather
-    cfg = StationaryConfig(iterations=40, fitted=("relief_gain", "heuristic_gain"), lr=0.05)
+    cfg = StationaryConfig(iterations=40, fitted=("relief_gain", "heuristic_gain"), lr=0.05, lambda_gain=0.0)
     free = stationary_maps(photo, settings=PAPER, config=cfg).extra["relief_gain"]
     held_cfg = dataclasses.replace(cfg, lambda_gain=10.0)
     held = stationary_maps(photo, settings=PAPER, config=held_cfg).extra["relief_gain"]
@@ -354,7 +354,7 @@ def test_the_correction_reach_keeps_the_diffuse_where_the_photo_shows_it(leather
     far from the highlight the fitted diffuse stays the one from the photo; near it the fit still changes it."""
     _, photo = leather
     snaps = {0: None}
-    cfg = StationaryConfig(iterations=30, fitted=("diffuse",))
+    cfg = StationaryConfig(iterations=30, fitted=("diffuse",), correction_reach=None)
     free = stationary_maps(photo, settings=PAPER, config=cfg, snapshots=snaps)
     start = snaps[0].diffuse
     reached = stationary_maps(photo, settings=PAPER, config=dataclasses.replace(cfg, correction_reach=0.3))

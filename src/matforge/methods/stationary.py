@@ -101,7 +101,13 @@ LAMBDA_BASE = 1.0
 LAMBDA_HEIGHT = 100.0
 LAMBDA_JOINT = 1.0
 LAMBDA_TILT = 0.0
-LAMBDA_GAIN = 0.0
+#: With :data:`CORRECTION_REACH`, chosen on SuperTuxKart and procedural seed 2 at 200 steps, checked on seed 0
+#: (novel-light RMSE against the session-18 default 0.0362 → 0.0339, 0.0466 → 0.0456, 0.0463 → 0.0452; its
+#: error below its base on SuperTuxKart and falling to 800 steps there; ``benchmarks/probe_fit_curve.py``,
+#: ``benchmarks/results/notes/capture_maps.md``, sessions 18 and 19).
+LAMBDA_GAIN = 0.001
+#: The roughness whose lobe bounds the reach of the diffuse's correction (:attr:`StationaryConfig.correction_reach`).
+CORRECTION_REACH = 0.5
 #: Chosen on procedural materials of seed 2 (no bench suite): at 0.3 their diffuse's chromaticity imprint
 #: falls from 0.30 to 0.05 for a novel-light error 0.2% higher; at 1 and 3, 0.04 and 0.03 for 1.2% and 2.6%
 #: (``benchmarks/probe_loss_weight.py --term chroma``).
@@ -152,9 +158,10 @@ class StationaryConfig:
         placebo: L_stationary judged against the same terms around four other centres, ``placebo`` · the
             short side above, below, left and right of the highlight (their value taken as given): only what
             the rings around the highlight show beyond what rings anywhere else show is penalised. A texture
-            is not stationary at every scale (on a 256² photo, half of the SuperTuxKart sets' true maps score
+            is not stationary at every scale (on 256² photos, the true maps of half the SuperTuxKart sets score
             an imprint above 0.15), and rings that must be alike pull the maps off the photo where the
-            material itself varies. None: the rings around the highlight alone, held to no spread at all.
+            material itself varies. None (the default; measured, not better: ``benchmarks/results/notes/
+            capture_maps.md``, session 19): the rings around the highlight alone, held to no spread at all.
         lambda_tilt: weight of an L2 penalty on the fitted tilt (the mean normal's slope, when ``"tilt"``
             is in ``fitted``): real normal maps rarely lean, so a lean needs the photo's evidence.
         free_highlight: L_base holds the diffuse only where the base's fit sees no highlight (weight
@@ -192,7 +199,7 @@ class StationaryConfig:
     lambda_joint: float = LAMBDA_JOINT
     lambda_tilt: float = LAMBDA_TILT
     lambda_gain: float = LAMBDA_GAIN
-    correction_reach: float | None = None
+    correction_reach: float | None = CORRECTION_REACH
     placebo: float | None = None
     lambda_chroma: float = LAMBDA_CHROMA
     diffuse_floor: float = DIFFUSE_FLOOR
@@ -420,7 +427,8 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
     short = min(h, w)
     sigma = short / 64.0   # the blur of the flash-imprint score
     rings = ring_weights(h, w, centre, device=dev, dtype=dt)
-    stat_rings = rings if config.placebo is None else placebo_rings(h, w, centre, config.placebo, device=dev, dtype=dt)
+    stat_rings = (rings if config.placebo is None
+                  else placebo_rings(h, w, centre, config.placebo, device=dev, dtype=dt))
     clipped = (photo.amax(dim=1, keepdim=True) >= CLIP_LEVEL).to(dt)
     target = linear_to_srgb(photo.clamp(0.0, 1.0))
 
