@@ -59,7 +59,8 @@ def main() -> None:
     cases = load_suite(args.suite, size=args.size, seed=args.seed)
     rows = []
     print(f"{'case':18s} {'heuristic':>9s} {'heur-prior':>10s} " + " ".join(f"{('st' + str(k)) if k else 'base':>8s}" for k in STEPS)
-          + f" {'tileable':>8s} | imprint heur/base/st{DEFAULT_STEPS} (truth; st{DEFAULT_STEPS} vs truth) | seam tileable | s")
+          + f" {'tileable':>8s} | imprint heur/base/st{DEFAULT_STEPS} (truth; st{DEFAULT_STEPS} vs truth) "
+          "| seam tileable | s")
     for case in cases:
         t = time.perf_counter()
         snaps = {k: None for k in STEPS}
