@@ -76,7 +76,10 @@ def config_fields(assignments: list[str] | str | None) -> dict:
         elif annotation.startswith("bool"):   # bool("0") would be True
             out[key] = value.lower() in ("1", "true", "yes")
         else:
-            out[key] = {"int": int, "float": float}.get(annotation.split(" |")[0], str)(value)
+            try:
+                out[key] = {"int": int, "float": float}.get(annotation.split(" |")[0], str)(value)
+            except ValueError:
+                raise SystemExit(f"--set {key}: {value!r} is not a {annotation}") from None
     return out
 
 

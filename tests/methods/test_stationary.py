@@ -389,3 +389,19 @@ def test_the_placebo_fit_still_removes_the_flash_from_a_stationary_material(leat
     assert imprint_scores(result)["imprint/max"] < 0.2 * imprint_scores(base)["imprint/max"]
     with pytest.raises(UserError, match="placebo"):
         StationaryConfig(placebo=0.9)
+
+
+def test_the_default_capture_confines_the_diffuses_correction(leather):
+    """The default's correction reaches only where the highlight is (``CORRECTION_REACH``): far from it the fitted
+    diffuse stays nearer the photo's than with the reach off."""
+    _, photo = leather
+    snaps = {0: None}
+    default = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=30, fitted=("diffuse",)),
+                              snapshots=snaps)
+    everywhere = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=30, fitted=("diffuse",),
+                                                                               correction_reach=None))
+    corner = (..., slice(0, 24), slice(0, 24))
+    moved = {k: float((m.diffuse - snaps[0].diffuse)[corner].abs().mean()) for k, m in (("default", default),
+                                                                                      ("everywhere", everywhere))}
+    assert moved["default"] < 0.5 * moved["everywhere"]
+    assert StationaryConfig().lambda_gain > 0

@@ -426,9 +426,12 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
     l_dir = light_and_view(points, settings)[0]
     short = min(h, w)
     sigma = short / 64.0   # the blur of the flash-imprint score
-    rings = ring_weights(h, w, centre, device=dev, dtype=dt)
-    stat_rings = (rings if config.placebo is None
-                  else placebo_rings(h, w, centre, config.placebo, device=dev, dtype=dt))
+    # the rings L_stationary is taken over: the highlight's, and the placebo centres' after them
+    if config.placebo is None:
+        rings = stat_rings = ring_weights(h, w, centre, device=dev, dtype=dt)
+    else:
+        stat_rings = placebo_rings(h, w, centre, config.placebo, device=dev, dtype=dt)
+        rings = stat_rings[0]
     clipped = (photo.amax(dim=1, keepdim=True) >= CLIP_LEVEL).to(dt)
     target = linear_to_srgb(photo.clamp(0.0, 1.0))
 
