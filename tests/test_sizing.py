@@ -83,6 +83,19 @@ def test_periodic_component_removes_the_wrap_jump_of_a_ramp():
     assert abs(float(p.mean() - ramp.mean())) < 1e-6   # the mean is kept
 
 
+def test_the_banded_correction_keeps_the_wrap_and_leaves_the_inside_alone():
+    """Faded out beyond the band, the correction is Moisan's on the borders (the same wrap-around) and
+    nothing inside: a ramp's slow part is not moved there."""
+    yy, xx = torch.meshgrid(torch.arange(64.0), torch.arange(64.0), indexing="ij")
+    img = (xx / 64 + 0.1 * torch.sin(yy)).view(1, 1, 64, 64)
+    full, banded = sizing.periodic_component(img), sizing.periodic_component(img, band=0.125)
+    edge = torch.ones(64, 64, dtype=torch.bool)
+    edge[1:-1, 1:-1] = False
+    assert torch.allclose(banded[..., edge], full[..., edge], atol=1e-6)
+    assert torch.equal(banded[..., 8:-8, 8:-8], img[..., 8:-8, 8:-8])
+    assert float((full - img)[..., 8:-8, 8:-8].abs().mean()) > 0.05   # Moisan's moves the inside
+
+
 def test_too_small_to_tile():
     with pytest.raises(UserError):
         sizing.make_tileable(preset("denim", 64, seed=0).crop(0, 0, 2, 64))

@@ -93,13 +93,39 @@ def square(maps: MaterialMaps, side: int | None) -> MaterialMaps:
     return sq if side is None or side == s else resample(sq, (side, side))
 
 
-def periodic_component(x: torch.Tensor) -> torch.Tensor:
+#: How far from the borders :func:`make_tileable` lets the seam's correction reach, as a fraction of each side.
+#: Chosen on SuperTuxKart (novel-light RMSE against the untiled maps: the full correction +5.1%, a reach of 1/4
+#: +3.6%, 1/8 +2.5%, 1/16 +1.6%), checked on procedural seed 0 (+1.7%, +1.2%, +0.9%, +0.6%); the wrap-around seams
+#: score the same at every reach. 1/8 rather than the narrowest: the narrower the band, the steeper the
+#: correction's fade, and the more a tiled preview shows a frame (``benchmarks/probe_tileable.py``).
+TILE_BAND = 0.125
+
+
+def border_window(h: int, w: int, band: float, device=None, dtype=torch.float64) -> torch.Tensor:
+    """``(H, W)``: 1 on the borders, falling to 0 at ``band`` · the side from them (a raised cosine in
+    the distance to the nearest row border and to the nearest column border, combined as 1 − (1 − a)(1 − b))."""
+    def fade(n: int) -> torch.Tensor:
+        i = torch.arange(n, device=device, dtype=torch.float64)
+        d = torch.minimum(i, (n - 1) - i)
+        reach = max(band * n, 1.0)
+        return torch.where(d < reach, 0.5 * (1.0 + torch.cos(math.pi * d / reach)), torch.zeros_like(d))
+
+    fy, fx = fade(h).view(-1, 1), fade(w).view(1, -1)
+    return (1.0 - (1.0 - fy) * (1.0 - fx)).to(dtype)
+
+
+def periodic_component(x: torch.Tensor, band: float | None = None) -> torch.Tensor:
     """The periodic component of ``(B, C, H, W)`` in Moisan's periodic-plus-smooth decomposition.
 
     An image is the sum of a periodic image p and a smooth one s whose Laplacian is zero inside and
     which carries the jumps across the wrap-around boundary (L. Moisan, "Periodic plus smooth image
     decomposition", J. Math. Imaging Vis. 2011). p tiles without a seam and differs from the image by
     s alone, a slow correction that is largest at the borders: the layout stays where it was.
+
+    With ``band``, s is faded out (:func:`border_window`) beyond ``band`` · the side from the borders: on
+    the borders the result is p (the same wrap-around), inside it is the image. s is harmonic, so the parts
+    of the jumps that vary slowly along a border reach deep inside, where they only move the image off
+    itself (the lower frequencies of a crop that is not periodic are not a seam).
     """
     h, w = x.shape[-2:]
     xd = x.double()
@@ -115,22 +141,25 @@ def periodic_component(x: torch.Tensor) -> torch.Tensor:
     s_hat = torch.fft.fft2(v) / denom
     s_hat[..., 0, 0] = 0.0
     smooth = torch.fft.ifft2(s_hat).real
+    if band is not None:
+        smooth = smooth * border_window(h, w, band, device=x.device)
     return (xd - smooth).to(x.dtype)
 
 
-def make_tileable(maps: MaterialMaps) -> MaterialMaps:
-    """All maps made to wrap without a seam by the same linear operation (:func:`periodic_component`),
-    so they still agree with one another; pixel-aligned with the input. Bounded maps are clamped to
-    [0, 1], normals renormalised."""
+def make_tileable(maps: MaterialMaps, band: float | None = TILE_BAND) -> MaterialMaps:
+    """All maps made to wrap without a seam by the same linear operation (:func:`periodic_component`
+    within ``band`` of the borders; None: Moisan's correction everywhere), so they still agree with one
+    another; pixel-aligned with the input. Bounded maps are clamped to [0, 1], normals renormalised."""
     _, h, w = maps.shape
     if min(h, w) < 4:
         raise UserError(f"maps of {h}x{w} px are too small to tile; use at least 4x4")
     kw = {}
     for name, t in maps.items():
-        p = periodic_component(t)
+        p = periodic_component(t, band)
         if name == "normal":
             p = normalize(torch.cat([p[:, :2], p[:, 2:].clamp_min(1e-3)], dim=1))
         else:
             p = p.clamp(0.0, 1.0)
         kw[name] = p
-    return MaterialMaps(**kw, extra={**maps.extra, "tileable": "periodic component (Moisan 2011)"})
+    return MaterialMaps(**kw, extra={**maps.extra, "tileable": "periodic component (Moisan 2011)"
+                                                        + ("" if band is None else f", within {band:g} of the borders")})

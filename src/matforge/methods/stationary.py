@@ -155,6 +155,14 @@ class StationaryConfig:
         lambda_gain: weight of an L2 penalty on the fitted relief gains, log g for the prior's and
             (g − ``heuristic_mix``) / ``heuristic_mix`` for the heuristic's: a prior that holds them where the
             photo's evidence has become too weak to move them.
+        lambda_lobe: weight of an L2 penalty on the global lobe's logits (specular, roughness) moving from the
+            base's, and on the specular's and roughness's detail weights: one photo's evidence on a lobe's
+            width and level runs out after a few hundred steps (a glossy black leather's lobe narrows and
+            brightens at the optimiser's pace), and a prior holds it there.
+        held_implied_lobe: the diffuse from the photo (``from_photo``) is solved with the lobe's value but not
+            its gradient, so that the lobe answers to the render and not to the rings' terms through the
+            diffuse it implies away from the highlight (measured, not kept: ``benchmarks/results/notes/
+            capture_maps.md``, session 20).
         placebo: L_stationary judged against the same terms around four other centres, ``placebo`` · the
             short side above, below, left and right of the highlight (their value taken as given): only what
             the rings around the highlight show beyond what rings anywhere else show is penalised. A texture
@@ -199,8 +207,10 @@ class StationaryConfig:
     lambda_joint: float = LAMBDA_JOINT
     lambda_tilt: float = LAMBDA_TILT
     lambda_gain: float = LAMBDA_GAIN
+    lambda_lobe: float = 0.0
     correction_reach: float | None = CORRECTION_REACH
     placebo: float | None = None
+    held_implied_lobe: bool = False
     lambda_chroma: float = LAMBDA_CHROMA
     diffuse_floor: float = DIFFUSE_FLOOR
     deshade: bool = True
@@ -223,7 +233,7 @@ class StationaryConfig:
         if not self.lr > 0:
             raise UserError(f"lr must be positive, got {self.lr}")
         if min(self.lambda_stationary, self.lambda_base, self.lambda_height, self.lambda_joint,
-               self.lambda_chroma, self.lambda_gain) < 0:
+               self.lambda_chroma, self.lambda_gain, self.lambda_lobe) < 0:
             raise UserError("the loss weights must be non-negative")
         if not (math.isfinite(self.relief) and 0.0 <= self.relief <= 4.0):
             raise UserError(f"relief must be between 0 and 4, got {self.relief}")
@@ -491,6 +501,7 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
                 if k in state:
                     params[k].copy_(state[k])
     opt = torch.optim.Adam([p for p in params.values() if p.requires_grad], lr=config.lr)
+    lobe0 = (math.log(s_g / (1 - s_g)), math.log(r_g / (1 - r_g)))   # the base's lobe, whatever state says
     brdf_detail = params["spec_w"].requires_grad or params["rough_w"].requires_grad
 
     def current() -> dict[str, torch.Tensor]:
@@ -523,7 +534,10 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
             # (photo − B) / A, trusted by the share of the pixel the lobe leaves to it; clipped pixels
             # do not tell it
             a_term, b_term = shade_terms(specular, roughness, normal, points, settings)
-            implied = ((photo - b_term) / a_term.clamp_min(1e-6)).clamp(1e-3, 1.0 - 1e-3)
+            a_imp, b_imp = a_term, b_term
+            if config.held_implied_lobe:
+                a_imp, b_imp = shade_terms(specular.detach(), roughness.detach(), normal, points, settings)
+            implied = ((photo - b_imp) / a_imp.clamp_min(1e-6)).clamp(1e-3, 1.0 - 1e-3)
             implied = torch.where(clipped > 0, start, (1.0 - share) * implied + share * start)
             out["diffuse"] = torch.sigmoid(_logit(implied) + reach * params["diffuse"])
             out["render_terms"] = (a_term, b_term)
@@ -582,6 +596,9 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         if config.lambda_gain > 0:
             h_change = (params["h_gain"] - config.heuristic_mix) / max(config.heuristic_mix, 0.1)
             loss = loss + config.lambda_gain * (params["log_gain"] ** 2 + h_change ** 2)
+        if config.lambda_lobe > 0:
+            loss = loss + config.lambda_lobe * ((params["spec"] - lobe0[0]) ** 2 + (params["rough"] - lobe0[1]) ** 2
+                                                + (params["spec_w"] ** 2).sum() + (params["rough_w"] ** 2).sum())
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
