@@ -16,7 +16,7 @@ Scores: novel-light render RMSE (sRGB; the four point lights and the novel view 
 (mean and local contrast; ``eval.metrics.flash_imprint``), the worst difference between those and the true
 maps' own scores (``eval.metrics.imprint_vs_truth``: a texture is not the same everywhere, and a faithful capture
 scores what its truth scores) and, for the tileable maps, the worst seam score. Prints a table per suite and
-writes ``benchmarks/results/stationary_{suite}[_seed{N}].json``.
+writes ``benchmarks/results/stationary_{suite}[_seed{N}][_{size}px].json``.
 
     .venv/bin/python benchmarks/bench_stationary.py --suite procedural             # about 15 min, 1 thread
     .venv/bin/python benchmarks/bench_stationary.py --suite procedural --seed 1    # materials not tuned on
@@ -121,7 +121,8 @@ def main() -> None:
                            "seam_within_1.1": sum(s <= 1.1 for s in seams)}
     print(f"  tileable: {tl:.4f} ({(tl / d - 1) * 100:+.1f}% vs non-tileable), worst seam {max(seams):.2f}, "
           f"seam <= 1.1 on {summary['tileable']['seam_within_1.1']}/{len(rows)}")
-    name = f"stationary_{args.suite}" + (f"_seed{args.seed}" if args.seed else "") + ".json"
+    name = (f"stationary_{args.suite}" + (f"_seed{args.seed}" if args.seed else "")
+            + ("" if args.size == 256 else f"_{args.size}px") + ".json")
     out = args.out or HERE / "results" / name
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"command": "benchmarks/bench_stationary.py " + " ".join(
