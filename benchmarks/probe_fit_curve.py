@@ -5,8 +5,9 @@ For every case of a suite, one run of 800 steps of :func:`matforge.methods.stati
 :class:`~matforge.methods.stationary.StationaryConfig`; none: the default), and prints the novel-light render
 RMSE (sRGB, as ``bench_stationary.py`` scores it) at each, the worst flash imprint over the maps at 200
 steps, the worst difference between those scores and the true maps' own (a texture is not the same
-everywhere: a faithful capture scores what its truth scores; ``probe_truth_imprint.py``) and the relief's
-fitted gain. The curve the bench prints is the default's; this one asks whether a change makes the error
+everywhere: a faithful capture scores what its truth scores; ``probe_truth_imprint.py``), the relief's
+fitted gain and the shading left in the diffuse at 200 steps (:func:`~matforge.methods.stationary.shading_leak`:
+the true maps' is within ±0.06 on the suites). The curve the bench prints is the default's; this one asks whether a change makes the error
 fall with more steps.
 
     .venv/bin/python benchmarks/probe_fit_curve.py --suite procedural --seed 2     # ~15 min, 1 thread
@@ -24,7 +25,8 @@ from pathlib import Path
 import torch
 
 from matforge.eval.metrics import imprint_scores, imprint_vs_truth, render_errors
-from matforge.methods.stationary import StationaryConfig, stationary_maps
+from matforge.methods.stationary import StationaryConfig, shading_leak, stationary_maps
+from matforge.render.flash import light_and_view, surface_points
 
 from _suite_args import (config_fields, set_stem, suite_cases, suite_parser,  # noqa: E402  (beside this script)
                          write_record)
@@ -43,28 +45,37 @@ def main() -> None:
     fixed = config_fields(args.set)
     cases = suite_cases(args)
     rows = []
-    print(f"{'case':22s} " + " ".join(f"{k:>7d}" for k in STEPS) + f"  imprint@{DEFAULT_STEPS}  vs truth  relief gain")
+    print(f"{'case':22s} " + " ".join(f"{k:>7d}" for k in STEPS)
+          + f"  imprint@{DEFAULT_STEPS}  vs truth  relief gain  leak (truth's)")
     for case in cases:
         snaps = {k: None for k in STEPS}
         stationary_maps(case.photo, settings=case.settings, config=StationaryConfig(**fixed, iterations=max(STEPS)),
                         snapshots=snaps)
         fitted, true = imprint_scores(snaps[DEFAULT_STEPS]), imprint_scores(case.maps)
+        _, h, w = case.maps.shape
+        l_dir = light_and_view(surface_points(h, w, pixel_centers=case.settings.pixel_centers), case.settings)[0]
+        sigma = min(h, w) / 64.0
+
         row = {"case": case.name,
                "rmse": {str(k): render_errors(m, case.maps, case.settings, lpips_net=None)["mean/rmse_srgb"]
                         for k, m in snaps.items()},
                "imprint": fitted["imprint/max"],
                "imprint_vs_truth": imprint_vs_truth(fitted, true),
-               "relief_gain": snaps[DEFAULT_STEPS].extra["relief_gain"]}
+               "relief_gain": snaps[DEFAULT_STEPS].extra["relief_gain"],
+               "leak": float(shading_leak(snaps[DEFAULT_STEPS].diffuse, snaps[DEFAULT_STEPS].normal, l_dir, sigma)),
+               "truth_leak": float(shading_leak(case.maps.diffuse, case.maps.normal, l_dir, sigma))}
         rows.append(row)
         print(f"{case.name[:22]:22s} " + " ".join(f"{row['rmse'][str(k)]:7.4f}" for k in STEPS)
-              + f"  {row['imprint']:10.2f}  {row['imprint_vs_truth']:8.2f}  {row['relief_gain']:.2f}", flush=True)
+              + f"  {row['imprint']:10.2f}  {row['imprint_vs_truth']:8.2f}  {row['relief_gain']:11.2f}"
+              + f"  {row['leak']:+.2f} ({row['truth_leak']:+.2f})", flush=True)
     summary = {"rmse": {str(k): statistics.mean(r["rmse"][str(k)] for r in rows) for k in STEPS},
                "imprint_within_0.15": sum(r["imprint"] <= 0.15 for r in rows),
                "imprint_vs_truth_within_0.15": sum(r["imprint_vs_truth"] <= 0.15 for r in rows), "cases": len(rows)}
     print(f"{'mean':22s} " + " ".join(f"{summary['rmse'][str(k)]:7.4f}" for k in STEPS)
           + f"  within ±0.15 on {summary['imprint_within_0.15']}/{len(rows)}, of the truth's on "
           + f"{summary['imprint_vs_truth_within_0.15']}/{len(rows)}")
-    stem = args.suite + (f"_seed{args.seed}" if args.suite == "procedural" else "")
+    stem = args.suite + (f"_seed{args.seed}" if args.suite == "procedural" else "") + (
+        "" if args.size == 256 else f"_{args.size}px")
     stem += set_stem(args.set)
     write_record(HERE / "results" / f"probe_fit_curve_{stem}.json", "probe_fit_curve.py", args, summary=summary,
                  cases=rows)

@@ -10,7 +10,8 @@ from matforge.simulation.photo import flash_photo, to_linear
 from matforge.materials.procedural import preset
 from matforge.methods.heuristic import heuristic_maps
 from matforge.methods.stationary import (BASE_RELIEF, StationaryConfig, _gauss, calibrated_stationarity,
-                                         learned_base, placebo_rings, ring_spread, ring_weights, stationary_maps)
+                                         learned_base, placebo_rings, ring_spread, ring_weights, shading_leak,
+                                         stationary_maps)
 from matforge.render.flash import PAPER, render
 
 
@@ -405,3 +406,16 @@ def test_the_default_capture_confines_the_diffuses_correction(leather):
                                                                                       ("everywhere", everywhere))}
     assert moved["default"] < 0.5 * moved["everywhere"]
     assert StationaryConfig().lambda_gain > 0
+
+
+def test_shading_leak_is_nil_for_true_maps_and_sees_shading_left_in_the_diffuse():
+    """A diffuse that keeps its relief's shading under the flash correlates with which way the normals lean
+    toward it; the true diffuse does not, and a lean flipped across the highlight is not a pattern of the albedo."""
+    from matforge.render.flash import light_and_view, surface_points
+
+    maps = preset("brown_leather", 128, seed=0)
+    l_dir = light_and_view(surface_points(128, 128, pixel_centers=PAPER.pixel_centers), PAPER)[0]
+    true = float(shading_leak(maps.diffuse, maps.normal, l_dir, 2.0))
+    shaded = maps.diffuse * (maps.normal * l_dir).sum(dim=1, keepdim=True).clamp_min(0.0)
+    leaked = float(shading_leak(shaded, maps.normal, l_dir, 2.0))
+    assert abs(true) < 0.05 and leaked > 0.15   # 0.003 and 0.21: the albedo's own detail dominates the leather

@@ -159,6 +159,10 @@ class StationaryConfig:
             base's, and on the specular's and roughness's detail weights: one photo's evidence on a lobe's
             width and level runs out after a few hundred steps (a glossy black leather's lobe narrows and
             brightens at the optimiser's pace), and a prior holds it there.
+        lambda_leak: weight of :func:`shading_leak`, the squared correlation between the diffuse's detail and
+            the relief's lean toward the flash: which way a normal leans relative to the flash cannot predict
+            the albedo of a material whose maps do not depend on where the flash was, so a correlation is
+            shading the relief is too shallow (or wrongly shaped) to render, left in the diffuse.
         held_implied_lobe: the diffuse from the photo (``from_photo``) is solved with the lobe's value but not
             its gradient, so that the lobe answers to the render and not to the rings' terms through the
             diffuse it implies away from the highlight (measured, not kept: ``benchmarks/results/notes/
@@ -208,6 +212,7 @@ class StationaryConfig:
     lambda_tilt: float = LAMBDA_TILT
     lambda_gain: float = LAMBDA_GAIN
     lambda_lobe: float = 0.0
+    lambda_leak: float = 0.0
     correction_reach: float | None = CORRECTION_REACH
     placebo: float | None = None
     held_implied_lobe: bool = False
@@ -233,7 +238,7 @@ class StationaryConfig:
         if not self.lr > 0:
             raise UserError(f"lr must be positive, got {self.lr}")
         if min(self.lambda_stationary, self.lambda_base, self.lambda_height, self.lambda_joint,
-               self.lambda_chroma, self.lambda_gain, self.lambda_lobe) < 0:
+               self.lambda_chroma, self.lambda_gain, self.lambda_lobe, self.lambda_leak) < 0:
             raise UserError("the loss weights must be non-negative")
         if not (math.isfinite(self.relief) and 0.0 <= self.relief <= 4.0):
             raise UserError(f"relief must be between 0 and 4, got {self.relief}")
@@ -349,6 +354,25 @@ def joint_stationarity_loss(d: torch.Tensor, z: torch.Tensor, rings: torch.Tenso
 
 #: The learned height loses what varies more slowly than a Gaussian of this fraction of the short side.
 LEARNED_HIGHPASS = 1.0 / 16.0
+
+
+def shading_leak(diffuse: torch.Tensor, normal: torch.Tensor, l_dir: torch.Tensor, sigma: float) -> torch.Tensor:
+    """The correlation, over the map, between the detail of the diffuse's luminance and that of the normal's
+    lean toward the flash, n_xy · l_xy (each less a Gaussian blur of ``sigma``); ``(B,)``.
+
+    Under a co-located flash the shading of a pixel rises as its normal leans toward the light, which
+    points at the flash from every pixel: the lean's sign flips across the highlight, the albedo's
+    pattern does not. True maps of the bench suites score within ±0.06; a diffuse that keeps the shading
+    of a relief its normal map lacks scores up to +0.4 (the capture's, session 20).
+    """
+    a = luminance(diffuse)
+    t = (normal[:, :2] * l_dir[:, :2]).sum(dim=1, keepdim=True)
+    a = a - _gauss(a, sigma)
+    t = t - _gauss(t, sigma)
+    a = a - a.mean(dim=(-2, -1), keepdim=True)
+    t = t - t.mean(dim=(-2, -1), keepdim=True)
+    cov = (a * t).mean(dim=(1, 2, 3))
+    return cov / torch.sqrt((a * a).mean(dim=(1, 2, 3)) * (t * t).mean(dim=(1, 2, 3))).clamp_min(1e-12)
 
 
 def learned_base(photo: torch.Tensor, settings: RenderSettings = PAPER, highpass: float | None = LEARNED_HIGHPASS,
@@ -591,6 +615,11 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
                                                 with_mean=True)
         if config.placebo is not None:
             l_stat = calibrated_stationarity(l_stat)
+        if config.lambda_leak > 0:
+            # through the diffuse alone (the lean detached): the diffuse solved from the photo drops the shading
+            # when the relief renders it, which a normal turned away from the diffuse's pattern would not do
+            l_stat = l_stat + config.lambda_leak * shading_leak(m["diffuse"], m["normal"].detach(), l_dir,
+                                                                sigma).pow(2).sum()
         loss = (l_render + config.lambda_stationary * l_stat + config.lambda_base * l_base
                 + config.lambda_height * l_height + config.lambda_tilt * (params["tilt"] ** 2).sum())
         if config.lambda_gain > 0:
