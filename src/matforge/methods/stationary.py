@@ -158,11 +158,13 @@ class StationaryConfig:
         lambda_lobe: weight of an L2 penalty on the global lobe's logits (specular, roughness) moving from the
             base's, and on the specular's and roughness's detail weights: one photo's evidence on a lobe's
             width and level runs out after a few hundred steps (a glossy black leather's lobe narrows and
-            brightens at the optimiser's pace), and a prior holds it there.
+            brightens at the optimiser's pace), and a prior holds it there. 0 (off): it also holds wrong base
+            lobes (``benchmarks/results/notes/capture_maps.md``, session 20).
         lambda_leak: weight of :func:`shading_leak`, the squared correlation between the diffuse's detail and
             the relief's lean toward the flash: which way a normal leans relative to the flash cannot predict
             the albedo of a material whose maps do not depend on where the flash was, so a correlation is
-            shading the relief is too shallow (or wrongly shaped) to render, left in the diffuse.
+            shading the relief is too shallow (or wrongly shaped) to render, left in the diffuse. 0 (off): through
+            the diffuse the fit meets it by deepening the relief it has, right or wrong (session 20, as above).
         held_implied_lobe: the diffuse from the photo (``from_photo``) is solved with the lobe's value but not
             its gradient, so that the lobe answers to the render and not to the rings' terms through the
             diffuse it implies away from the highlight (measured, not kept: ``benchmarks/results/notes/
@@ -362,8 +364,8 @@ def shading_leak(diffuse: torch.Tensor, normal: torch.Tensor, l_dir: torch.Tenso
 
     Under a co-located flash the shading of a pixel rises as its normal leans toward the light, which
     points at the flash from every pixel: the lean's sign flips across the highlight, the albedo's
-    pattern does not. True maps of the bench suites score within ±0.06; a diffuse that keeps the shading
-    of a relief its normal map lacks scores up to +0.4 (the capture's, session 20).
+    pattern does not. The true maps of SuperTuxKart and procedural seed 0 score within ±0.06; a diffuse that
+    keeps the shading of a relief its normal map lacks scores up to +0.4 (the capture's, session 20).
     """
     a = luminance(diffuse)
     t = (normal[:, :2] * l_dir[:, :2]).sum(dim=1, keepdim=True)
