@@ -364,8 +364,9 @@ def shading_leak(diffuse: torch.Tensor, normal: torch.Tensor, l_dir: torch.Tenso
 
     Under a co-located flash the shading of a pixel rises as its normal leans toward the light, which
     points at the flash from every pixel: the lean's sign flips across the highlight, the albedo's
-    pattern does not. The true maps of SuperTuxKart and procedural seed 0 score within ±0.06; a diffuse that
-    keeps the shading of a relief its normal map lacks scores up to +0.4 (the capture's, session 20).
+    pattern does not. The true maps of the bench suites' 53 photos (procedural seeds 0 and 1, SuperTuxKart,
+    glmark2, Cube 2) score within ±0.06; a diffuse that keeps the shading of a relief its normal map lacks
+    scores up to +0.4 (the capture's, session 20).
     """
     a = luminance(diffuse)
     t = (normal[:, :2] * l_dir[:, :2]).sum(dim=1, keepdim=True)
