@@ -26,6 +26,13 @@ def suite_cases(args: argparse.Namespace) -> list:
     return load_suite(args.suite, size=args.size, **({"seed": args.seed} if args.suite == "procedural" else {}))
 
 
+def suite_stem(args: argparse.Namespace) -> str:
+    """A record's name for ``--suite`` (``_seed{N}`` for the procedural suite, ``_{size}px`` for a size other
+    than 256), so that runs of other seeds or sizes do not overwrite each other."""
+    return (args.suite + (f"_seed{args.seed}" if args.suite == "procedural" else "")
+            + ("" if args.size == 256 else f"_{args.size}px"))
+
+
 def scan_suite_parser(doc: str | None) -> argparse.ArgumentParser:
     """A parser for the scan-suite probes: ``--suite`` (scans-supertuxkart) and ``--size`` (256); a script adds
     its own."""

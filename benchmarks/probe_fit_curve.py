@@ -28,7 +28,7 @@ from matforge.eval.metrics import imprint_scores, imprint_vs_truth, render_error
 from matforge.methods.stationary import StationaryConfig, shading_leak, stationary_maps
 from matforge.render.flash import light_and_view, surface_points
 
-from _suite_args import (config_fields, set_stem, suite_cases, suite_parser,  # noqa: E402  (beside this script)
+from _suite_args import (config_fields, set_stem, suite_cases, suite_parser, suite_stem,  # noqa: E402  (beside this script)
                          write_record)
 
 HERE = Path(__file__).resolve().parent
@@ -74,9 +74,7 @@ def main() -> None:
     print(f"{'mean':22s} " + " ".join(f"{summary['rmse'][str(k)]:7.4f}" for k in STEPS)
           + f"  within ±0.15 on {summary['imprint_within_0.15']}/{len(rows)}, of the truth's on "
           + f"{summary['imprint_vs_truth_within_0.15']}/{len(rows)}")
-    stem = args.suite + (f"_seed{args.seed}" if args.suite == "procedural" else "") + (
-        "" if args.size == 256 else f"_{args.size}px")
-    stem += set_stem(args.set)
+    stem = suite_stem(args) + set_stem(args.set)
     write_record(HERE / "results" / f"probe_fit_curve_{stem}.json", "probe_fit_curve.py", args, summary=summary,
                  cases=rows)
 

@@ -27,7 +27,7 @@ from matforge.methods import stationary as st
 from matforge.methods.heuristic import CLIP_LEVEL, fit_highlight
 from matforge.render.flash import shade, surface_points
 
-from _suite_args import suite_cases, suite_parser, write_record  # noqa: E402  (beside this script)
+from _suite_args import suite_cases, suite_parser, suite_stem, write_record  # noqa: E402  (beside this script)
 
 HERE = Path(__file__).resolve().parent
 SPECULARS = (0.005, 0.01, 0.02, 0.04, 0.08, 0.16)
@@ -119,7 +119,7 @@ def main() -> None:
                "cases": len(rows)}
     print(f"mean RMSE at the lowest-RMSE lobe {summary['best_by_rmse']:.4f}, at the objective's "
           f"{summary['best_by_objective']:.4f} (the same lobe on {summary['objective_finds_best']}/{len(rows)})")
-    stem = args.suite + (f"_seed{args.seed}" if args.suite == "procedural" else "")
+    stem = suite_stem(args)
     write_record(HERE / "results" / f"probe_lobe_{stem}.json", "probe_lobe.py", args, summary=summary, cases=rows)
 
 

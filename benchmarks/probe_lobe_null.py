@@ -28,7 +28,7 @@ from matforge.materials.maps import luminance
 from matforge.methods.heuristic import (CLIP_LEVEL, FIT_SIDE, ROUGHNESS_GRID, SPEC_RANGE, _box_least_squares,
                                         fit_highlight, flat_terms)
 
-from _suite_args import suite_cases, suite_parser, write_record  # noqa: E402  (beside this script)
+from _suite_args import suite_cases, suite_parser, suite_stem, write_record  # noqa: E402  (beside this script)
 from probe_lobe import base_with_lobe  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
@@ -96,7 +96,7 @@ def main() -> None:
     summary["cases"] = len(rows)
     print(f"base {summary['base']:.4f}; every lobe the fallback {summary['base_fallback']:.4f}; the fallback where the "
           f"ratio is below {args.ratio:g} ({summary['fallen_back']}/{len(rows)}): {summary['chosen']:.4f}")
-    stem = args.suite + (f"_seed{args.seed}" if args.suite == "procedural" else "")
+    stem = suite_stem(args)
     write_record(HERE / "results" / f"probe_lobe_null_{stem}.json", "probe_lobe_null.py", args, summary=summary,
                  cases=rows)
 

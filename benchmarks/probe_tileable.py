@@ -35,7 +35,7 @@ from matforge.materials.maps import MaterialMaps, height_to_normal
 from matforge.methods.stationary import DEFAULT_FITTED, StationaryConfig, stationary_maps
 from matforge.sizing import TILE_BAND, make_tileable, periodic_component
 
-from _suite_args import suite_parser, write_record  # noqa: E402  (beside this script)
+from _suite_args import suite_parser, suite_stem, write_record  # noqa: E402  (beside this script)
 
 HERE = Path(__file__).resolve().parent
 BANDS = (None, 0.25, TILE_BAND, 0.0625)
@@ -112,8 +112,7 @@ def main() -> None:
     print("vs captured", " ".join(f"{k} {v:+.1%}" for k, v in vs.items()))
     print("worst seam (all)", f"{max(r['worst seam all'] for r in rows):.2f}", "; largest border gradient",
           " ".join(f"{k[16:]} {max(r[k] for r in rows):.3f}" for k in rows[0] if k.startswith("border gradient")))
-    stem = args.suite + (f"_seed{args.seed}" if args.suite == "procedural" else "") + (
-        "" if args.size == 256 else f"_{args.size}px")
+    stem = suite_stem(args)
     write_record(HERE / "results" / f"probe_tileable_{stem}.json", "probe_tileable.py", args,
                  summary={"mean": means, "vs_captured": vs}, cases=rows)
 
