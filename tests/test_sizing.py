@@ -94,6 +94,8 @@ def test_the_banded_correction_keeps_the_wrap_and_leaves_the_inside_alone():
     assert torch.allclose(banded[..., edge], full[..., edge], atol=1e-6)
     assert torch.equal(banded[..., 8:-8, 8:-8], img[..., 8:-8, 8:-8])
     assert float((full - img)[..., 8:-8, 8:-8].abs().mean()) > 0.05   # Moisan's moves the inside
+    with pytest.raises(UserError, match="band"):
+        sizing.periodic_component(img, band=0.0)
 
 
 def test_too_small_to_tile():

@@ -95,9 +95,10 @@ def square(maps: MaterialMaps, side: int | None) -> MaterialMaps:
 
 #: How far from the borders :func:`make_tileable` lets the seam's correction reach, as a fraction of each side.
 #: Chosen on SuperTuxKart (novel-light RMSE against the untiled maps: the full correction +5.1%, a reach of 1/4
-#: +3.6%, 1/8 +2.5%, 1/16 +1.6%), checked on procedural seed 0 (+1.7%, +1.2%, +0.9%, +0.6%); the wrap-around seams
+#: +3.6%, 1/8 +2.5%, 1/16 +1.6%), checked on procedural seed 0 (+1.7%, +1.2%, +0.8%, +0.6%); the wrap-around seams
 #: score the same at every reach. 1/8 rather than the narrowest: the narrower the band, the steeper the
-#: correction's fade, and the more a tiled preview shows a frame (``benchmarks/probe_tileable.py``).
+#: correction's fade (its gradient along the borders, over the maps' own, 0.097 full, 0.105 at 1/8, 0.122 at
+#: 1/16 on SuperTuxKart), and the more a tiled preview may show a frame (``benchmarks/probe_tileable.py``).
 TILE_BAND = 0.125
 
 
@@ -127,6 +128,8 @@ def periodic_component(x: torch.Tensor, band: float | None = None) -> torch.Tens
     of the jumps that vary slowly along a border reach deep inside, where they only move the image off
     itself (the lower frequencies of a crop that is not periodic are not a seam).
     """
+    if band is not None and not 0.0 < band <= 0.5:
+        raise UserError(f"band must be a fraction of the side in (0, 0.5] or None, got {band}")
     h, w = x.shape[-2:]
     xd = x.double()
     v = torch.zeros_like(xd)
