@@ -365,8 +365,12 @@ def shading_leak(diffuse: torch.Tensor, normal: torch.Tensor, l_dir: torch.Tenso
     Under a co-located flash the shading of a pixel rises as its normal leans toward the light, which
     points at the flash from every pixel: the lean's sign flips across the highlight, the albedo's
     pattern does not. The true maps of the bench suites' 53 photos (procedural seeds 0 and 1, SuperTuxKart,
-    glmark2, Cube 2) score within ±0.06; a diffuse that keeps the shading of a relief its normal map lacks
-    scores up to +0.4 (the capture's, session 20).
+    glmark2, Cube 2) score within ±0.06. A high score has two causes that it cannot tell apart: shading of
+    the true relief left in the diffuse, and a normal map whose relief follows the albedo's pattern (a shape
+    from shading that read bright albedo as a lean toward the flash), against which even the true diffuse
+    scores high. On the default capture both are there (``benchmarks/probe_leak_sources.py``: the true
+    diffuse against the fitted normals +0.16 on SuperTuxKart, +0.24 on procedural seed 0; the fitted diffuse
+    against the true normals +0.24 and +0.21).
     """
     a = luminance(diffuse)
     t = (normal[:, :2] * l_dir[:, :2]).sum(dim=1, keepdim=True)
