@@ -490,6 +490,8 @@ def train_relief(
     widths: Optional[str] = typer.Option(None, help="Channels of the U-Net's levels, comma-separated "
                                                     "(the shipped prior's: 16,32,48,64)."),
     batch: Optional[int] = typer.Option(None, help="Crops per step (the shipped prior's: 8)."),
+    flat_share: Optional[float] = typer.Option(None, help="Share of the training photos shown with a flat normal "
+                                                          "map (albedo without relief), in [0, 1)."),
     resume: bool = typer.Option(False, help="Continue from the run's checkpoint."),
     threads: Optional[int] = typer.Option(None, help="torch CPU threads."),
     texture_set: TextureSet = None,
@@ -506,7 +508,8 @@ def train_relief(
 
     if threads:
         torch.set_num_threads(threads)
-    changes = {k: v for k, v in (("steps", steps), ("materials", materials), ("batch", batch)) if v is not None}
+    changes = {k: v for k, v in (("steps", steps), ("materials", materials), ("batch", batch),
+                                 ("flat_share", flat_share)) if v is not None}
     if widths is not None:
         try:
             changes["widths"] = tuple(int(c) for c in widths.split(","))

@@ -76,6 +76,21 @@ def test_generic_materials_decouple_albedo_and_relief():
     assert random_material(3, 32, 7, generic_share=1.0).extra["family"] == "generic"
 
 
+def test_a_flat_share_teaches_albedo_without_relief_and_leaves_the_other_photos_alone():
+    """A ``flat_share`` of the training photos show their material with a flat normal map (target flat); the
+    others are the photos a set without flat ones has."""
+    plain, flat = build_dataset(TINY), build_dataset(dataclasses.replace(TINY, flat_share=0.5))
+    is_flat = (flat[1][:, 2] == 1.0).flatten(1).all(dim=1)
+    assert 0 < int(is_flat.sum()) < TINY.materials
+    assert not bool((plain[1][:, 2] == 1.0).flatten(1).all(dim=1).any())
+    keep = ~is_flat
+    assert torch.equal(flat[0][keep], plain[0][keep]) and torch.equal(flat[1][keep], plain[1][keep])
+    # the flat photo is of the same albedo under the same flash: it differs where the relief shaded it
+    assert not torch.equal(flat[0][is_flat], plain[0][is_flat])
+    with pytest.raises(UserError):
+        ReliefConfig(flat_share=1.0)
+
+
 def test_batches_are_a_function_of_the_step_and_mirror_consistently():
     feats, normals = build_dataset(TINY)
     x1, n1 = sample_batch(feats, normals, TINY, 4)

@@ -23,6 +23,10 @@ class ReliefConfig:
         noise_std: range of the photos' sensor noise (linear units).
         generic_share: share of the materials that are random reliefs under unrelated or randomly
             related albedo (:func:`~.data.generic_material`) rather than a family's.
+        flat_share: share of the training photos (procedural and texture-set alike) whose material is
+            rendered with a flat normal map and taught as flat: a photo of an albedo pattern without relief
+            (printed paper, polished stone, varnished wood) shows no shading of its own, and a prior that
+            has seen only reliefs reads its bright and dark places as slopes toward and away from the flash.
         seed: seeds materials, photos and crops; materials use seeds from ``seed`` on, which the
             evaluation suites (seeds 0-23) never reach.
         checkpoint_every: steps between resumable checkpoints.
@@ -38,6 +42,7 @@ class ReliefConfig:
     fov_deg: tuple[float, float] = (50.0, 75.0)
     noise_std: tuple[float, float] = (0.003, 0.02)
     generic_share: float = 0.0
+    flat_share: float = 0.0
     seed: int = 1_000_000
     checkpoint_every: int = 250
 
@@ -47,6 +52,8 @@ class ReliefConfig:
         if self.crop > self.size or self.crop % 2 ** (len(self.widths) - 1):
             raise UserError(f"crop must be at most size and a multiple of {2 ** (len(self.widths) - 1)}, "
                             f"got crop {self.crop}, size {self.size}")
+        if not 0.0 <= self.flat_share < 1.0:
+            raise UserError(f"flat_share must be in [0, 1), got {self.flat_share}")
         if min(self.materials, self.batch, self.steps, self.checkpoint_every) < 1 or not self.lr > 0:
             raise UserError("materials, batch, steps, checkpoint_every and lr must be positive")
 

@@ -119,7 +119,16 @@ def random_material(index: int, size: int, seed: int, generic_share: float = 0.0
 
 
 def render_example(maps: MaterialMaps, index: int, cfg: ReliefConfig) -> tuple[torch.Tensor, torch.Tensor]:
-    """One training pair: features ``(5, S, S)`` of a simulated 8-bit sRGB flash photo and the true normal ``(3, S, S)``."""
+    """One training pair: features ``(5, S, S)`` of a simulated 8-bit sRGB flash photo and the true normal
+    ``(3, S, S)``; a ``cfg.flat_share`` of them of the material with a flat normal map."""
+    if cfg.flat_share > 0:
+        # (drawn apart from the photo's own draws, so that the other photos are those of a set without flat ones)
+        pick = torch.Generator().manual_seed(cfg.seed * 15_485_863 + index)
+        if float(torch.rand((), generator=pick)) < cfg.flat_share:
+            flat = torch.zeros_like(maps.normal)
+            flat[:, 2] = 1.0
+            height = None if maps.height is None else torch.zeros_like(maps.height)
+            maps = dataclasses.replace(maps, normal=flat, height=height)
     gen = torch.Generator().manual_seed(cfg.seed * 104_729 + index)
     fov = cfg.fov_deg[0] + (cfg.fov_deg[1] - cfg.fov_deg[0]) * float(torch.rand((), generator=gen))
     noise = cfg.noise_std[0] + (cfg.noise_std[1] - cfg.noise_std[0]) * float(torch.rand((), generator=gen))

@@ -50,7 +50,9 @@ def angular_error_deg(height: torch.Tensor, normal: torch.Tensor) -> float:
 
 
 def validation_set(cfg: ReliefConfig) -> tuple[torch.Tensor, torch.Tensor]:
-    return build_dataset(dataclasses.replace(cfg, seed=VALIDATION_SEED, materials=VALIDATION_MATERIALS, generic_share=0.0))
+    """The held-out procedural materials as the families make them (no generic or flat ones), whatever the run's mix."""
+    return build_dataset(dataclasses.replace(cfg, seed=VALIDATION_SEED, materials=VALIDATION_MATERIALS,
+                                             generic_share=0.0, flat_share=0.0))
 
 
 @torch.no_grad()
