@@ -120,8 +120,8 @@ def capture(
                                              "more pixels), synthesis (new texture larger than the photo, all maps "
                                              "synthesised together) or auto (upscale; the GAN: what its preset does)."),
     output_size: Optional[int] = typer.Option(None, "--output-size", help="Side of the square maps in pixels "
-                                              "(e.g. 1024, 2048, 4096; default: the power of two nearest to the "
-                                              "enlarged photo's short side)."),
+                                              "(e.g. 1024, 2048, 4096; default: the enlarged photo's short side, "
+                                              "or, with --enlarge synthesis, the power of two nearest to it)."),
     tileable: bool = typer.Option(False, help="Make every map wrap without a seam (the same seam for all maps)."),
     fov: float = typer.Option(66.0, help="Horizontal field of view of the camera, degrees (paper: 66)."),
     size: Optional[int] = typer.Option(None, help="Working size: the prepared photo's long side in pixels, at most "
