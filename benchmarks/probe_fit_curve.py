@@ -6,8 +6,8 @@ For every case of a suite, one run of 800 steps of :func:`matforge.methods.stati
 RMSE (sRGB, as ``bench_stationary.py`` scores it) at each, the worst flash imprint over the maps at 200
 steps, the worst difference between those scores and the true maps' own (a texture is not the same
 everywhere: a faithful capture scores what its truth scores; ``probe_truth_imprint.py``), the relief's
-fitted gain and the shading left in the diffuse at 200 steps (:func:`~matforge.methods.stationary.shading_leak`:
-the true maps' is within ±0.06 on the suites). The curve the bench prints is the default's; this one asks whether a change makes the error
+fitted gain and the shading leak at 200 steps (:func:`~matforge.methods.stationary.shading_leak`: shading left in
+the diffuse or a relief that follows the albedo; the true maps' is within ±0.06 on the suites). The curve the bench prints is the default's; this one asks whether a change makes the error
 fall with more steps.
 
     .venv/bin/python benchmarks/probe_fit_curve.py --suite procedural --seed 2     # ~15 min, 1 thread
@@ -25,8 +25,7 @@ from pathlib import Path
 import torch
 
 from matforge.eval.metrics import imprint_scores, imprint_vs_truth, render_errors
-from matforge.methods.stationary import StationaryConfig, shading_leak, stationary_maps
-from matforge.render.flash import light_and_view, surface_points
+from matforge.methods.stationary import StationaryConfig, shading_leak_under, stationary_maps
 
 from _suite_args import (config_fields, set_stem, suite_cases, suite_parser, suite_stem,  # noqa: E402  (beside this script)
                          write_record)
@@ -52,18 +51,14 @@ def main() -> None:
         stationary_maps(case.photo, settings=case.settings, config=StationaryConfig(**fixed, iterations=max(STEPS)),
                         snapshots=snaps)
         fitted, true = imprint_scores(snaps[DEFAULT_STEPS]), imprint_scores(case.maps)
-        _, h, w = case.maps.shape
-        l_dir = light_and_view(surface_points(h, w, pixel_centers=case.settings.pixel_centers), case.settings)[0]
-        sigma = min(h, w) / 64.0
-
         row = {"case": case.name,
                "rmse": {str(k): render_errors(m, case.maps, case.settings, lpips_net=None)["mean/rmse_srgb"]
                         for k, m in snaps.items()},
                "imprint": fitted["imprint/max"],
                "imprint_vs_truth": imprint_vs_truth(fitted, true),
                "relief_gain": snaps[DEFAULT_STEPS].extra["relief_gain"],
-               "leak": float(shading_leak(snaps[DEFAULT_STEPS].diffuse, snaps[DEFAULT_STEPS].normal, l_dir, sigma)),
-               "truth_leak": float(shading_leak(case.maps.diffuse, case.maps.normal, l_dir, sigma))}
+               "leak": shading_leak_under(snaps[DEFAULT_STEPS].diffuse, snaps[DEFAULT_STEPS].normal, case.settings),
+               "truth_leak": shading_leak_under(case.maps.diffuse, case.maps.normal, case.settings)}
         rows.append(row)
         print(f"{case.name[:22]:22s} " + " ".join(f"{row['rmse'][str(k)]:7.4f}" for k in STEPS)
               + f"  {row['imprint']:10.2f}  {row['imprint_vs_truth']:8.2f}  {row['relief_gain']:11.2f}"

@@ -21,8 +21,8 @@ from pathlib import Path
 
 import torch
 
-from matforge.methods.stationary import StationaryConfig, shading_leak, stationary_maps
-from matforge.render.flash import light_and_view, shade_terms, surface_points
+from matforge.methods.stationary import StationaryConfig, shading_leak_under, stationary_maps
+from matforge.render.flash import shade_terms, surface_points
 
 from _suite_args import suite_cases, suite_parser, suite_stem, write_record  # noqa: E402  (beside this script)
 
@@ -32,10 +32,9 @@ SOLVED = (("true", "true", "true"), ("fitted lobe", "fit", "true"), ("fitted nor
           ("fitted", "fit", "fit"))
 
 
-def _leaks(diffuse, fit, true, l_dir, sigma) -> tuple[float, float]:
+def _leaks(diffuse, fit, true, settings) -> tuple[float, float]:
     """The leak of ``diffuse`` against the fitted normals' lean and against the true normals'."""
-    return (float(shading_leak(diffuse, fit.normal, l_dir, sigma)),
-            float(shading_leak(diffuse, true.normal, l_dir, sigma)))
+    return shading_leak_under(diffuse, fit.normal, settings), shading_leak_under(diffuse, true.normal, settings)
 
 
 def main() -> None:
@@ -48,16 +47,14 @@ def main() -> None:
     for case in suite_cases(args):
         _, h, w = case.maps.shape
         points = surface_points(h, w, pixel_centers=case.settings.pixel_centers)
-        l_dir = light_and_view(points, case.settings)[0]
-        sigma = min(h, w) / 64.0
         fit = stationary_maps(case.photo, settings=case.settings, config=StationaryConfig())
         maps = {"true": case.maps, "fit": fit}
 
         row = {"case": case.name}
         for name, lobe, normals in SOLVED:
             a, b = shade_terms(maps[lobe].specular, maps[lobe].roughness, maps[normals].normal, points, case.settings)
-            row[name] = _leaks(((case.photo - b) / a.clamp_min(1e-6)).clamp(1e-3, 1.0), fit, case.maps, l_dir, sigma)
-        row["capture"] = _leaks(fit.diffuse, fit, case.maps, l_dir, sigma)
+            row[name] = _leaks(((case.photo - b) / a.clamp_min(1e-6)).clamp(1e-3, 1.0), fit, case.maps, case.settings)
+        row["capture"] = _leaks(fit.diffuse, fit, case.maps, case.settings)
         rows.append(row)
         print(f"{case.name[:22]:22s} " + "  ".join(f"{row[k][0]:+6.2f} / {row[k][1]:+.2f}"
                                                    for k in [n for n, _, _ in SOLVED] + ["capture"]), flush=True)

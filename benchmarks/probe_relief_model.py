@@ -3,7 +3,7 @@
 For every case of a suite, the normals of :func:`matforge.methods.stationary.learned_base` (the default capture's
 starting relief) with each ``--model`` (a ``matforge train-relief`` run's ``relief.safetensors``; ``shipped``: the
 prior in the package): the mean angle to the true normal beside a flat normal's, and how much the relief follows
-the albedo, the :func:`~matforge.methods.stationary.shading_leak` of the *true* diffuse against its lean (the
+the albedo, the :func:`~matforge.methods.stationary.shading_leak_under` of the *true* diffuse against its lean (the
 true maps' own is within ±0.06: a relief whose slopes lean toward the flash wherever the albedo is bright read
 albedo as shading).
 
@@ -19,8 +19,7 @@ from pathlib import Path
 import torch
 
 from matforge.eval.metrics import angular_error_deg
-from matforge.methods.stationary import learned_base, shading_leak
-from matforge.render.flash import light_and_view, surface_points
+from matforge.methods.stationary import learned_base, shading_leak_under
 
 from _suite_args import suite_cases, suite_parser, suite_stem, write_record  # noqa: E402  (beside this script)
 
@@ -37,16 +36,13 @@ def main() -> None:
     print(f"{'case':22s} {'flat °':>7s} " + " ".join(f"{'model ' + str(i) + ' ° / follows':>20s}"
                                                    for i in range(len(args.model))))
     for case in suite_cases(args):
-        _, h, w = case.maps.shape
-        l_dir = light_and_view(surface_points(h, w, pixel_centers=case.settings.pixel_centers), case.settings)[0]
         flat = torch.zeros_like(case.maps.normal)
         flat[:, 2] = 1.0
         row = {"case": case.name, "flat_deg": float(angular_error_deg(flat, case.maps.normal).mean()), "models": []}
         for model in args.model:
             normal = learned_base(case.photo, case.settings, model=None if model == "shipped" else model).normal
             row["models"].append({"deg": float(angular_error_deg(normal, case.maps.normal).mean()),
-                                  "follows_albedo": float(shading_leak(case.maps.diffuse, normal, l_dir,
-                                                                       min(h, w) / 64.0))})
+                                  "follows_albedo": shading_leak_under(case.maps.diffuse, normal, case.settings)})
         rows.append(row)
         print(f"{case.name[:22]:22s} {row['flat_deg']:7.2f} "
               + " ".join(f"{m['deg']:12.2f} / {m['follows_albedo']:+.2f}" for m in row["models"]), flush=True)

@@ -11,7 +11,7 @@ from matforge.materials.procedural import preset
 from matforge.methods.heuristic import heuristic_maps
 from matforge.methods.stationary import (BASE_RELIEF, StationaryConfig, _gauss, calibrated_stationarity,
                                          learned_base, placebo_rings, ring_spread, ring_weights, shading_leak,
-                                         stationary_maps)
+                                         shading_leak_under, stationary_maps)
 from matforge.render.flash import PAPER, render
 
 
@@ -419,3 +419,5 @@ def test_shading_leak_is_nil_for_true_maps_and_sees_shading_left_in_the_diffuse(
     shaded = maps.diffuse * (maps.normal * l_dir).sum(dim=1, keepdim=True).clamp_min(0.0)
     leaked = float(shading_leak(shaded, maps.normal, l_dir, 2.0))
     assert abs(true) < 0.05 and leaked > 0.15   # 0.003 and 0.21: the albedo's own detail dominates the leather
+    # the probes' form: the flash of the settings and the imprint score's blur (S/64 = 2 px here)
+    assert shading_leak_under(shaded, maps.normal, PAPER) == pytest.approx(leaked, abs=1e-6)

@@ -162,9 +162,10 @@ class StationaryConfig:
             lobes (``benchmarks/results/notes/capture_maps.md``, session 20).
         lambda_leak: weight of :func:`shading_leak`, the squared correlation between the diffuse's detail and
             the relief's lean toward the flash: which way a normal leans relative to the flash cannot predict
-            the albedo of a material whose maps do not depend on where the flash was, so a correlation is
-            shading the relief is too shallow (or wrongly shaped) to render, left in the diffuse. 0 (off): through
-            the diffuse the fit meets it by deepening the relief it has, right or wrong (session 20, as above).
+            the albedo of a material whose maps do not depend on where the flash was. 0 (off): a correlation is
+            both shading left in the diffuse and a relief that follows the albedo (:func:`shading_leak`), and
+            through the diffuse the fit meets it by deepening the relief it has, right or wrong (sessions 20
+            and 21, as above).
         held_implied_lobe: the diffuse from the photo (``from_photo``) is solved with the lobe's value but not
             its gradient, so that the lobe answers to the render and not to the rings' terms through the
             diffuse it implies away from the highlight (measured, not kept: ``benchmarks/results/notes/
@@ -380,6 +381,15 @@ def shading_leak(diffuse: torch.Tensor, normal: torch.Tensor, l_dir: torch.Tenso
     t = t - t.mean(dim=(-2, -1), keepdim=True)
     cov = (a * t).mean(dim=(1, 2, 3))
     return cov / torch.sqrt((a * a).mean(dim=(1, 2, 3)) * (t * t).mean(dim=(1, 2, 3))).clamp_min(1e-12)
+
+
+def shading_leak_under(diffuse: torch.Tensor, normal: torch.Tensor, settings: RenderSettings = PAPER) -> float:
+    """:func:`shading_leak` of one map pair ``(1, C, H, W)`` under the flash of ``settings``, with the flash-imprint
+    score's blur (σ = S/64, S the short side), as the fit and the probes score it."""
+    h, w = normal.shape[-2:]
+    l_dir = light_and_view(surface_points(h, w, pixel_centers=settings.pixel_centers, device=normal.device,
+                                          dtype=normal.dtype), settings)[0]
+    return float(shading_leak(diffuse, normal, l_dir, min(h, w) / 64.0))
 
 
 def learned_base(photo: torch.Tensor, settings: RenderSettings = PAPER, highpass: float | None = LEARNED_HIGHPASS,
