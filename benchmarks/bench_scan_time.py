@@ -1,11 +1,12 @@
 """Benchmark: the shipped flatbed model's size and its CPU inference time on one scan.
 
-    .venv/bin/python benchmarks/bench_scan_time.py [--model PATH] [--backlit] [--size 512] [--threads 1]
+    .venv/bin/python benchmarks/bench_scan_time.py [--model PATH] [--backlit | --lamp] [--size 512] [--threads 1]
 
 Prints the model file's size, its parameter count, and the wall time of
 :func:`matforge.methods.flatbed.infer.estimate` on a simulated ``--size`` px scan (default tile 512) with
 and without the 8-fold test-time augmentation, best of ``--repeat`` runs after a warm-up. ``--backlit``:
 the model for back-lit scans (without ``--model``, the one shipped for them), given the back-lit scan too.
+``--lamp``: the model for a told lamp (without ``--model``, the one shipped for it; its averaging is 2 runs).
 """
 
 from __future__ import annotations
@@ -25,12 +26,15 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--model", default=None)
     p.add_argument("--backlit", action="store_true")
+    p.add_argument("--lamp", action="store_true")
     p.add_argument("--size", type=int, default=512)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--repeat", type=int, default=2)
     a = p.parse_args()
     torch.set_num_threads(a.threads)
-    model = load_model(a.model, backlit=a.backlit)
+    model = load_model(a.model, backlit=a.backlit, lamp=a.lamp)
+    # the scan below is the ccd_photo scanner's, whose lamp lights it from below
+    lamp = SCANNERS["ccd_photo"].lamp_side
     params = sum(t.numel() for m in (model.delighting, model.estimator) for t in m.parameters())
     print(f"model {model.path} ({model.path.stat().st_size / 1e6:.2f} MB, {params / 1e6:.2f} M parameters "
           f"in the delighting model and the estimator)")
@@ -38,15 +42,17 @@ def main() -> None:
     scan = directional_scan(material, SCANNERS["ccd_photo"])
     back = backlit_scan(material, SCANNERS["ccd_photo"]) if a.backlit else None
     for tta in (False, True):
-        estimate(model, scan[..., :128, :128], tta=tta, backlit=None if back is None else back[..., :128, :128])
-        best = min(_timed(model, scan, back, tta) for _ in range(a.repeat))
+        estimate(model, scan[..., :128, :128], tta=tta, backlit=None if back is None else back[..., :128, :128],
+                 lamp=lamp)
+        best = min(_timed(model, scan, back, tta, lamp) for _ in range(a.repeat))
+        runs = 2 if model.lamp_above else 8
         print(f"{a.size}² scan{' + back-lit scan' if a.backlit else ''}, {a.threads} thread(s), "
-              f"TTA {'on (8 runs)' if tta else 'off'}: {best:.1f} s")
+              f"TTA {f'on ({runs} runs)' if tta else 'off'}: {best:.1f} s")
 
 
-def _timed(model, scan, back, tta: bool) -> float:
+def _timed(model, scan, back, tta: bool, lamp: str) -> float:
     t = time.perf_counter()
-    estimate(model, scan, tta=tta, backlit=back)
+    estimate(model, scan, tta=tta, backlit=back, lamp=lamp)
     return time.perf_counter() - t
 
 

@@ -80,26 +80,30 @@ def export(maps: MaterialMaps, out: str | os.PathLike, formats=("png",), **optio
 
 def scan(image: str | os.PathLike | torch.Tensor, model: str | os.PathLike | None = None, *,
          backlit: str | os.PathLike | torch.Tensor | None = None, tta: bool = True,
-         tile: int | None = None) -> MaterialMaps:
+         tile: int | None = None, lamp: str | None = None) -> MaterialMaps:
     """The flatbed 2025 estimate (maps with opacity and transmittance) of a flatbed scan.
 
     Args:
         image: a scan's path, or a ``(1, 3, H, W)`` tensor of scanner-encoded values in [0, 1].
-        model: a trained model (default: the shipped one; with ``backlit``, the one shipped for back-lit scans).
+        model: a trained model (default: the shipped one; with ``backlit``, the one shipped for back-lit scans;
+            else with ``lamp``, the one shipped for a told lamp).
         backlit: a back-lit scan of the same sample at the same size (path or tensor, as ``image``), for a
             model trained with them: it tells holes from dark or white texture.
         tta: average over the 8 flips and rotations.
         tile: tile side for large scans (default: the estimator's).
+        lamp: ``"above"`` or ``"below"``, where the scanner's lamp lights the scan from, for a model trained on
+            scans lit from above (``train-scan --lamp-above``).
     """
     from matforge.methods.flatbed.infer import DEFAULT_TILE, estimate, read_scan
     from matforge.methods.flatbed.model_io import load_model
 
-    flatbed = load_model(model, backlit=backlit is not None)
+    flatbed = load_model(model, backlit=backlit is not None, lamp=lamp is not None)
     if not isinstance(image, torch.Tensor):
         image, _ = read_scan(image, flatbed.gamma)
     if backlit is not None and not isinstance(backlit, torch.Tensor):
         backlit, _ = read_scan(backlit, flatbed.gamma)
-    maps, _ = estimate(flatbed, image, tta=tta, tile=DEFAULT_TILE if tile is None else tile, backlit=backlit)
+    maps, _ = estimate(flatbed, image, tta=tta, tile=DEFAULT_TILE if tile is None else tile, backlit=backlit,
+                       lamp=lamp)
     return maps
 
 

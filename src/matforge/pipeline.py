@@ -454,7 +454,7 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
                  *, backlit_path: str | os.PathLike | None = None, tta: bool = True, tile: int | None = None, precision: str = "auto",
                  formats: tuple[str, ...] = ("png",), bits: int = 16, normal_convention: str = "opengl",
                  device: str = "auto", force: bool = False, progress: bool = False,
-                 unsharpen: float | str = 0.0) -> Path:
+                 unsharpen: float | str = 0.0, lamp: str | None = None) -> Path:
     """``matforge scan``: estimate albedo, normal, specular, roughness, opacity and transmittance from a scan.
 
     Args:
@@ -462,7 +462,8 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
         out_dir: result folder (the map set of :func:`matforge.export.export_all`, ``delit.png``,
             ``uncertainty_<map>.png`` and ``manifest.json``, which records the model file and its SHA-256).
         model_path: a ``model.safetensors`` from ``matforge train-scan`` (or its folder); None: the shipped model
-            (with ``backlit_path``, the one shipped for back-lit scans).
+            (with ``backlit_path``, the one shipped for back-lit scans; else with ``lamp``, the one shipped for a
+            told lamp).
         backlit_path: a back-lit scan of the same sample at the same size (for a model trained with them).
         tta: average over the 8 flips and rotations and write the uncertainties.
         tile, precision: as for :func:`matforge.methods.flatbed.infer.estimate` (tile None: its default).
@@ -475,16 +476,18 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
             the amount :func:`~matforge.methods.flatbed.scanners.estimate_sharpening` reads from the scan (a blind
             estimate, often wrong by about the amount itself: a known amount is better told). The manifest records
             what was asked (``unsharpen``) and the amount undone (``unsharpen_amount``).
+        lamp: ``"above"`` or ``"below"``, the side the scanner's lamp lights the scan from, for a model trained
+            on scans lit from above (``train-scan --lamp-above``; :func:`~matforge.methods.flatbed.infer.estimate`).
 
     Returns ``out_dir``.
     """
     from matforge.export import export_all
     from matforge.io.images import write_png
     from matforge.methods.flatbed.ddp import resolve_device
-    from matforge.methods.flatbed.infer import DEFAULT_TILE, MIN_TILE, PRECISIONS, estimate, read_scan
-    from matforge.methods.flatbed.model_io import (SHIPPED_BACKLIT_MODEL, SHIPPED_MODEL, file_sha256, load_model,
-                                                   resolve_model_path)
-    from matforge.methods.flatbed.scanners import estimate_sharpening
+    from matforge.methods.flatbed.infer import DEFAULT_TILE, MIN_TILE, NEEDS_LAMP, PRECISIONS, estimate, read_scan
+    from matforge.methods.flatbed.model_io import (SHIPPED_BACKLIT_MODEL, SHIPPED_LAMP_MODEL, SHIPPED_MODEL, file_sha256,
+                                                   load_model, resolve_model_path)
+    from matforge.methods.flatbed.scanners import LAMP_SIDES, estimate_sharpening
     from matforge.methods.flatbed.scanners import unsharpen as undo_sharpening
 
     out = Path(out_dir)
@@ -493,11 +496,15 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
     outdir.check_target(out, force)
     if precision not in PRECISIONS:
         raise UserError(f"--precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    if lamp is not None and lamp not in LAMP_SIDES:
+        raise UserError(f"--lamp must be {' or '.join(LAMP_SIDES)} (where the lamp lights the scan from), got {lamp!r}")
     if tile and tile < MIN_TILE:
         raise UserError(f"--tile must be 0 (no tiling) or at least {MIN_TILE} pixels, got {tile}")
     dev = resolve_device(device)
-    path = resolve_model_path(model_path, backlit=backlit_path is not None)
+    path = resolve_model_path(model_path, backlit=backlit_path is not None, lamp=lamp is not None)
     model = load_model(path, dev)
+    if model.lamp_above and lamp is None:
+        raise UserError(NEEDS_LAMP)
     scan, info = read_scan(scan_path, model.gamma)
     amount = estimate_sharpening(scan) if unsharpen == "auto" else unsharpen
     scan = undo_sharpening(scan, amount)
@@ -514,7 +521,8 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
                             f"{scan.shape[-1]}x{scan.shape[-2]}; scan both at the same resolution and framing")
         info = {**info, "backlit": backlit_info}
     with stage_progress(progress, "scan") as bar:
-        maps, extra = estimate(model, scan, tta=tta, tile=tile, precision=precision, progress=bar, backlit=backlit)
+        maps, extra = estimate(model, scan, tta=tta, tile=tile, precision=precision, progress=bar, backlit=backlit,
+                               lamp=lamp)
     stage = outdir.begin(out, force)
     aux = []
     for name, t in extra.items():
@@ -526,13 +534,14 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
         aux.append({"file": f"{name}.png", "map": name, "format": "png", "bit_depth": 16,
                     "color_space": "scanner" if name == "delit" else "linear",
                     "meaning": ("delighting output (reference scanner encoding)" if name == "delit" else
-                                "1 - |mean normal| over the 8 flips/rotations" if name == "uncertainty_normal"
-                                else "standard deviation over the 8 flips/rotations")})
-    model_record = {"path": str(path), "shipped": path in (SHIPPED_MODEL, SHIPPED_BACKLIT_MODEL),
+                                "1 - |mean normal| over the test-time flips/rotations" if name == "uncertainty_normal"
+                                else "standard deviation over the test-time flips/rotations")})
+    model_record = {"path": str(path), "shipped": path in (SHIPPED_MODEL, SHIPPED_BACKLIT_MODEL, SHIPPED_LAMP_MODEL),
                     "sha256": file_sha256(path)}
     export_all(maps, stage, formats=list(formats), bits=bits, normal_convention=normal_convention,
                config={"model": model_record, "tta": tta, "tile": tile, "precision": precision,
                        "backlit": backlit is not None, "unsharpen": unsharpen, "unsharpen_amount": amount,
+                       "lamp": lamp, "lamp_above_model": model.lamp_above,
                        "device": str(dev), "estimator": model.configs["estimator"].to_dict()["network"]},
                extra={"scan": info, "auxiliary": aux}, overwrite=True)
     finish_result(stage, maps, config={"model": model_record, "tta": tta, "tile": tile, "precision": precision},

@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 from matforge.cli.main import app
 from matforge.io.images import read_image, write_png
 from matforge.methods.flatbed.families import generate_material
-from matforge.methods.flatbed.model_io import SHIPPED_MODEL
+from matforge.methods.flatbed.model_io import SHIPPED_LAMP_MODEL, SHIPPED_MODEL
 from matforge.methods.flatbed.infer import read_scan
 from matforge.methods.flatbed.scanners import directional_scan, estimate_sharpening, random_scanner
 
@@ -102,6 +102,16 @@ def test_unsharpen_auto_records_the_estimated_amount(tmp_path, lace):
     assert config["unsharpen_amount"] == pytest.approx(estimate_sharpening(read_scan(lace[0], 2.2)[0]))
 
 
+def test_lamp_picks_the_model_shipped_for_a_told_lamp(tmp_path, lace):
+    """``--lamp below`` without ``--model`` runs the shipped model for a told lamp, and the manifest says so."""
+    out = tmp_path / "lamp"
+    r = invoke("scan", lace[0], "-o", out, "--lamp", "below")
+    assert r.exit_code == 0, r.output
+    config = json.loads((out / "manifest.json").read_text())["config"]
+    assert config["lamp"] == "below" and config["lamp_above_model"]
+    assert config["model"]["shipped"] and config["model"]["path"] == str(SHIPPED_LAMP_MODEL)
+
+
 def test_bad_input_is_one_line(tmp_path, lace, result):
     """A missing scan, a corrupt file, a bad --precision, --tile or --unsharpen (negative, NaN, a word other than auto),
     an existing result without --force: one line, exit code 2."""
@@ -112,6 +122,7 @@ def test_bad_input_is_one_line(tmp_path, lace, result):
     assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "c", "--precision", "fp8"), "--precision")
     assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "d", "--tile", "32"), "--tile")
     assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "e", "--unsharpen", "-1"), "--unsharpen")
+    assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "f", "--lamp", "left"), "--lamp", "above or below")
     assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "f", "--unsharpen", "nan"), "--unsharpen")
     assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "g", "--unsharpen", "sharp"), "--unsharpen", "auto")
     assert_one_line_error(invoke("scan", lace[0], "-o", result), "--force")

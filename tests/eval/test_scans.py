@@ -15,7 +15,8 @@ from matforge.eval.scans import (classical_backlit_maps, classical_maps, constan
                                  gain_aligned_rmse, lamp_deshaded, raw_maps, relief_maps, scan_errors, scan_methods, scan_suite,
                                  summarise)
 from matforge.materials.maps import MaterialMaps, normalize
-from matforge.methods.flatbed.model_io import SHIPPED_MODEL
+from matforge.methods.flatbed.infer import estimate
+from matforge.methods.flatbed.model_io import SHIPPED_MODEL, load_model
 from matforge.methods.flatbed.scanners import SCANNERS, Scanner, directional_scan, finish
 
 
@@ -131,6 +132,21 @@ def test_the_backlit_scan_shows_the_holes_on_either_lid():
     for c in cases:
         e = scan_errors(shipped(c), c.maps)
         assert e["opacity_holes"] < 0.3 and e["opacity_threads"] > 0.7, c.name
+
+
+def test_the_model_for_a_told_lamp_reads_the_shading_the_right_way_round():
+    """flatbed-lamp is told each scan's lamp side; told the wrong one, the shipped model for a told lamp reads the
+    relief inside out. On the suite's first two scans (bricks lit from above, leather from below; 128 px) its
+    normals are 6.1° / 5.9° told the right side and 9.7° / 8.0° told the wrong one."""
+    cases = scan_suite("scans-procedural", size=128, limit=2)
+    assert [c.scanner.lamp_side for c in cases] == ["above", "below"]
+    told = scan_methods(["flatbed-lamp"], cases)["flatbed-lamp"]
+    model = load_model(lamp=True)
+    for c in cases:
+        right = scan_errors(told(c), c.maps)["normal_deg"]
+        wrong_side = "above" if c.scanner.lamp_side == "below" else "below"
+        wrong = scan_errors(estimate(model, c.scan, lamp=wrong_side)[0], c.maps)["normal_deg"]
+        assert right < wrong - 1.0, (c.name, right, wrong)
 
 
 def test_bench_command_on_a_scan_suite(tmp_path):

@@ -404,12 +404,15 @@ def scan(
     out: OutDir = ...,
     model: Optional[Path] = typer.Option(None, help="A model.safetensors from `matforge train-scan` (or its folder); "
                                                     "default: the model shipped with matforge (with --backlit, "
-                                                    "the one shipped for back-lit scans)."),
+                                                    "the one shipped for back-lit scans; else with --lamp, the "
+                                                    "one shipped for a told lamp)."),
     backlit: Optional[Path] = typer.Option(None, help="A back-lit scan of the same sample (lit from below, e.g. a "
                                                       "transparency unit), same size: tells holes from dark or "
                                                       "white texture. Needs a model trained with back-lit scans "
                                                       "(the shipped one for them is used when --model is left out)."),
-    tta: bool = typer.Option(True, help="Average the 8 flips/rotations and write per-map uncertainty."),
+    tta: bool = typer.Option(True, help="Average the 8 flips/rotations (the 2 mirrors that keep the lamp "
+                                         "where it is, for a model trained with --lamp-above) and write per-map "
+                                         "uncertainty."),
     tile: int = typer.Option(512, help="Tile side in pixels for large scans (overlapping, blended); 0: no tiling."),
     precision: str = typer.Option("auto", help="auto (fp16 on CUDA, fp32 on CPU), fp32, fp16 or bf16."),
     formats: str = typer.Option("png", help="Comma-separated: png, exr, gltf, usd."),
@@ -417,6 +420,11 @@ def scan(
                                             "undone before the model; 0: none; auto: estimated from the scan "
                                             "(blind, often off by about the amount: tell it when you know it). "
                                             "Better still: scan with sharpening off."),
+    lamp: Optional[str] = typer.Option(None, help="Where your scanner's lamp lights the scan from: above or below "
+                                                  "(the saved scan's top or bottom side; scan an embossed card once: "
+                                                  "the edges facing the lamp come out bright). Without --model, "
+                                                  "picks the shipped model trained for a told lamp; needed by "
+                                                  "models trained with `train-scan --lamp-above`, ignored by others."),
     bits: Bits = 16,
     normal: Normal = "opengl",
     device: Device = "auto",
@@ -427,7 +435,7 @@ def scan(
 
     scan_command(scan_path, out, model, backlit_path=backlit, tta=tta, tile=tile, precision=precision, formats=_formats(formats),
                  bits=bits, normal_convention=normal, device=device, force=force, progress=True,
-                 unsharpen=unsharpen)
+                 unsharpen=unsharpen, lamp=lamp)
     typer.echo(f"wrote {out}")
 
 
@@ -466,6 +474,10 @@ def train_scan(
                                                          "the back-lit scan (0: scans alone; 1: scans with a "
                                                          "back-lit scan only)."),
     texture_set: TextureSet = None,
+    lamp_above: bool = typer.Option(False, "--lamp-above", help="Train the estimator on scans all lit from above "
+                                                                "(those lit from below turned 180°): a model that "
+                                                                "reads the shading's sign, and must be told where "
+                                                                "the lamp is (`matforge scan --lamp`)."),
 ) -> None:
     """Train the flatbed-scan delighting and SVBSDF networks on simulated scans."""
     from matforge.methods.flatbed.train import train_command
@@ -473,7 +485,7 @@ def train_scan(
     path = train_command(out, data, preset_name=preset, stage=stage, steps=steps, batch=batch,
                          materials=materials, matsynth=str(matsynth) if matsynth else None, nproc=nproc,
                          resume=resume, device=device, delighting_from=delighting_from, backlit_p=backlit_p,
-                         textures=_texture_set_folder(texture_set))
+                         textures=_texture_set_folder(texture_set), lamp_above=lamp_above or None)
     typer.echo(f"wrote {path}")
 
 

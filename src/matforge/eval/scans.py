@@ -71,11 +71,12 @@ BASELINES = ("raw", "classical", "constant", "suite-constant")
 #: Methods ``matforge bench`` runs on scan suites: the baselines, the photo heuristic given the scanner's lamp
 #: (``heuristic``), the EGSR 2020 GAN's ``fast`` preset given the lamp (``fast``) and the flatbed estimator
 #: (``flatbed``: the model given with ``--model``, else the shipped one; ``flatbed-ship``: always the shipped one;
-#: ``flatbed-backlit``: the ``--model``, else the one shipped for back-lit scans, given the back-lit scan too),
+#: ``flatbed-backlit``: the ``--model``, else the one shipped for back-lit scans, given the back-lit scan too;
+#: ``flatbed-lamp``: the ``--model``, else the one shipped for a told lamp, told the scanner's lamp side),
 #: the back-lit classical baseline and ``relief`` (the raw baseline with the photo capture's relief prior told
 #: the lamp).
 SCAN_METHODS = BASELINES + ("classical-backlit", "relief", "heuristic", "fast", "flatbed", "flatbed-ship",
-                            "flatbed-backlit")
+                            "flatbed-backlit", "flatbed-lamp")
 #: First material seed of the scan suites: the held-out benchmark's (training seeds are below it).
 HELD_OUT_SEED = 10**6
 
@@ -338,14 +339,17 @@ def scan_methods(names: list[str], cases: list[ScanCase],
             from matforge.methods.flatbed.model_io import load_model
 
             backlit = name == "flatbed-backlit"
-            model = load_model(None if name == "flatbed-ship" else model_path, backlit=backlit)
+            model = load_model(None if name == "flatbed-ship" else model_path, backlit=backlit,
+                               lamp=name == "flatbed-lamp")
             if backlit:
                 if not model.takes_backlit:
                     raise UserError("flatbed-backlit needs a model trained with back-lit scans (backlit_p > 0, the "
                                     "ship preset); pass one with --model, or leave --model out for the shipped one")
-                out[name] = lambda c, m=model: estimate(m, c.scan, backlit=c.backlit)[0]
+                out[name] = lambda c, m=model: estimate(m, c.scan, backlit=c.backlit, lamp=c.scanner.lamp_side)[0]
             else:
-                out[name] = lambda c, m=model: estimate(m, c.scan)[0]
+                # told the lamp's side, as the classical baselines are told the lamp (models that read both
+                # sides alike ignore it)
+                out[name] = lambda c, m=model: estimate(m, c.scan, lamp=c.scanner.lamp_side)[0]
     return out
 
 

@@ -15,6 +15,7 @@ from matforge.methods.flatbed.config import DataConfig
 from matforge.methods.flatbed.data import (INDEX_NAME, ScanDataset, find_matsynth_materials, generate_dataset,
                                            load_matsynth_material, make_loader, read_index)
 from matforge.methods.flatbed.families import ALL_FAMILIES, generate_material
+from matforge.methods.flatbed.scanners import lamp_side
 
 from .helpers import CROP, DATA_SIZE, tiny_config
 
@@ -147,3 +148,34 @@ def test_texture_sets_join_the_data_as_opaque_layers(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(UserError, match="no texture set"):
         generate_dataset(tmp_path / "data2", DataConfig(materials=1, size=16), textures=tmp_path / "empty")
+
+
+def test_lamp_above_turns_the_scans_lit_from_below(tiny_data):
+    """With ``lamp_above`` an item whose scanner lights it from below is the same item turned by 180° (images
+    and maps, the normals' N_x and N_y negated), and an item lit from above is left as it is."""
+    plain, above = ScanDataset(tiny_data, None), ScanDataset(tiny_data, None, lamp_above=True)
+    sides = [lamp_side(plain._material(i)["scanners"][i % plain.k]["azimuth_deg"]) for i in range(len(plain))]
+    assert set(sides) == {"above", "below"}, "the tiny data should hold both lamp sides"
+    for i, side in enumerate(sides):
+        a, b = plain.raw(i), above.raw(i)
+        if side == "above":
+            assert all(torch.equal(a[k], b[k]) for k in a)
+            continue
+        assert torch.equal(b["scan"], a["scan"].flip(-1).flip(-2))
+        assert torch.equal(b["opacity"], a["opacity"].flip(-1).flip(-2))
+        n = a["normal"].flip(-1).flip(-2)
+        assert torch.equal(b["normal"][:2], -n[:2]) and torch.equal(b["normal"][2], n[2])
+
+
+def test_validation_turns_its_scans_lit_from_below_too():
+    """The validation batch of a lamp-above run is the plain one with its lamp-below materials turned."""
+    from matforge.methods.flatbed.scanners import SCANNERS
+    from matforge.methods.flatbed.validation import validation_batch
+
+    plain, above = validation_batch(32), validation_batch(32, lamp_above=True)
+    for i, scanner in enumerate(list(SCANNERS.values())[:4]):
+        turned = scanner.lamp_side == "below"
+        want = plain["scan"][i].flip(-1).flip(-2) if turned else plain["scan"][i]
+        assert torch.equal(above["scan"][i], want)
+        assert torch.equal(above["normal"][i, 0], -plain["normal"][i, 0].flip(-1).flip(-2) if turned
+                           else plain["normal"][i, 0])

@@ -25,8 +25,8 @@ from matforge.methods.flatbed.generators import ImageGenerator
 from matforge.methods.flatbed import model_io
 from matforge.methods.flatbed.infer import (DIHEDRAL, blend_weights, estimate, inverse_image, inverse_normals,
                                             tile_windows, transform_image, transform_normals)
-from matforge.methods.flatbed.model_io import (MODEL_NAME, SHIPPED_BACKLIT_MODEL, SHIPPED_MODEL, FlatbedModel,
-                                               load_model)
+from matforge.methods.flatbed.model_io import (MODEL_NAME, SHIPPED_BACKLIT_MODEL, SHIPPED_LAMP_MODEL, SHIPPED_MODEL,
+                                               FlatbedModel, load_model)
 from matforge.methods.flatbed.scanners import directional_scan, random_scanner
 from matforge.methods.flatbed.train import train_command
 
@@ -107,6 +107,18 @@ def test_the_model_shipped_for_backlit_scans_takes_them_on_the_shipped_delightin
     x = torch.rand(1, 3, 32, 32)
     with torch.no_grad():
         assert torch.equal(shipped.delighting(x), backlit.delighting(x))
+
+
+def test_the_model_shipped_for_a_told_lamp_reads_scans_lit_from_above_on_the_shipped_delighting(shipped):
+    """The third shipped model (for `scan --lamp`) was trained on scans lit from above, is at most 20 MB, takes no
+    back-lit scan, and its M_D is the shipped model's; `--lamp` without `--model` picks it."""
+    lamp = load_model(lamp=True)
+    assert lamp.path == SHIPPED_LAMP_MODEL and SHIPPED_LAMP_MODEL.stat().st_size <= 20 * 2**20
+    assert lamp.lamp_above and not lamp.takes_backlit and lamp.configs["estimator"].network == SHIP.network
+    assert not shipped.lamp_above and load_model(lamp=True, backlit=True).path == SHIPPED_BACKLIT_MODEL
+    x = torch.rand(1, 3, 32, 32)
+    with torch.no_grad():
+        assert torch.equal(shipped.delighting(x), lamp.delighting(x))
 
 
 @pytest.mark.parametrize("length,tile,overlap", [(457, 128, 64), (301, 128, 64), (1000, 512, 64), (100, 128, 64),
@@ -273,3 +285,46 @@ def test_an_estimator_trains_on_the_shipped_delighting_model(tiny_data, tmp_path
     with pytest.raises(UserError, match="backlit_p must be a probability"):
         train_command(tmp_path / "run3", tiny_data, preset_name="tiny", backlit_p=1.5)
     assert not (tmp_path / "run3").exists()
+
+
+def test_a_lamp_above_model_is_told_the_lamp_and_turns_scans_lit_from_below(monkeypatch):
+    """A model trained on scans lit from above stops with a one-line error when not told the lamp's side; told
+    "below", its maps are those of the scan turned by 180°, turned back (normals included); its test-time
+    averaging keeps to the 2 mirrors that leave the lamp where it is. A model of both sides ignores the lamp."""
+    model = random_model(tiny_network())
+    model.configs["estimator"] = model.configs["estimator"].replace(lamp_above=True)
+    scan = torch.rand(1, 3, 32, 32)
+    with pytest.raises(UserError, match="--lamp above or --lamp below"):
+        estimate(model, scan, tile=0)
+    with pytest.raises(UserError, match="lamp must be above or below"):
+        estimate(model, scan, tile=0, lamp="left")
+    below, extra = estimate(model, scan, tile=0, lamp="below")
+    turned, turned_extra = estimate(model, transform_image(scan, 2, False), tile=0, lamp="above")
+    assert torch.allclose(below.roughness, inverse_image(turned.roughness, 2, False))
+    assert torch.allclose(below.normal, inverse_normals(inverse_image(turned.normal, 2, False), 2, False))
+    assert torch.allclose(extra["delit"], inverse_image(turned_extra["delit"], 2, False))
+    calls = []
+    forward = model.estimator.forward
+    monkeypatch.setattr(model.estimator, "forward", lambda x: calls.append(1) or forward(x))
+    estimate(model, scan, tile=0, lamp="above")
+    assert len(calls) == 2
+    both_sides = random_model(tiny_network())
+    a, _ = estimate(both_sides, scan, tile=0, lamp="below")
+    b, _ = estimate(both_sides, scan, tile=0)
+    assert torch.equal(a.normal, b.normal)
+
+
+def test_train_scan_lamp_above_makes_a_model_that_must_be_told_the_lamp(tiny_data, tmp_path, monkeypatch):
+    """`train-scan --lamp-above` records the option in the model; `scan` with it and no --lamp stops with a
+    one-line error before writing anything, and with --lamp below writes maps and records the lamp."""
+    monkeypatch.setitem(config_mod.PRESETS, "tiny", tiny_config(steps=2, albedo_input="delit"))
+    model_path = train_command(tmp_path / "run", tiny_data, preset_name="tiny", delighting_from="shipped",
+                               lamp_above=True)
+    assert load_model(model_path).lamp_above
+    write_png(tmp_path / "scan.png", ScanDataset(tiny_data, None).raw(0)["scan"], bits=16)
+    with pytest.raises(UserError, match="--lamp above or --lamp below"):
+        scan_command(tmp_path / "scan.png", tmp_path / "maps", model_path, tta=False)
+    assert not (tmp_path / "maps").exists()
+    out = scan_command(tmp_path / "scan.png", tmp_path / "maps", model_path, tta=False, lamp="below")
+    config = json.loads((out / "manifest.json").read_text())["config"]
+    assert config["lamp"] == "below" and config["lamp_above_model"]

@@ -112,6 +112,17 @@ def rotate_normals(normal: torch.Tensor, angle_deg: float) -> torch.Tensor:
     return normalize(torch.cat([c * x - s * y, s * x + c * y, z], dim=1))
 
 
+def half_turn(sample: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """A sample's images and maps (``(C, H, W)`` or ``(B, C, H, W)``) turned by 180°, its normals' (N_x, N_y)
+    with them: the same material on the bed the other way round, so a lamp from below the scan line lights
+    it from above."""
+    out = {k: v.flip(-1).flip(-2) for k, v in sample.items()}
+    if "normal" in out:
+        n = out["normal"]
+        out["normal"] = torch.cat([-n[..., :2, :, :], n[..., 2:, :, :]], dim=-3)
+    return out
+
+
 # ---------------------------------------------------------------------------------------------
 # colour
 # ---------------------------------------------------------------------------------------------

@@ -225,6 +225,12 @@ class TrainConfig:
             absent), so one model serves scans with and without a back-lit capture. A front scan alone cannot
             tell a hole over a white lid from white material, nor a hole over a black lid from dark texture;
             the back-lit scan can (light passes through holes, not through opaque texture).
+        lamp_above: the estimator's samples whose scanner lights the scan line from below (azimuth in
+            (180°, 360°)) are turned by 180° with their maps, so that it only ever sees a lamp from above
+            (ours). Under one lamp a bump lit from above looks like a dent lit from below; trained on both
+            sides, the estimator cannot use the shading's sign and reads relief from the albedo. Such a
+            model must be told which side the lamp is on (``matforge scan --lamp above|below``), and its
+            test-time averaging keeps to the flips that keep the lamp where it is.
     """
 
     stage: str = "estimator"
@@ -248,6 +254,7 @@ class TrainConfig:
     albedo_input: str = "delit"
     validate_every: int = 0
     backlit_p: float = 0.0
+    lamp_above: bool = False
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.backlit_p <= 1.0:
@@ -341,7 +348,9 @@ SHIP = TrainConfig(
 #: roughness and procedural renders but a worse albedo on real texture sets from a scan alone, so the
 #: earlier model is still the one shipped for scans alone. ``weights/ship_backlit.safetensors`` (for scans
 #: with a back-lit scan) is this preset's estimator trained on the earlier model's M_D, with Red Eclipse's
-#: texture sets, for 4000 steps (``benchmarks/results/notes/flatbed.md``).
+#: texture sets, for 4000 steps; ``weights/ship_lamp.safetensors`` (for scans whose lamp's side is told) is this
+#: preset's estimator for scans alone (``backlit_p`` 0) trained with ``lamp_above`` on the same data, 2000 steps
+#: (``benchmarks/results/notes/flatbed.md``).
 PRESETS: dict[str, TrainConfig] = {"paper": PAPER, "small": SMALL, "ship": SHIP}
 
 

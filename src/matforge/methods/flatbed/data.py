@@ -43,10 +43,10 @@ from matforge.io.atomic import atomic_path, atomic_write_text
 from matforge.io.images import read_image
 from matforge.materials.maps import MaterialMaps, decode_normal, luminance, normalize, srgb_to_linear
 from matforge.materials.texture_sets import texture_set_material, texture_set_pairs
-from matforge.methods.flatbed.augment import augment_sample, sample_generator
+from matforge.methods.flatbed.augment import augment_sample, half_turn, sample_generator
 from matforge.methods.flatbed.config import AugmentConfig, DataConfig
 from matforge.methods.flatbed.families import ALL_FAMILIES, generate_material
-from matforge.methods.flatbed.scanners import backlit_scan, diffuse_scan, directional_scan, random_scanner
+from matforge.methods.flatbed.scanners import backlit_scan, diffuse_scan, directional_scan, lamp_side, random_scanner
 
 FORMAT = "matforge.flatbed.data/1"
 INDEX_NAME = "index.json"
@@ -259,10 +259,14 @@ class ScanDataset(Dataset):
         root: a folder written by :func:`generate_dataset`.
         augment: the augmentation, or None for the full, unaugmented material.
         seed: the run seed.
+        lamp_above: turn the items whose scanner's lamp lies below the scan line by 180° (with their maps),
+            so that every scan is lit from above (:attr:`~.config.TrainConfig.lamp_above`).
     """
 
-    def __init__(self, root: str | os.PathLike, augment: AugmentConfig | None, seed: int = 0) -> None:
+    def __init__(self, root: str | os.PathLike, augment: AugmentConfig | None, seed: int = 0,
+                 lamp_above: bool = False) -> None:
         self.root = Path(root)
+        self.lamp_above = lamp_above
         self.index = read_index(root)
         self.augment = augment
         self.seed = seed
@@ -305,15 +309,21 @@ class ScanDataset(Dataset):
         for key in ("diffuse_scan", "normal", "specular", "roughness", "opacity", "transmittance"):
             sample[key] = f.get_slice(key)[j:j + 1][0].float()
         sample["normal"] = normalize(sample["normal"], dim=0)
+        if self.lamp_above and lamp_side(self._material(i)["scanners"][k]["azimuth_deg"]) == "below":
+            sample = half_turn(sample)
         return sample
+
+    def _material(self, i: int) -> dict:
+        """The shard metadata of item ``i``'s material (its source and scanners)."""
+        name, j = self.locations[i // self.k]
+        if name not in self._materials:
+            self._materials[name] = json.loads(self._file(name).metadata()["materials"])
+        return self._materials[name][j]
 
     def brdf_known(self, i: int) -> bool:
         """Whether item ``i``'s specular and roughness are the material's own: a texture set has neither
         (:func:`texture_set_layer` gives it random constants its scan cannot tell)."""
-        name, j = self.locations[i // self.k]
-        if name not in self._materials:
-            self._materials[name] = json.loads(self._file(name).metadata()["materials"])
-        return self._materials[name][j].get("source") != "texture-set"
+        return self._material(i).get("source") != "texture-set"
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         sample = self.raw(i)

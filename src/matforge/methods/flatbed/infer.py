@@ -13,6 +13,12 @@ model is given. Inference:
    the spirit of UMat's uncertainty (``flatbed.md``);
 3. albedo: A = I_d^γ / Ô (:func:`~.estimator.albedo_from_delit`).
 
+A model trained on scans all lit from above (:attr:`~.config.TrainConfig.lamp_above`) is told where the
+scan's lamp is (``lamp``): a scan lit from below is turned by 180° before step 1 and its maps turned back
+after step 3, and step 2 averages over the two symmetries that keep a lamp above where it is
+(:data:`LAMP_SYMMETRIES`: the identity and the left-right mirror); the other six would show it a lamp
+from the side or from below, which it never saw.
+
 Tiling: GroupNorm and the attention layers see the whole input, so a network's output at a pixel depends
 on the extent of the image around it, and a large scan does not fit in memory anyway. Steps 1 and 2 run
 on overlapping square tiles (:func:`tile_windows`; tile sides a multiple of the networks' padding
@@ -43,12 +49,21 @@ from matforge.io.images import read_image
 from matforge.materials.maps import MaterialMaps, normalize
 from matforge.methods.flatbed.estimator import NO_BACKLIT, albedo_from_delit, estimator_input
 from matforge.methods.flatbed.model_io import FlatbedModel
+from matforge.methods.flatbed.scanners import LAMP_SIDES
 
 #: The 8 symmetries of the square as (quarter turns counter-clockwise, mirror left-right first).
 DIHEDRAL = tuple((k, flip) for flip in (False, True) for k in range(4))
+#: The symmetries that keep a lamp above the scan line where it is: the identity and the left-right mirror.
+LAMP_SYMMETRIES = ((0, False), (0, True))
 
 PRECISIONS = ("auto", "fp32", "fp16", "bf16")
 _DTYPES = {"fp16": torch.float16, "bf16": torch.bfloat16}
+
+#: The maps :func:`estimate` returns.
+MAP_FIELDS = ("diffuse", "specular", "roughness", "normal", "opacity", "transmittance")
+NEEDS_LAMP = ("this model was trained on scans lit from above (train-scan --lamp-above): say where your scanner's "
+              "lamp lights the scan from, --lamp above or --lamp below (scan an embossed card once: the edges "
+              "that face the lamp come out bright)")
 
 #: Default tile side of :func:`estimate` and ``matforge scan --tile`` (pixels).
 DEFAULT_TILE = 512
@@ -173,9 +188,10 @@ def _blend(fn: Callable[[torch.Tensor], dict[str, torch.Tensor]], image: torch.T
 
 
 def _tta_estimate(model: FlatbedModel, inp: torch.Tensor, tta: bool) -> dict[str, torch.Tensor]:
-    """The estimator over the 8 flips/rotations of ``inp`` (or once): mean maps (the normal's mean vector
-    unnormalised) and ``uncertainty_<map>`` (module docstring), running sums so that memory stays one run."""
-    runs = DIHEDRAL if tta else DIHEDRAL[:1]
+    """The estimator over the 8 flips/rotations of ``inp`` (:data:`LAMP_SYMMETRIES` for a model of scans lit
+    from above), or once: mean maps (the normal's mean vector unnormalised) and ``uncertainty_<map>`` (module
+    docstring), running sums so that memory stays one run."""
+    runs = (LAMP_SYMMETRIES if model.lamp_above else DIHEDRAL) if tta else DIHEDRAL[:1]
     total: dict[str, torch.Tensor] = {}
     squares: dict[str, torch.Tensor] = {}
     for k, flip in runs:
@@ -201,7 +217,7 @@ def _tta_estimate(model: FlatbedModel, inp: torch.Tensor, tta: bool) -> dict[str
 @torch.no_grad()
 def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile: int = DEFAULT_TILE,
              overlap: int | None = None, precision: str = "auto", progress=None,
-             backlit: torch.Tensor | None = None) -> tuple[MaterialMaps, dict[str, torch.Tensor]]:
+             backlit: torch.Tensor | None = None, lamp: str | None = None) -> tuple[MaterialMaps, dict[str, torch.Tensor]]:
     """Maps and per-pixel uncertainties from a scan ``(1, 3, H, W)`` in [0, 1] (module docstring).
 
     Args:
@@ -212,12 +228,27 @@ def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile:
         progress: a :class:`rich.progress.Progress` on which the tiles are counted, or None.
         backlit: the back-lit scan ``(1, 3, H, W)`` of the same sample, for a model that takes one
             (:attr:`~.model_io.FlatbedModel.takes_backlit`); None: the front scan alone.
+        lamp: where the scanner's lamp lights the scan from, ``"above"`` or ``"below"`` (the scan's top or
+            bottom side); needed by a model of scans lit from above (:attr:`~.model_io.FlatbedModel.lamp_above`),
+            ignored by the others, which read both sides alike.
 
     Returns ``(maps, extra)`` on the CPU; ``extra`` holds ``delit`` (the delighting output) and
     ``uncertainty_<map>`` for normal, specular, roughness, opacity and transmittance, each ``(1, 1, H, W)``.
     The blending weights sum to one at every pixel, so a scan that fits in one tile gives exactly what
     ``tile=0`` gives.
     """
+    if lamp is not None and lamp not in LAMP_SIDES:
+        raise UserError(f"lamp must be {' or '.join(LAMP_SIDES)}, got {lamp!r}")
+    if model.lamp_above and lamp is None:
+        raise UserError(NEEDS_LAMP)
+    if model.lamp_above and lamp == "below":
+        # the model knows lamps from above only: the sample turned round on the bed, then its maps turned back
+        maps, extra = estimate(model, transform_image(scan, 2, False), tta, tile=tile, overlap=overlap,
+                               precision=precision, progress=progress, lamp="above",
+                               backlit=None if backlit is None else transform_image(backlit, 2, False))
+        turned = {f: inverse_image(getattr(maps, f), 2, False) for f in MAP_FIELDS}
+        turned["normal"] = inverse_normals(turned["normal"], 2, False)
+        return MaterialMaps(**turned), {k: inverse_image(v, 2, False) for k, v in extra.items()}
     device = next(model.estimator.parameters()).device
     dtype = autocast_dtype(precision, device)
     if tile and tile < MIN_TILE:

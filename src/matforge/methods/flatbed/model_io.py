@@ -6,8 +6,9 @@
   :func:`write_delighting_stage` takes one out of a packaged model.
 - :func:`package_model` joins the two stages' weights into ``model.safetensors``, which
   :func:`load_model` reads into a :class:`FlatbedModel` (the delighting model, the estimator, the
-  reference scanner's γ). matforge ships two: :data:`SHIPPED_MODEL` for a scan alone and
-  :data:`SHIPPED_BACKLIT_MODEL` for a scan with its back-lit scan.
+  reference scanner's γ). matforge ships three: :data:`SHIPPED_MODEL` for a scan alone,
+  :data:`SHIPPED_LAMP_MODEL` for a scan whose lamp's side is told, and :data:`SHIPPED_BACKLIT_MODEL` for a scan
+  with its back-lit scan.
 """
 
 from __future__ import annotations
@@ -41,6 +42,10 @@ SHIPPED_MODEL = Path(__file__).parent / "weights" / "ship.safetensors"
 #: it is better on albedo and normals but worse on real sets' roughness, so a scan alone keeps
 #: :data:`SHIPPED_MODEL` (``benchmarks/results/notes/flatbed.md``).
 SHIPPED_BACKLIT_MODEL = Path(__file__).parent / "weights" / "ship_backlit.safetensors"
+#: The model shipped for a scan whose lamp's side is told (``matforge scan --lamp above|below``): the shipped
+#: model's M_D with an estimator of the current `ship` preset trained on scans all lit from above
+#: (``train-scan --delighting-from shipped --texture-set redeclipse --backlit-p 0 --lamp-above``, 2000 steps).
+SHIPPED_LAMP_MODEL = Path(__file__).parent / "weights" / "ship_lamp.safetensors"
 TRAIN_HINT = ("train one with `matforge train-scan --out runs/flatbed` (--preset small trains on a CPU in a few "
               "minutes), then pass --model runs/flatbed/model.safetensors")
 
@@ -84,16 +89,22 @@ class FlatbedModel:
         return self.configs["estimator"].backlit_p > 0
 
     @property
+    def lamp_above(self) -> bool:
+        """Whether the estimator was trained on scans all lit from above (it must be told the lamp's side)."""
+        return self.configs["estimator"].lamp_above
+
+    @property
     def multiple(self) -> int:
         """Tile sides are multiples of this (both networks pad their inputs to a multiple of it)."""
         return math.lcm(*(c.network.multiple for c in self.configs.values()))
 
 
-def resolve_model_path(path: str | os.PathLike | None, *, backlit: bool = False) -> Path:
+def resolve_model_path(path: str | os.PathLike | None, *, backlit: bool = False, lamp: bool = False) -> Path:
     """``path`` (a model file or the run folder holding one), or, when None, the shipped model for a scan
-    alone or (``backlit``) for a scan with its back-lit scan."""
+    alone, (``lamp``) for a scan whose lamp's side is told, or (``backlit``, which comes first) for a scan with
+    its back-lit scan."""
     if path is None:
-        shipped = SHIPPED_BACKLIT_MODEL if backlit else SHIPPED_MODEL
+        shipped = SHIPPED_BACKLIT_MODEL if backlit else SHIPPED_LAMP_MODEL if lamp else SHIPPED_MODEL
         if not shipped.is_file():
             raise UserError(f"no flatbed model given and this installation has no shipped model"
                             f"{' for back-lit scans' if backlit else ''}; {TRAIN_HINT}")
@@ -103,11 +114,11 @@ def resolve_model_path(path: str | os.PathLike | None, *, backlit: bool = False)
 
 
 def load_model(path: str | os.PathLike | None = None, device: torch.device | str = "cpu", *,
-               backlit: bool = False) -> FlatbedModel:
+               backlit: bool = False, lamp: bool = False) -> FlatbedModel:
     """Load a ``model.safetensors`` (when ``path`` is None: the shipped model, the one for back-lit scans
-    with ``backlit``); :class:`UserError` (saying how to train one) if absent or invalid. Tensors stored in
-    half precision are loaded as float32."""
-    path = resolve_model_path(path, backlit=backlit)
+    with ``backlit``, the one for a told lamp with ``lamp``); :class:`UserError` (saying how to train one) if
+    absent or invalid. Tensors stored in half precision are loaded as float32."""
+    path = resolve_model_path(path, backlit=backlit, lamp=lamp)
     tensors, meta = read_weights(path, what="trained flatbed model", fmt=MODEL_FORMAT, hint=TRAIN_HINT, as_float=True)
     configs = {s: TrainConfig.from_dict(json.loads(meta[f"{s}_config"])) for s in ("delighting", "estimator")}
     delighting = ImageGenerator(configs["delighting"].network)

@@ -185,6 +185,12 @@ class Scanner:
         and this exposure."""
         return SCANNER.replace(light_direction=self.light_direction, exposure=self.exposure)
 
+    @property
+    def lamp_side(self) -> str:
+        """``"above"`` or ``"below"``: the side of the scan line the lamp lights it from, in the image
+        (:data:`LAMP_SIDES`; y up, so an azimuth in (180°, 360°) is below)."""
+        return lamp_side(self.azimuth_deg)
+
     def replace(self, **changes) -> "Scanner":
         return dataclasses.replace(self, **changes)
 
@@ -194,6 +200,15 @@ class Scanner:
     @classmethod
     def from_dict(cls, d: dict) -> "Scanner":
         return cls(**{k: v for k, v in d.items() if k in {f.name for f in dataclasses.fields(cls)}})
+
+
+#: Where a scanner's lamp lies in the image: ahead of the sensor line (image up) or behind it (down).
+LAMP_SIDES = ("above", "below")
+
+
+def lamp_side(azimuth_deg: float) -> str:
+    """The :data:`LAMP_SIDES` entry of a lamp azimuth (counter-clockwise from image right, y up)."""
+    return "below" if 180.0 < azimuth_deg % 360.0 < 360.0 else "above"
 
 
 #: Named scanner models spanning the variations of the text (lamp 45°-65° ahead of or behind the sensor),

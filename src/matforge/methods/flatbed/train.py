@@ -367,7 +367,8 @@ def train(cfg: TrainConfig, data_dir: str | os.PathLike, out_dir: str | os.PathL
         if cfg.batch % ctx.world_size:
             raise UserError(f"the global batch {cfg.batch} must be divisible by the {ctx.world_size} processes")
         per_rank = cfg.batch // ctx.world_size
-        dataset = ScanDataset(data_dir, cfg.augment, cfg.seed)
+        lamp_above = cfg.stage == "estimator" and cfg.lamp_above
+        dataset = ScanDataset(data_dir, cfg.augment, cfg.seed, lamp_above=lamp_above)
         loader, sampler = make_loader(dataset, per_rank, ctx.rank, ctx.world_size, cfg.seed, cfg.workers)
         needs_delighting = cfg.stage == "estimator" and cfg.albedo_input == "delit"
         delight_net, delight_sha = None, None
@@ -400,7 +401,7 @@ def train(cfg: TrainConfig, data_dir: str | os.PathLike, out_dir: str | os.PathL
         val_batch = None
         if ctx.is_main:
             size = dataset.index["size"] - dataset.index["size"] % cfg.network.multiple
-            val_batch = {k: v.to(ctx.device) for k, v in validation_batch(size).items()}
+            val_batch = {k: v.to(ctx.device) for k, v in validation_batch(size, lamp_above=lamp_above).items()}
 
         def checkpoint_figures() -> None:
             errors = _validate(out, stage, cfg, step, val_batch, history, validation)
@@ -476,7 +477,7 @@ def train_command(out_dir: str | os.PathLike, data_dir: str | os.PathLike | None
                   stage: str = "all", steps: int | None = None, batch: int | None = None, materials: int | None = None,
                   matsynth: str | None = None, nproc: int = 1, resume: bool = False, device: str = "auto",
                   delighting_from: str | None = None, backlit_p: float | None = None,
-                  textures: str | os.PathLike | None = None) -> Path:
+                  textures: str | os.PathLike | None = None, lamp_above: bool | None = None) -> Path:
     """``matforge train-scan``: simulate a data set (once) and train the delighting and estimator models.
 
     Args:
@@ -496,6 +497,8 @@ def train_command(out_dir: str | os.PathLike, data_dir: str | os.PathLike | None
             for scans alone; 1: a model for scans with a back-lit scan only).
         textures: a folder of real texture sets (colour image + normal map) to add to the data as opaque
             layers (:func:`~.data.texture_set_layer`).
+        lamp_above: override the preset's :attr:`~.config.TrainConfig.lamp_above` (the estimator sees every
+            scan lit from above).
 
     Returns the path of ``model.safetensors`` (written once both stages have weights).
     """
@@ -510,7 +513,8 @@ def train_command(out_dir: str | os.PathLike, data_dir: str | os.PathLike | None
     if nproc < 1:
         raise UserError(f"nproc must be at least 1, got {nproc}")
     textures = None if textures is None else str(textures)
-    overrides = {k: v for k, v in (("steps", steps), ("batch", batch), ("backlit_p", backlit_p)) if v is not None}
+    overrides = {k: v for k, v in (("steps", steps), ("batch", batch), ("backlit_p", backlit_p),
+                                   ("lamp_above", lamp_above)) if v is not None}
     cfgs = {}
     for s in stages:
         cfg = preset(preset_name, s, **overrides)
@@ -573,11 +577,13 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--delighting-from")
     p.add_argument("--backlit-p", type=float)
     p.add_argument("--textures", help="a folder of texture sets (colour + normal map) to add")
+    p.add_argument("--lamp-above", action="store_true", default=None)
     a = p.parse_args(argv)
     try:
         train_command(a.out, a.data, preset_name=a.preset, stage=a.stage, steps=a.steps, batch=a.batch,
                       materials=a.materials, matsynth=a.matsynth, nproc=a.nproc, resume=a.resume, device=a.device,
-                      delighting_from=a.delighting_from, backlit_p=a.backlit_p, textures=a.textures)
+                      delighting_from=a.delighting_from, backlit_p=a.backlit_p, textures=a.textures,
+                      lamp_above=a.lamp_above)
     except UserError as e:
         print(f"error: {e}", file=sys.stderr)
         raise SystemExit(2) from None

@@ -13,6 +13,7 @@ from __future__ import annotations
 import torch
 
 from matforge.methods.flatbed.families import generate_material
+from matforge.methods.flatbed.augment import half_turn
 from matforge.methods.flatbed.scanners import SCANNERS, backlit_scan, diffuse_scan, directional_scan
 
 #: First material seed of the validation set.
@@ -22,9 +23,10 @@ VALIDATION_FAMILIES = ("lace", "leather", "paper", "wood")
 MAP_KEYS = ("diffuse", "normal", "specular", "roughness", "opacity", "transmittance")
 
 
-def validation_batch(size: int, n: int = len(VALIDATION_FAMILIES)) -> dict[str, torch.Tensor]:
+def validation_batch(size: int, n: int = len(VALIDATION_FAMILIES), lamp_above: bool = False) -> dict[str, torch.Tensor]:
     """``n`` validation materials at ``size`` px: ``scan``, ``backlit_scan``, ``diffuse_scan`` and the true maps,
-    ``(n, C, S, S)``."""
+    ``(n, C, S, S)``; with ``lamp_above``, those scanned with the lamp below turned by 180° (as the training
+    data of :attr:`~.config.TrainConfig.lamp_above`)."""
     scanners = list(SCANNERS.values())
     out: dict[str, list[torch.Tensor]] = {k: [] for k in ("scan", "backlit_scan", "diffuse_scan", *MAP_KEYS)}
     for i in range(n):
@@ -37,4 +39,7 @@ def validation_batch(size: int, n: int = len(VALIDATION_FAMILIES)) -> dict[str, 
         for k in MAP_KEYS:
             t = getattr(maps, k)
             out[k].append(t if t is not None else torch.zeros_like(maps.roughness))
+        if lamp_above and scanner.lamp_side == "below":
+            for k, v in half_turn({k: v[-1] for k, v in out.items()}).items():
+                out[k][-1] = v
     return {k: torch.cat(v) for k, v in out.items()}
