@@ -38,6 +38,10 @@ set -e
 "$bin/matforge" scan "$src/examples/leather_flash.png" --backlit "$src/examples/leather_flash.png" -o scan-backlit \
   --tile 0 --no-tta || fail "scan --backlit failed from the installed package"
 grep -q ship_backlit.safetensors scan-backlit/manifest.json || fail "scan --backlit did not use the shipped back-lit model"
+# and so is the model shipped for a told lamp
+"$bin/matforge" scan "$src/examples/leather_flash.png" --lamp below -o scan-lamp --tile 0 --no-tta \
+  || fail "scan --lamp failed from the installed package"
+grep -q ship_lamp.safetensors scan-lamp/manifest.json || fail "scan --lamp did not use the shipped lamp model"
 
 "$bin/pip" install -q "$wheel[all]"
 "$bin/python" -m matforge --help >/dev/null
