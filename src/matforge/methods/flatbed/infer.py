@@ -47,6 +47,7 @@ import torch
 from matforge.errors import UserError
 from matforge.io.images import read_image
 from matforge.materials.maps import MaterialMaps, normalize
+from matforge.methods.flatbed.augment import half_turn
 from matforge.methods.flatbed.estimator import NO_BACKLIT, albedo_from_delit, estimator_input
 from matforge.methods.flatbed.model_io import FlatbedModel
 from matforge.methods.flatbed.scanners import LAMP_SIDES
@@ -243,12 +244,10 @@ def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile:
         raise UserError(NEEDS_LAMP)
     if model.lamp_above and lamp == "below":
         # the model knows lamps from above only: the sample turned round on the bed, then its maps turned back
-        maps, extra = estimate(model, transform_image(scan, 2, False), tta, tile=tile, overlap=overlap,
-                               precision=precision, progress=progress, lamp="above",
-                               backlit=None if backlit is None else transform_image(backlit, 2, False))
-        turned = {f: inverse_image(getattr(maps, f), 2, False) for f in MAP_FIELDS}
-        turned["normal"] = inverse_normals(turned["normal"], 2, False)
-        return MaterialMaps(**turned), {k: inverse_image(v, 2, False) for k, v in extra.items()}
+        inputs = half_turn({"scan": scan} if backlit is None else {"scan": scan, "backlit": backlit})
+        maps, extra = estimate(model, inputs["scan"], tta, tile=tile, overlap=overlap, precision=precision,
+                               progress=progress, lamp="above", backlit=inputs.get("backlit"))
+        return MaterialMaps(**half_turn({f: getattr(maps, f) for f in MAP_FIELDS})), half_turn(extra)
     device = next(model.estimator.parameters()).device
     dtype = autocast_dtype(precision, device)
     if tile and tile < MIN_TILE:

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import torch
 
-from matforge.methods.flatbed.families import generate_material
 from matforge.methods.flatbed.augment import half_turn
+from matforge.methods.flatbed.families import generate_material
 from matforge.methods.flatbed.scanners import SCANNERS, backlit_scan, diffuse_scan, directional_scan
 
 #: First material seed of the validation set.
