@@ -484,10 +484,10 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
     from matforge.export import export_all
     from matforge.io.images import write_png
     from matforge.methods.flatbed.ddp import resolve_device
-    from matforge.methods.flatbed.infer import DEFAULT_TILE, MIN_TILE, NEEDS_LAMP, PRECISIONS, estimate, read_scan
+    from matforge.methods.flatbed.infer import DEFAULT_TILE, MIN_TILE, PRECISIONS, estimate, read_scan
     from matforge.methods.flatbed.model_io import (SHIPPED_BACKLIT_MODEL, SHIPPED_LAMP_MODEL, SHIPPED_MODEL, file_sha256,
                                                    load_model, resolve_model_path)
-    from matforge.methods.flatbed.scanners import LAMP_SIDES, estimate_sharpening
+    from matforge.methods.flatbed.scanners import estimate_sharpening
     from matforge.methods.flatbed.scanners import unsharpen as undo_sharpening
 
     out = Path(out_dir)
@@ -496,15 +496,11 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
     outdir.check_target(out, force)
     if precision not in PRECISIONS:
         raise UserError(f"--precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
-    if lamp is not None and lamp not in LAMP_SIDES:
-        raise UserError(f"--lamp must be {' or '.join(LAMP_SIDES)} (where the lamp lights the scan from), got {lamp!r}")
     if tile and tile < MIN_TILE:
         raise UserError(f"--tile must be 0 (no tiling) or at least {MIN_TILE} pixels, got {tile}")
     dev = resolve_device(device)
     path = resolve_model_path(model_path, backlit=backlit_path is not None, lamp=lamp is not None)
     model = load_model(path, dev)
-    if model.lamp_above and lamp is None:
-        raise UserError(NEEDS_LAMP)
     scan, info = read_scan(scan_path, model.gamma)
     amount = estimate_sharpening(scan) if unsharpen == "auto" else unsharpen
     scan = undo_sharpening(scan, amount)

@@ -239,7 +239,8 @@ def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile:
     ``tile=0`` gives.
     """
     if lamp is not None and lamp not in LAMP_SIDES:
-        raise UserError(f"lamp must be {' or '.join(LAMP_SIDES)}, got {lamp!r}")
+        raise UserError(f"--lamp must be {' or '.join(LAMP_SIDES)} (where the scanner's lamp lights the scan from), "
+                        f"got {lamp!r}")
     if model.lamp_above and lamp is None:
         raise UserError(NEEDS_LAMP)
     if model.lamp_above and lamp == "below":
