@@ -478,6 +478,8 @@ def train_scan(
                                                                 "(those lit from below turned 180°): a model that "
                                                                 "reads the shading's sign, and must be told where "
                                                                 "the lamp is (`matforge scan --lamp`)."),
+    seed: Optional[int] = typer.Option(None, help="Seed of the weights, the data order and the augmentations "
+                                                  "(default: the preset's, 0); the simulated data keep theirs."),
 ) -> None:
     """Train the flatbed-scan delighting and SVBSDF networks on simulated scans."""
     from matforge.methods.flatbed.train import train_command
@@ -485,7 +487,7 @@ def train_scan(
     path = train_command(out, data, preset_name=preset, stage=stage, steps=steps, batch=batch,
                          materials=materials, matsynth=str(matsynth) if matsynth else None, nproc=nproc,
                          resume=resume, device=device, delighting_from=delighting_from, backlit_p=backlit_p,
-                         textures=_texture_set_folder(texture_set), lamp_above=lamp_above or None)
+                         textures=_texture_set_folder(texture_set), lamp_above=lamp_above or None, seed=seed)
     typer.echo(f"wrote {path}")
 
 

@@ -328,3 +328,16 @@ def test_train_scan_lamp_above_makes_a_model_that_must_be_told_the_lamp(tiny_dat
     out = scan_command(tmp_path / "scan.png", tmp_path / "maps", model_path, tta=False, lamp="below")
     config = json.loads((out / "manifest.json").read_text())["config"]
     assert config["lamp"] == "below" and config["lamp_above_model"]
+
+
+def test_train_scan_seed_makes_another_run_of_the_same_training(tiny_data, tmp_path, monkeypatch):
+    """`train-scan --seed` gives other initial weights and data order (the same simulated data); a run is
+    resumed only with the seed it was made with."""
+    monkeypatch.setitem(config_mod.PRESETS, "tiny", tiny_config(steps=2, albedo_input="delit"))
+    runs = {s: train_command(tmp_path / f"run{s}", tiny_data, preset_name="tiny", delighting_from="shipped", seed=s)
+            for s in (0, 1)}
+    a, b = (dict(load_model(runs[s]).estimator.named_parameters()) for s in (0, 1))
+    assert any(not torch.equal(a[k], b[k]) for k in a)
+    with pytest.raises(UserError, match="cannot resume"):
+        train_command(tmp_path / "run1", tiny_data, preset_name="tiny", delighting_from="shipped", steps=3,
+                      resume=True)

@@ -477,7 +477,8 @@ def train_command(out_dir: str | os.PathLike, data_dir: str | os.PathLike | None
                   stage: str = "all", steps: int | None = None, batch: int | None = None, materials: int | None = None,
                   matsynth: str | None = None, nproc: int = 1, resume: bool = False, device: str = "auto",
                   delighting_from: str | None = None, backlit_p: float | None = None,
-                  textures: str | os.PathLike | None = None, lamp_above: bool | None = None) -> Path:
+                  textures: str | os.PathLike | None = None, lamp_above: bool | None = None,
+                  seed: int | None = None) -> Path:
     """``matforge train-scan``: simulate a data set (once) and train the delighting and estimator models.
 
     Args:
@@ -499,6 +500,8 @@ def train_command(out_dir: str | os.PathLike, data_dir: str | os.PathLike | None
             layers (:func:`~.data.texture_set_layer`).
         lamp_above: override the preset's :attr:`~.config.TrainConfig.lamp_above` (the estimator sees every
             scan lit from above).
+        seed: override the preset's :attr:`~.config.TrainConfig.seed` (the weights, the data order and the
+            augmentations; the data's own seed is the data set's): a second run of the same training.
 
     Returns the path of ``model.safetensors`` (written once both stages have weights).
     """
@@ -514,7 +517,7 @@ def train_command(out_dir: str | os.PathLike, data_dir: str | os.PathLike | None
         raise UserError(f"nproc must be at least 1, got {nproc}")
     textures = None if textures is None else str(textures)
     overrides = {k: v for k, v in (("steps", steps), ("batch", batch), ("backlit_p", backlit_p),
-                                   ("lamp_above", lamp_above)) if v is not None}
+                                   ("lamp_above", lamp_above), ("seed", seed)) if v is not None}
     cfgs = {}
     for s in stages:
         cfg = preset(preset_name, s, **overrides)
