@@ -349,8 +349,8 @@ SHIP = TrainConfig(
 #: earlier model is still the one shipped for scans alone. ``weights/ship_backlit.safetensors`` (for scans
 #: with a back-lit scan) is this preset's estimator trained on the earlier model's M_D, with Red Eclipse's
 #: texture sets, for 4000 steps; ``weights/ship_lamp.safetensors`` (for scans whose lamp's side is told) is this
-#: preset's estimator for scans alone (``backlit_p`` 0) trained with ``lamp_above`` on the same data, 2000 steps
-#: (``benchmarks/results/notes/flatbed.md``).
+#: preset's estimator for scans alone (``backlit_p`` 0) trained with ``lamp_above`` on the same data, 4000 steps
+#: (``benchmarks/results/notes/flatbed.md``, session 23).
 PRESETS: dict[str, TrainConfig] = {"paper": PAPER, "small": SMALL, "ship": SHIP}
 
 
