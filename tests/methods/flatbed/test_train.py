@@ -10,6 +10,7 @@ from safetensors import safe_open
 
 from matforge.errors import UserError
 from matforge.methods.flatbed import train as train_mod
+from matforge.methods.flatbed.config import TrainConfig
 from matforge.methods.flatbed.ddp import DistContext
 from matforge.methods.flatbed.model_io import load_delighting
 from matforge.methods.flatbed.train import STATE_NAME, WEIGHTS_NAME, EstimatorStage, cosine_schedule, train
@@ -134,7 +135,10 @@ def test_estimator_trains_on_the_delighting_models_outputs(tiny_data, tmp_path):
 
 
 def test_runs_write_curves_and_validation_figures(tiny_data, tmp_path):
-    """Every checkpoint and the end redraw curves.png and validation.png and record held-out errors."""
+    """Every checkpoint and the end redraw curves.png and validation.png, record held-out errors and write the
+    history as JSON (what the state holds, without the weights)."""
+    import json
+
     from PIL import Image
 
     result = train(tiny_config("delighting", steps=2, checkpoint_every=1), tiny_data, tmp_path, ctx=CPU)
@@ -143,6 +147,11 @@ def test_runs_write_curves_and_validation_figures(tiny_data, tmp_path):
     for name in (train_mod.CURVES_FIGURE, train_mod.VALIDATION_FIGURE):
         with Image.open(tmp_path / name) as im:
             assert im.size[0] > 100 and im.size[1] > 100
+    record = json.loads((tmp_path / train_mod.HISTORY_NAME).read_text())
+    state = torch.load(tmp_path / STATE_NAME, weights_only=True)
+    assert record["stage"] == "delighting" and record["step"] == 2 == state["step"]
+    assert record["history"] == state["history"] and record["validation"] == result.validation
+    assert TrainConfig.from_dict(record["config"]) == TrainConfig.from_dict(state["config"])   # tuples as lists
     est = train(tiny_config(steps=1), tiny_data, tmp_path / "est", ctx=CPU)
     assert 0 <= est.validation[-1]["val_angular_deg"] <= 90
 

@@ -18,8 +18,8 @@ augmentations and CutMix boxes are seeded per sample, the CutMix coin per step, 
 (dropout) is reseeded at every step from (seed, step, rank), so a resumed run continues exactly.
 
 Rank 0 writes, in the stage's folder, ``state.pt`` (everything to resume: weights, optimisers,
-schedulers, scalers, step, history, config) and ``weights.safetensors`` (the inference networks and
-their config), both atomically; :func:`train_command` runs both stages and packages
+schedulers, scalers, step, history, config), ``weights.safetensors`` (the inference networks and
+their config) and ``history.json`` (the logged losses and validation errors), all atomically; :func:`train_command` runs both stages and packages
 ``model.safetensors`` for :func:`matforge.pipeline.scan_command`.
 """
 
@@ -41,6 +41,7 @@ import torch.nn as nn
 from matforge.errors import UserError
 from matforge.io.atomic import atomic_path
 from matforge.io.figures import image_grid, write_curves, write_png
+from matforge.io.jsonfile import write_json
 from matforge.methods.flatbed import ddp
 from matforge.methods.flatbed.augment import cutmix_coin, cutmix_masks, sample_generator
 from matforge.methods.flatbed.config import STAGES, WEIGHTS_NAME, TrainConfig, preset
@@ -62,6 +63,8 @@ STATE_FORMAT = "matforge.flatbed.state/1"
 RESUMABLE_CHANGES = ("steps", "log_every", "checkpoint_every", "workers", "validate_every")
 #: Figures a run writes beside its checkpoints.
 CURVES_FIGURE, VALIDATION_FIGURE = "curves.png", "validation.png"
+#: The run's losses and validation errors as JSON, rewritten with every checkpoint.
+HISTORY_NAME = "history.json"
 
 
 def cosine_schedule(optimizer: torch.optim.Optimizer, steps: int, min_ratio: float) -> torch.optim.lr_scheduler.LambdaLR:
@@ -326,6 +329,9 @@ def _save(out: Path, stage, cfg: TrainConfig, step: int, history: list[dict], va
     with atomic_path(out / STATE_NAME, overwrite=True) as tmp:
         torch.save(state, tmp)
     save_weights(out / WEIGHTS_NAME, stage.inference_modules(), cfg)
+    # the losses and validation errors as data, for records and plots (the state holds them too, beside the weights)
+    write_json(out / HISTORY_NAME, {"stage": cfg.stage, "step": step, "config": cfg.to_dict(), "history": history,
+                                    "validation": validation, "delighting_sha256": delighting_sha})
 
 
 def _validate(out: Path, stage, cfg: TrainConfig, step: int, batch: dict[str, torch.Tensor] | None,
