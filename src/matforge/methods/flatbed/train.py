@@ -19,8 +19,9 @@ augmentations and CutMix boxes are seeded per sample, the CutMix coin per step, 
 
 Rank 0 writes, in the stage's folder, ``state.pt`` (everything to resume: weights, optimisers,
 schedulers, scalers, step, history, config), ``weights.safetensors`` (the inference networks and
-their config) and ``history.json`` (the logged losses and validation errors), all atomically; :func:`train_command` runs both stages and packages
-``model.safetensors`` for :func:`matforge.pipeline.scan_command`.
+their config) and ``history.json`` (the logged losses and validation errors), all atomically;
+:func:`train_command` runs both stages and packages ``model.safetensors`` for
+:func:`matforge.pipeline.scan_command`.
 """
 
 from __future__ import annotations
