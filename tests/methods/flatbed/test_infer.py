@@ -341,3 +341,22 @@ def test_train_scan_seed_makes_another_run_of_the_same_training(tiny_data, tmp_p
     with pytest.raises(UserError, match="cannot resume"):
         train_command(tmp_path / "run1", tiny_data, preset_name="tiny", delighting_from="shipped", steps=3,
                       resume=True)
+
+
+def test_the_torchrun_entry_passes_the_training_options_on(monkeypatch):
+    """`python -m matforge.methods.flatbed.train` (what torchrun starts) takes --seed and --lamp-above as
+    `train-scan` does, and a bad option value is a one-line error with exit code 2."""
+    from matforge.methods.flatbed import train as train_mod
+
+    seen = {}
+    monkeypatch.setattr(train_mod, "train_command", lambda *a, **k: seen.update(k))
+    train_mod.main(["--out", "run", "--seed", "3", "--lamp-above"])
+    assert seen["seed"] == 3 and seen["lamp_above"] is True
+
+    def refuse(*a, **k):
+        raise UserError("stage must be all, delighting or estimator")
+
+    monkeypatch.setattr(train_mod, "train_command", refuse)
+    with pytest.raises(SystemExit) as stop:
+        train_mod.main(["--out", "run", "--stage", "both"])
+    assert stop.value.code == 2

@@ -44,7 +44,8 @@ SHIPPED_MODEL = Path(__file__).parent / "weights" / "ship.safetensors"
 SHIPPED_BACKLIT_MODEL = Path(__file__).parent / "weights" / "ship_backlit.safetensors"
 #: The model shipped for a scan whose lamp's side is told (``matforge scan --lamp above|below``): the shipped
 #: model's M_D with an estimator of the current `ship` preset trained on scans all lit from above
-#: (``train-scan --delighting-from shipped --texture-set redeclipse --backlit-p 0 --lamp-above``, 2000 steps).
+#: (``train-scan --delighting-from shipped --texture-set redeclipse --backlit-p 0 --lamp-above --steps
+#: 4000``).
 SHIPPED_LAMP_MODEL = Path(__file__).parent / "weights" / "ship_lamp.safetensors"
 TRAIN_HINT = ("train one with `matforge train-scan --out runs/flatbed` (--preset small trains on a CPU in a few "
               "minutes), then pass --model runs/flatbed/model.safetensors")

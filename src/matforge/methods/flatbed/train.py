@@ -588,12 +588,13 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--backlit-p", type=float)
     p.add_argument("--textures", help="a folder of texture sets (colour + normal map) to add")
     p.add_argument("--lamp-above", action="store_true", default=None)
+    p.add_argument("--seed", type=int)
     a = p.parse_args(argv)
     try:
         train_command(a.out, a.data, preset_name=a.preset, stage=a.stage, steps=a.steps, batch=a.batch,
                       materials=a.materials, matsynth=a.matsynth, nproc=a.nproc, resume=a.resume, device=a.device,
                       delighting_from=a.delighting_from, backlit_p=a.backlit_p, textures=a.textures,
-                      lamp_above=a.lamp_above)
+                      lamp_above=a.lamp_above, seed=a.seed)
     except UserError as e:
         print(f"error: {e}", file=sys.stderr)
         raise SystemExit(2) from None
