@@ -1,8 +1,9 @@
 """The README's flatbed figure: a material no training run drew, scanned, delit, estimated and relit.
 
-    .venv/bin/python benchmarks/figure_flatbed.py [--model PATH] [--family leather] [-o docs/images/flatbed_unseen.png]
+    .venv/bin/python benchmarks/figure_flatbed.py --lamp [--model PATH] [--family leather] [-o docs/images/flatbed_unseen.png]
 
-Rows: the truth, then the estimate. Columns: the scan (the named scanner ``--scanner``), the delighting
+Rows: the truth, then the estimate (of the shipped model for a scan alone, or with ``--lamp`` of the one for a
+told lamp, told the scanner's side). Columns: the scan (the named scanner ``--scanner``), the delighting
 output (estimate row; the true diffuse scan O · A in the truth row), the albedo, the normal, the roughness,
 the opacity, and a render under a lamp the scanner never had (35° elevation from the image's left).
 The material is procedural (seed 10^6 + ``--index``, the scan suites' held-out range), so the figure holds
@@ -30,6 +31,7 @@ from matforge.render.thin_layer import thin_layer_reflection
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--model", type=Path, default=None)
+    p.add_argument("--lamp", action="store_true", help="tell the model the scanner's lamp side (matforge scan --lamp)")
     p.add_argument("--family", default="leather")
     p.add_argument("--index", type=int, default=3)
     p.add_argument("--scanner", default="ccd_photo")
@@ -39,8 +41,8 @@ def main() -> None:
     truth = generate_material(a.family, a.size, HELD_OUT_SEED + a.index)
     scanner = SCANNERS[a.scanner]
     scan = directional_scan(truth, scanner, torch.Generator().manual_seed(HELD_OUT_SEED + a.index))
-    model = load_model(a.model)
-    est, extra = estimate(model, scan)
+    model = load_model(a.model, lamp=a.lamp)
+    est, extra = estimate(model, scan, lamp=scanner.lamp_side if a.lamp else None)
     side = SCANNER.replace(light_direction=(-0.819, 0.0, 0.574), exposure=0.0)
 
     def row(maps, delit):

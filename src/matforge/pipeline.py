@@ -454,7 +454,7 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
                  *, backlit_path: str | os.PathLike | None = None, tta: bool = True, tile: int | None = None, precision: str = "auto",
                  formats: tuple[str, ...] = ("png",), bits: int = 16, normal_convention: str = "opengl",
                  device: str = "auto", force: bool = False, progress: bool = False,
-                 unsharpen: float | str = 0.0, lamp: str | None = None) -> Path:
+                 unsharpen: float | str = 0.0, lamp: str | None = None, albedo: str = "auto") -> Path:
     """``matforge scan``: estimate albedo, normal, specular, roughness, opacity and transmittance from a scan.
 
     Args:
@@ -478,13 +478,17 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
             what was asked (``unsharpen``) and the amount undone (``unsharpen_amount``).
         lamp: ``"above"`` or ``"below"``, the side the scanner's lamp lights the scan from, for a model trained
             on scans lit from above (``train-scan --lamp-above``; :func:`~matforge.methods.flatbed.infer.estimate`).
+        albedo: where the albedo comes from (:data:`~matforge.methods.flatbed.infer.ALBEDO_SOURCES`; ``auto``: the
+            scan divided by the opacity, and for a model trained on lamps from above also by the told lamp's
+            shading of the estimated relief; ``delit``: the delighting network's output, the supplementary's).
+            The manifest records what was asked (``albedo``) and what was used (``albedo_source``).
 
     Returns ``out_dir``.
     """
     from matforge.export import export_all
     from matforge.io.images import write_png
     from matforge.methods.flatbed.ddp import resolve_device
-    from matforge.methods.flatbed.infer import DEFAULT_TILE, MIN_TILE, PRECISIONS, estimate, read_scan
+    from matforge.methods.flatbed.infer import DEFAULT_TILE, MIN_TILE, PRECISIONS, albedo_source, estimate, read_scan
     from matforge.methods.flatbed.model_io import (SHIPPED_BACKLIT_MODEL, SHIPPED_LAMP_MODEL, SHIPPED_MODEL, file_sha256,
                                                    load_model, resolve_model_path)
     from matforge.methods.flatbed.scanners import estimate_sharpening
@@ -501,6 +505,7 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
     dev = resolve_device(device)
     path = resolve_model_path(model_path, backlit=backlit_path is not None, lamp=lamp is not None)
     model = load_model(path, dev)
+    source = albedo_source(albedo, model, lamp)
     scan, info = read_scan(scan_path, model.gamma)
     amount = estimate_sharpening(scan) if unsharpen == "auto" else unsharpen
     scan = undo_sharpening(scan, amount)
@@ -518,7 +523,7 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
         info = {**info, "backlit": backlit_info}
     with stage_progress(progress, "scan") as bar:
         maps, extra = estimate(model, scan, tta=tta, tile=tile, precision=precision, progress=bar, backlit=backlit,
-                               lamp=lamp)
+                               lamp=lamp, albedo=source)
     stage = outdir.begin(out, force)
     aux = []
     for name, t in extra.items():
@@ -537,7 +542,7 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
     export_all(maps, stage, formats=list(formats), bits=bits, normal_convention=normal_convention,
                config={"model": model_record, "tta": tta, "tile": tile, "precision": precision,
                        "backlit": backlit is not None, "unsharpen": unsharpen, "unsharpen_amount": amount,
-                       "lamp": lamp, "lamp_above_model": model.lamp_above,
+                       "lamp": lamp, "lamp_above_model": model.lamp_above, "albedo": albedo, "albedo_source": source,
                        "device": str(dev), "estimator": model.configs["estimator"].to_dict()["network"]},
                extra={"scan": info, "auxiliary": aux}, overwrite=True)
     finish_result(stage, maps, config={"model": model_record, "tta": tta, "tile": tile, "precision": precision},

@@ -110,6 +110,20 @@ def test_lamp_picks_the_model_shipped_for_a_told_lamp(tmp_path, lace):
     config = json.loads((out / "manifest.json").read_text())["config"]
     assert config["lamp"] == "below" and config["lamp_above_model"]
     assert config["model"]["shipped"] and config["model"]["path"] == str(SHIPPED_LAMP_MODEL)
+    assert config["albedo"] == "auto" and config["albedo_source"] == "deshaded"
+
+
+def test_albedo_delit_gives_the_delighting_networks_albedo(tmp_path, lace):
+    """``--albedo delit`` (the supplementary's albedo) is recorded as asked and used; without ``--lamp`` the
+    default is the scan's own albedo."""
+    out = tmp_path / "delit"
+    r = invoke("scan", lace[0], "-o", out, "--no-tta", "--albedo", "delit")
+    assert r.exit_code == 0, r.output
+    config = json.loads((out / "manifest.json").read_text())["config"]
+    assert config["albedo"] == "delit" and config["albedo_source"] == "delit"
+    r = invoke("scan", lace[0], "-o", tmp_path / "auto", "--no-tta")
+    assert r.exit_code == 0, r.output
+    assert json.loads((tmp_path / "auto" / "manifest.json").read_text())["config"]["albedo_source"] == "scan"
 
 
 def test_bad_input_is_one_line(tmp_path, lace, result):
@@ -123,6 +137,8 @@ def test_bad_input_is_one_line(tmp_path, lace, result):
     assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "d", "--tile", "32"), "--tile")
     assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "e", "--unsharpen", "-1"), "--unsharpen")
     assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "f", "--lamp", "left"), "--lamp", "above or below")
+    assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "f", "--albedo", "relit"), "--albedo")
+    assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "f", "--albedo", "deshaded"), "--albedo", "--lamp")
     assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "f", "--unsharpen", "nan"), "--unsharpen")
     assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "g", "--unsharpen", "sharp"), "--unsharpen", "auto")
     assert_one_line_error(invoke("scan", lace[0], "-o", result), "--force")

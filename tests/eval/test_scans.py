@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 from matforge.cli.main import app
 from matforge.errors import UserError
 from matforge.eval.scans import (classical_backlit_maps, classical_maps, constant_maps, decode_scan,
-                                 gain_aligned_rmse, lamp_deshaded, raw_maps, relief_maps, scan_errors, scan_methods, scan_suite,
+                                 gain_aligned_rmse, raw_maps, relief_maps, scan_errors, scan_methods, scan_suite,
                                  summarise)
 from matforge.materials.maps import MaterialMaps, normalize
 from matforge.methods.flatbed.infer import estimate
@@ -82,21 +82,6 @@ def test_the_relief_baseline_reads_bricks_told_the_lamp():
     told = scan_errors(relief_maps(case.scan, case.scanner), case.maps)["normal_deg"]
     wrong = scan_errors(relief_maps(case.scan, mirrored), case.maps)["normal_deg"]
     assert told < 0.9 * flat and told < wrong
-
-
-def test_lamp_deshading_undoes_the_lamps_cosine():
-    """A Lambertian albedo of 0.4 on tilted facets scans as 0.4 · (n · l) / l_z relative to a flat sample;
-    divided by the lamp's cosine on the same normals it is 0.4 again, and on flat normals it is left alone."""
-    case = scan_suite("scans-procedural", size=32, limit=1)[0]
-    l_dir = normalize(torch.tensor(case.scanner.settings().light_direction).view(1, 3, 1, 1))
-    tilt = torch.linspace(-0.3, 0.3, 32).view(1, 1, 1, 32).expand(1, 1, 32, 32)
-    normal = normalize(torch.cat([tilt, 0.5 * tilt.transpose(-1, -2), torch.ones_like(tilt)], dim=1))
-    scanned = 0.4 * ((normal * l_dir).sum(1, keepdim=True) / l_dir[:, 2:3]).expand(1, 3, 32, 32)
-    assert float((scanned - 0.4).abs().max()) > 0.05
-    assert torch.allclose(lamp_deshaded(scanned, normal, case.scanner), torch.full_like(scanned, 0.4), atol=1e-5)
-    flat = torch.zeros_like(normal)
-    flat[:, 2] = 1.0
-    assert torch.allclose(lamp_deshaded(scanned, flat, case.scanner), scanned, atol=1e-6)
 
 
 def test_scan_suites_and_methods():

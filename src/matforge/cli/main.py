@@ -425,6 +425,10 @@ def scan(
                                                   "the edges facing the lamp come out bright). Without --model, "
                                                   "picks the shipped model trained for a told lamp; needed by "
                                                   "models trained with `train-scan --lamp-above`, ignored by others."),
+    albedo: str = typer.Option("auto", help="Where the albedo comes from: auto (the scan divided by the opacity, "
+                                            "and with a model for a told lamp also by the lamp's shading of the "
+                                            "estimated relief: deshaded), scan, deshaded (needs --lamp) or delit "
+                                            "(the delighting network's output, as in flatbed 2025)."),
     bits: Bits = 16,
     normal: Normal = "opengl",
     device: Device = "auto",
@@ -435,7 +439,7 @@ def scan(
 
     scan_command(scan_path, out, model, backlit_path=backlit, tta=tta, tile=tile, precision=precision, formats=_formats(formats),
                  bits=bits, normal_convention=normal, device=device, force=force, progress=True,
-                 unsharpen=unsharpen, lamp=lamp)
+                 unsharpen=unsharpen, lamp=lamp, albedo=albedo)
     typer.echo(f"wrote {out}")
 
 

@@ -33,7 +33,7 @@ Baselines (:data:`BASELINES`), each what a user could do without a learned model
 - ``relief``: the raw baseline with the normals of the photo capture's learned relief prior, given the scanner's
   lamp as its light direction (an oracle, as for ``classical``) and its height times
   :data:`SCAN_RELIEF_SCALE`, and the raw albedo divided by the lamp's shading on those normals
-  (:func:`lamp_deshaded`): what shape from shading learned on flash photos makes of a scan;
+  (:func:`~matforge.methods.flatbed.scanners.lamp_deshaded`): what shape from shading learned on flash photos makes of a scan;
 - ``classical-backlit``: ``classical`` with the opacity read off the back-lit scan,
   O = 1 − b / b_empty (luminance, decoded with the scanner's tone curve; b_empty the scanner's empty bed,
   an oracle exposure): exact for holes and opaque material, low where light passes through the material;
@@ -64,7 +64,7 @@ from matforge.eval.metrics import angular_error_deg
 from matforge.materials.maps import MaterialMaps, height_to_normal, luminance, normalize, srgb_to_linear
 from matforge.methods.flatbed.families import ALL_FAMILIES, generate_material
 from matforge.methods.flatbed.scanners import (DIFFUSE_REFERENCE, SCANNERS, Scanner, backlit_scan, directional_scan,
-                                               finish)
+                                               finish, lamp_deshaded)
 
 SCAN_SUITES = ("scans-procedural", "scans-supertuxkart", "scans-lace")
 BASELINES = ("raw", "classical", "constant", "suite-constant")
@@ -193,16 +193,6 @@ def relief_maps(scan: torch.Tensor, scanner: Scanner, scale: float = SCAN_RELIEF
     maps.normal = height_to_normal(scale * learned_height(maps.diffuse, scanner.settings()), scale=1.0)
     maps.diffuse = lamp_deshaded(maps.diffuse, maps.normal, scanner)
     return maps
-
-
-def lamp_deshaded(albedo: torch.Tensor, normal: torch.Tensor, scanner: Scanner) -> torch.Tensor:
-    """``albedo`` divided by the scanner lamp's cosine on ``normal`` relative to a flat sample's: the albedo
-    that, with those normals, scans as ``albedo`` does flat."""
-    from matforge.render.flash import deshade, light_and_view, surface_points
-
-    h, w = albedo.shape[-2:]
-    l_dir = light_and_view(surface_points(h, w, device=albedo.device, dtype=albedo.dtype), scanner.settings())[0]
-    return deshade(albedo, normal, l_dir, 0.05).clamp(0.0, 1.0)
 
 
 def decode_scan(scan: torch.Tensor, scanner: Scanner) -> torch.Tensor:

@@ -19,7 +19,7 @@ from matforge.materials.maps import height_to_normal
 from matforge.methods.flatbed import config as config_mod
 from matforge.methods.flatbed.config import SHIP
 from matforge.methods.flatbed.data import ScanDataset
-from matforge.methods.flatbed.estimator import build_estimator
+from matforge.methods.flatbed.estimator import albedo_from_delit, build_estimator
 from matforge.methods.flatbed.families import generate_material
 from matforge.methods.flatbed.generators import ImageGenerator
 from matforge.methods.flatbed import model_io
@@ -27,7 +27,7 @@ from matforge.methods.flatbed.infer import (DIHEDRAL, blend_weights, estimate, i
                                             tile_windows, transform_image, transform_normals)
 from matforge.methods.flatbed.model_io import (MODEL_NAME, SHIPPED_BACKLIT_MODEL, SHIPPED_LAMP_MODEL, SHIPPED_MODEL,
                                                FlatbedModel, load_model)
-from matforge.methods.flatbed.scanners import directional_scan, random_scanner
+from matforge.methods.flatbed.scanners import directional_scan, lamp_deshaded, random_scanner, told_scanner
 from matforge.methods.flatbed.train import train_command
 
 from .helpers import tiny_config, tiny_network
@@ -312,6 +312,37 @@ def test_a_lamp_above_model_is_told_the_lamp_and_turns_scans_lit_from_below(monk
     a, _ = estimate(both_sides, scan, tile=0, lamp="below")
     b, _ = estimate(both_sides, scan, tile=0)
     assert torch.equal(a.normal, b.normal)
+
+
+def test_the_albedo_is_the_scans_or_the_delit_scans_and_deshaded_by_a_told_lamp():
+    """``albedo="delit"`` is M_D's output over the opacity, ``"scan"`` the scan's own; by default a model of both
+    lamp sides gives the scan's and a lamp-above model the scan's with the told lamp's shading of its normals
+    divided out (turned with the scan when the lamp is below). ``deshaded`` without the lamp's side, or an unknown
+    source, is a one-line error."""
+    scan = torch.rand(1, 3, 32, 32)
+    both_sides = random_model(tiny_network())
+    maps, extra = estimate(both_sides, scan, tile=0, albedo="delit")
+    assert torch.equal(maps.diffuse, albedo_from_delit(extra["delit"], maps.opacity, both_sides.gamma))
+    scan_albedo = albedo_from_delit(scan, maps.opacity, both_sides.gamma)
+    assert float((maps.diffuse - scan_albedo).abs().max()) > 1e-3
+    assert torch.equal(estimate(both_sides, scan, tile=0)[0].diffuse, scan_albedo)
+    assert torch.equal(estimate(both_sides, scan, tile=0, albedo="scan")[0].diffuse, scan_albedo)
+    deshaded = estimate(both_sides, scan, tile=0, lamp="below", albedo="deshaded")[0].diffuse
+    assert torch.allclose(deshaded, lamp_deshaded(scan_albedo, maps.normal, told_scanner("below")))
+    with pytest.raises(UserError, match="--albedo deshaded .* --lamp above or --lamp below"):
+        estimate(both_sides, scan, tile=0, albedo="deshaded")
+    with pytest.raises(UserError, match="--albedo must be one of"):
+        estimate(both_sides, scan, tile=0, albedo="relit")
+
+    lamp_model = random_model(tiny_network())
+    lamp_model.configs["estimator"] = lamp_model.configs["estimator"].replace(lamp_above=True)
+    above = estimate(lamp_model, scan, tile=0, lamp="above")[0]
+    expected = lamp_deshaded(albedo_from_delit(scan, above.opacity, lamp_model.gamma), above.normal,
+                             told_scanner("above"))
+    assert torch.allclose(above.diffuse, expected)
+    below = estimate(lamp_model, scan, tile=0, lamp="below")[0]
+    turned = estimate(lamp_model, transform_image(scan, 2, False), tile=0, lamp="above")[0]
+    assert torch.allclose(below.diffuse, inverse_image(turned.diffuse, 2, False))
 
 
 def test_train_scan_lamp_above_makes_a_model_that_must_be_told_the_lamp(tiny_data, tmp_path, monkeypatch):

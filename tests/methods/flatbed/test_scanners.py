@@ -8,11 +8,11 @@ import pytest
 import torch
 
 from matforge.errors import UserError
-from matforge.materials.maps import MaterialMaps
+from matforge.materials.maps import MaterialMaps, normalize
 from matforge.methods.flatbed.scanners import (DIFFUSE_REFERENCE, LID_ALBEDO, SCANNERS, Scanner, backlit_scan,
                                                blackbody_tint, diffuse_scan, directional_scan, estimate_sharpening,
-                                               finish, front_light, hemisphere_directions, random_scanner,
-                                               simulate_scans, unsharpen)
+                                               finish, front_light, hemisphere_directions, lamp_deshaded,
+                                               random_scanner, simulate_scans, told_scanner, unsharpen)
 
 
 def _flat(albedo: float = 0.5, specular: float = 0.0, roughness: float = 0.5, opacity: float = 1.0,
@@ -242,3 +242,30 @@ def test_scanner_round_trips_through_a_dict():
         Scanner("bad", lid="grey")
     with pytest.raises(UserError):
         Scanner("bad", jpeg_quality=120)
+
+
+@pytest.mark.parametrize("scanner", [SCANNERS["cis_office"], told_scanner("above"), told_scanner("below")],
+                         ids=lambda s: s.name)
+def test_lamp_deshading_undoes_the_lamps_cosine(scanner):
+    """A Lambertian albedo of 0.4 on tilted facets scans as 0.4 · (n · l) / l_z relative to a flat sample;
+    divided by the lamp's cosine on the same normals it is 0.4 again, and on flat normals it is left alone."""
+    l_dir = normalize(torch.tensor(scanner.settings().light_direction).view(1, 3, 1, 1))
+    tilt = torch.linspace(-0.3, 0.3, 32).view(1, 1, 1, 32).expand(1, 1, 32, 32)
+    normal = normalize(torch.cat([tilt, 0.5 * tilt.transpose(-1, -2), torch.ones_like(tilt)], dim=1))
+    scanned = 0.4 * ((normal * l_dir).sum(1, keepdim=True) / l_dir[:, 2:3]).expand(1, 3, 32, 32)
+    assert float((scanned - 0.4).abs().max()) > 0.05
+    assert torch.allclose(lamp_deshaded(scanned, normal, scanner), torch.full_like(scanned, 0.4), atol=1e-5)
+    flat = torch.zeros_like(normal)
+    flat[:, 2] = 1.0
+    assert torch.allclose(lamp_deshaded(scanned, flat, scanner), scanned, atol=1e-6)
+
+
+def test_a_told_lamp_is_at_the_middle_elevation_on_its_side():
+    """``--lamp above`` is a lamp up the image (+y), ``below`` down it, both at 55° (the middle of 45°-65°);
+    another side is a one-line error."""
+    up, down = told_scanner("above").light_direction, told_scanner("below").light_direction
+    assert up[1] > 0 > down[1] and abs(up[0]) < 1e-9 and abs(down[0]) < 1e-9
+    assert math.degrees(math.asin(up[2])) == pytest.approx(55.0)
+    assert told_scanner("below").lamp_side == "below"
+    with pytest.raises(UserError, match="above or below"):
+        told_scanner("left")

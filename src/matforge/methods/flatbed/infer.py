@@ -11,7 +11,14 @@ model is given. Inference:
    augmentation), each result mapped back (normals' (N_x, N_y) included), giving a per-pixel mean and an
    uncertainty — the variance for scalar maps, 1 − |mean normal| for normals (0 when all agree) — in
    the spirit of UMat's uncertainty (``flatbed.md``);
-3. albedo: A = I_d^γ / Ô (:func:`~.estimator.albedo_from_delit`).
+3. albedo (``albedo``, :data:`ALBEDO_SOURCES`): the supplementary's is the delit scan's, A = I_d^γ / Ô
+   (:func:`~.estimator.albedo_from_delit`, ``"delit"``). The shipped M_D does not learn to delight: its output is
+   further from the true albedo than the scan itself on every opaque material of the scan suites
+   (``benchmarks/results/notes/flatbed.md``, "Session 24"). So by default (``"auto"``) the albedo is the scan's own,
+   A = I^γ / Ô (``"scan"``), and for a model that reads the shading's sign (one trained on lamps from above, told
+   the lamp) that albedo with the lamp's shading of the estimated relief divided out (``"deshaded"``: the albedo
+   which, with the estimated normals, scans as the scan does flat; the told lamp at
+   :data:`~.scanners.TOLD_LAMP_ELEVATION_DEG`, since one scan does not tell the elevation).
 
 A model trained on scans all lit from above (:attr:`~.config.TrainConfig.lamp_above`) is told where the
 scan's lamp is (``lamp``): a scan lit from below is turned by 180° before step 1 and its maps turned back
@@ -50,7 +57,7 @@ from matforge.materials.maps import MaterialMaps, normalize
 from matforge.methods.flatbed.augment import half_turn
 from matforge.methods.flatbed.estimator import NO_BACKLIT, albedo_from_delit, estimator_input
 from matforge.methods.flatbed.model_io import FlatbedModel
-from matforge.methods.flatbed.scanners import LAMP_SIDES
+from matforge.methods.flatbed.scanners import LAMP_SIDES, lamp_deshaded, told_scanner
 
 #: The 8 symmetries of the square as (quarter turns counter-clockwise, mirror left-right first).
 DIHEDRAL = tuple((k, flip) for flip in (False, True) for k in range(4))
@@ -65,6 +72,9 @@ MAP_FIELDS = ("diffuse", "specular", "roughness", "normal", "opacity", "transmit
 NEEDS_LAMP = ("this model was trained on scans lit from above (train-scan --lamp-above): say where your scanner's "
               "lamp lights the scan from, --lamp above or --lamp below (scan an embossed card once: the edges "
               "that face the lamp come out bright)")
+
+#: Where :func:`estimate`'s albedo comes from (module docstring, step 3).
+ALBEDO_SOURCES = ("auto", "delit", "scan", "deshaded")
 
 #: Default tile side of :func:`estimate` and ``matforge scan --tile`` (pixels).
 DEFAULT_TILE = 512
@@ -218,7 +228,8 @@ def _tta_estimate(model: FlatbedModel, inp: torch.Tensor, tta: bool) -> dict[str
 @torch.no_grad()
 def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile: int = DEFAULT_TILE,
              overlap: int | None = None, precision: str = "auto", progress=None,
-             backlit: torch.Tensor | None = None, lamp: str | None = None) -> tuple[MaterialMaps, dict[str, torch.Tensor]]:
+             backlit: torch.Tensor | None = None, lamp: str | None = None,
+             albedo: str = "auto") -> tuple[MaterialMaps, dict[str, torch.Tensor]]:
     """Maps and per-pixel uncertainties from a scan ``(1, 3, H, W)`` in [0, 1] (module docstring).
 
     Args:
@@ -231,7 +242,9 @@ def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile:
             (:attr:`~.model_io.FlatbedModel.takes_backlit`); None: the front scan alone.
         lamp: where the scanner's lamp lights the scan from, ``"above"`` or ``"below"`` (the scan's top or
             bottom side); needed by a model of scans lit from above (:attr:`~.model_io.FlatbedModel.lamp_above`),
-            ignored by the others, which read both sides alike.
+            ignored by the others, which read both sides alike (but ``albedo="deshaded"`` needs it).
+        albedo: :data:`ALBEDO_SOURCES` (module docstring, step 3): ``auto`` is ``deshaded`` for a model
+            trained on lamps from above and ``scan`` for the others.
 
     Returns ``(maps, extra)`` on the CPU; ``extra`` holds ``delit`` (the delighting output) and
     ``uncertainty_<map>`` for normal, specular, roughness, opacity and transmittance, each ``(1, 1, H, W)``.
@@ -243,11 +256,12 @@ def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile:
                         f"got {lamp!r}")
     if model.lamp_above and lamp is None:
         raise UserError(NEEDS_LAMP)
+    albedo = albedo_source(albedo, model, lamp)
     if model.lamp_above and lamp == "below":
         # the model knows lamps from above only: the sample turned round on the bed, then its maps turned back
         inputs = half_turn({"scan": scan} if backlit is None else {"scan": scan, "backlit": backlit})
         maps, extra = estimate(model, inputs["scan"], tta, tile=tile, overlap=overlap, precision=precision,
-                               progress=progress, lamp="above", backlit=inputs.get("backlit"))
+                               progress=progress, lamp="above", backlit=inputs.get("backlit"), albedo=albedo)
         return MaterialMaps(**half_turn({f: getattr(maps, f) for f in MAP_FIELDS})), half_turn(extra)
     device = next(model.estimator.parameters()).device
     dtype = autocast_dtype(precision, device)
@@ -294,10 +308,26 @@ def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile:
     mean = _blend(estimator, inp, grid, advance)
     extra = {"delit": delit, **{k: v for k, v in mean.items() if k.startswith("uncertainty_")}}
     # Every run's normal has z > 0, so their blended mean does too.
-    maps = MaterialMaps(diffuse=albedo_from_delit(delit, mean["opacity"], model.gamma), specular=mean["specular"],
-                        roughness=mean["roughness"], normal=normalize(mean["normal"]), opacity=mean["opacity"],
-                        transmittance=mean["transmittance"])
+    normal = normalize(mean["normal"])
+    diffuse = albedo_from_delit(delit if albedo == "delit" else scan, mean["opacity"], model.gamma)
+    if albedo == "deshaded":
+        diffuse = lamp_deshaded(diffuse, normal, told_scanner(lamp))
+    maps = MaterialMaps(diffuse=diffuse, specular=mean["specular"], roughness=mean["roughness"], normal=normal,
+                        opacity=mean["opacity"], transmittance=mean["transmittance"])
     return maps, extra
+
+
+def albedo_source(albedo: str, model: FlatbedModel, lamp: str | None) -> str:
+    """The albedo source :func:`estimate` uses for ``albedo`` (:data:`ALBEDO_SOURCES`): ``auto`` resolved for
+    ``model``; a one-line error for an unknown source or ``deshaded`` without the lamp's side."""
+    if albedo not in ALBEDO_SOURCES:
+        raise UserError(f"--albedo must be one of {', '.join(ALBEDO_SOURCES)}, got {albedo!r}")
+    if albedo == "auto":
+        return "deshaded" if model.lamp_above else "scan"
+    if albedo == "deshaded" and lamp is None:
+        raise UserError("--albedo deshaded divides the lamp's shading out: say where your scanner's lamp lights the "
+                        "scan from, --lamp above or --lamp below")
+    return albedo
 
 
 # ---------------------------------------------------------------------------------------------

@@ -211,6 +211,30 @@ def lamp_side(azimuth_deg: float) -> str:
     return "below" if 180.0 < azimuth_deg % 360.0 < 360.0 else "above"
 
 
+#: The lamp elevation assumed when a scan's scanner is known only by its lamp's side (``matforge scan --lamp``):
+#: the middle of common scanners' 45°-65°, which one scan does not tell.
+TOLD_LAMP_ELEVATION_DEG = 55.0
+
+
+def told_scanner(side: str) -> Scanner:
+    """The scanner of a scan told only its lamp's side (:data:`LAMP_SIDES`): a directional lamp at
+    :data:`TOLD_LAMP_ELEVATION_DEG` straight up or down the image."""
+    if side not in LAMP_SIDES:
+        raise UserError(f"the lamp's side must be {' or '.join(LAMP_SIDES)}, got {side!r}")
+    return Scanner(f"told_{side}", elevation_deg=TOLD_LAMP_ELEVATION_DEG, azimuth_deg=90.0 if side == "above" else 270.0)
+
+
+def lamp_deshaded(albedo: torch.Tensor, normal: torch.Tensor, scanner: Scanner) -> torch.Tensor:
+    """``albedo`` (linear, ``(B, 3, H, W)``) divided by the scanner lamp's cosine on ``normal`` relative to a flat
+    sample's (its central direction; floored at 0.05): the albedo that, with those normals, scans as ``albedo``
+    does flat."""
+    from matforge.render.flash import deshade, light_and_view, surface_points
+
+    h, w = albedo.shape[-2:]
+    l_dir = light_and_view(surface_points(h, w, device=albedo.device, dtype=albedo.dtype), scanner.settings())[0]
+    return deshade(albedo, normal, l_dir, 0.05).clamp(0.0, 1.0)
+
+
 #: Named scanner models spanning the variations of the text (lamp 45°-65° ahead of or behind the sensor),
 #: with the lamps, glass, lids and processing of common office, photo and portable scanners.
 SCANNERS: dict[str, Scanner] = {

@@ -1,0 +1,59 @@
+"""Probe: where should a flatbed model's albedo come from?
+
+For every case of a scan suite, one run of a flatbed model (the shipped one for a scan alone, for a told lamp
+or for back-lit scans, or ``--model``), then its albedo from each source of
+:data:`matforge.methods.flatbed.infer.ALBEDO_SOURCES`, all with that run's opacity and normals: the delighting
+network's output (``delit``, the supplementary's), the scan itself (``scan``) and the scan with the told lamp's
+shading of the estimated relief divided out (``deshaded``); beside them the raw scan (the bench's ``raw``
+baseline) and, as an oracle, the scan deshaded with the case's true lamp elevation. Scored as ``matforge bench``
+scores albedo (linear RMSE over the opaque part after one least-squares gain).
+
+    .venv/bin/python benchmarks/probe_scan_albedo_source.py --suite scans-supertuxkart --kind lamp
+    .venv/bin/python benchmarks/probe_scan_albedo_source.py --suite scans-procedural --kind ship
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import statistics
+
+import torch
+
+from matforge.eval.scans import raw_albedo, scan_errors, scan_suite
+from matforge.methods.flatbed.estimator import albedo_from_delit
+from matforge.methods.flatbed.infer import estimate
+from matforge.methods.flatbed.model_io import load_model
+from matforge.methods.flatbed.scanners import lamp_deshaded
+
+from _suite_args import scan_suite_parser  # noqa: E402  (beside this script)
+
+
+def main() -> None:
+    ap = scan_suite_parser(__doc__)
+    ap.add_argument("--kind", default="lamp", choices=["ship", "lamp", "backlit"],
+                    help="the shipped model for a scan alone, for a told lamp, or for back-lit scans (given them)")
+    ap.add_argument("--model", default=None, help="a model.safetensors instead of the shipped one of --kind")
+    a = ap.parse_args()
+    torch.set_num_threads(1)
+    model = load_model(a.model, backlit=a.kind == "backlit", lamp=a.kind == "lamp")
+    rows = []
+    for c in scan_suite(a.suite, size=a.size):
+        backlit = c.backlit if a.kind == "backlit" else None
+        maps, extra = estimate(model, c.scan, lamp=c.scanner.lamp_side, backlit=backlit, albedo="delit")
+
+        def error(diffuse: torch.Tensor, maps=maps, c=c) -> float:
+            return scan_errors(dataclasses.replace(maps, diffuse=diffuse), c.maps)["albedo_rmse"]
+
+        scan_albedo = albedo_from_delit(c.scan, maps.opacity, model.gamma)
+        row = {"raw": error(raw_albedo(c.scan)), "delit": error(maps.diffuse), "scan": error(scan_albedo)}
+        row["deshaded"] = error(estimate(model, c.scan, lamp=c.scanner.lamp_side, backlit=backlit,
+                                         albedo="deshaded")[0].diffuse)
+        row["deshaded, true elevation"] = error(lamp_deshaded(scan_albedo, maps.normal, c.scanner))
+        rows.append(row)
+        print(f"{c.name:44s} " + "  ".join(f"{k} {v:.4f}" for k, v in row.items()), flush=True)
+    mean = {k: statistics.mean(r[k] for r in rows) for k in rows[0]}
+    print("mean" + " " * 41 + "  ".join(f"{k} {v:.4f} ({100 * (v / mean['raw'] - 1):+.1f}%)" for k, v in mean.items()))
+
+
+if __name__ == "__main__":
+    main()
