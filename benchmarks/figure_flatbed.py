@@ -1,6 +1,6 @@
 """The README's flatbed figure: a material no training run drew, scanned, delit, estimated and relit.
 
-    .venv/bin/python benchmarks/figure_flatbed.py --lamp [--model PATH] [--family leather] [-o docs/images/flatbed_unseen.png]
+    .venv/bin/python benchmarks/figure_flatbed.py --lamp --size 128 [--model PATH] [--family leather] [-o docs/images/flatbed_unseen.png]
 
 Rows: the truth, then the estimate (of the shipped model for a scan alone, or with ``--lamp`` of the one for a
 told lamp, told the scanner's side). Columns: the scan (the named scanner ``--scanner``), the delighting

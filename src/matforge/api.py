@@ -80,7 +80,7 @@ def export(maps: MaterialMaps, out: str | os.PathLike, formats=("png",), **optio
 
 def scan(image: str | os.PathLike | torch.Tensor, model: str | os.PathLike | None = None, *,
          backlit: str | os.PathLike | torch.Tensor | None = None, tta: bool = True,
-         tile: int | None = None, lamp: str | None = None) -> MaterialMaps:
+         tile: int | None = None, lamp: str | None = None, albedo: str = "auto") -> MaterialMaps:
     """The flatbed 2025 estimate (maps with opacity and transmittance) of a flatbed scan.
 
     Args:
@@ -93,6 +93,8 @@ def scan(image: str | os.PathLike | torch.Tensor, model: str | os.PathLike | Non
         tile: tile side for large scans (default: the estimator's).
         lamp: ``"above"`` or ``"below"``, where the scanner's lamp lights the scan from, for a model trained on
             scans lit from above (``train-scan --lamp-above``).
+        albedo: where the albedo comes from (``auto``, ``scan``, ``deshaded`` or ``delit``, the supplementary's;
+            :data:`matforge.methods.flatbed.infer.ALBEDO_SOURCES`).
     """
     from matforge.methods.flatbed.infer import DEFAULT_TILE, estimate, read_scan
     from matforge.methods.flatbed.model_io import load_model
@@ -103,7 +105,7 @@ def scan(image: str | os.PathLike | torch.Tensor, model: str | os.PathLike | Non
     if backlit is not None and not isinstance(backlit, torch.Tensor):
         backlit, _ = read_scan(backlit, flatbed.gamma)
     maps, _ = estimate(flatbed, image, tta=tta, tile=DEFAULT_TILE if tile is None else tile, backlit=backlit,
-                       lamp=lamp)
+                       lamp=lamp, albedo=albedo)
     return maps
 
 
