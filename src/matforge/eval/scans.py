@@ -33,7 +33,8 @@ Baselines (:data:`BASELINES`), each what a user could do without a learned model
 - ``relief``: the raw baseline with the normals of the photo capture's learned relief prior, given the scanner's
   lamp as its light direction (an oracle, as for ``classical``) and its height times
   :data:`SCAN_RELIEF_SCALE`, and the raw albedo divided by the lamp's shading on those normals
-  (:func:`~matforge.methods.flatbed.scanners.lamp_deshaded`): what shape from shading learned on flash photos makes of a scan;
+  (:func:`~matforge.methods.flatbed.scanners.lamp_deshaded`): what shape from shading learned on flash photos
+  makes of a scan;
 - ``classical-backlit``: ``classical`` with the opacity read off the back-lit scan,
   O = 1 − b / b_empty (luminance, decoded with the scanner's tone curve; b_empty the scanner's empty bed,
   an oracle exposure): exact for holes and opaque material, low where light passes through the material;

@@ -221,7 +221,8 @@ def told_scanner(side: str) -> Scanner:
     :data:`TOLD_LAMP_ELEVATION_DEG` straight up or down the image."""
     if side not in LAMP_SIDES:
         raise UserError(f"the lamp's side must be {' or '.join(LAMP_SIDES)}, got {side!r}")
-    return Scanner(f"told_{side}", elevation_deg=TOLD_LAMP_ELEVATION_DEG, azimuth_deg=90.0 if side == "above" else 270.0)
+    return Scanner(f"told_{side}", elevation_deg=TOLD_LAMP_ELEVATION_DEG,
+                   azimuth_deg=90.0 if side == "above" else 270.0)
 
 
 def lamp_deshaded(albedo: torch.Tensor, normal: torch.Tensor, scanner: Scanner) -> torch.Tensor:
