@@ -93,3 +93,17 @@ def config_fields(assignments: list[str] | str | None) -> dict:
 def set_stem(assignments: list[str] | None) -> str:
     """The part of a record's file name that names the ``--set`` options ("" for none)."""
     return "".join("_" + a.replace("=", "_").replace(",", "+") for a in assignments or [])
+
+
+def print_case_row(name: str, row: dict[str, float]) -> None:
+    """One case's line of a scan probe: its name, then each column's value."""
+    print(f"{name:44s} " + "  ".join(f"{k} {v:.4f}" for k, v in row.items()), flush=True)
+
+
+def print_mean_row(rows: list[dict[str, float]], reference: str = "raw") -> None:
+    """The suite's mean line of a scan probe: each column's mean and its change against ``reference``'s."""
+    import statistics
+
+    mean = {k: statistics.mean(r[k] for r in rows) for k in rows[0]}
+    print("mean" + " " * 41 + "  ".join(f"{k} {v:.4f} ({100 * (v / mean[reference] - 1):+.1f}%)"
+                                       for k, v in mean.items()))

@@ -15,17 +15,15 @@ scores albedo (linear RMSE over the opaque part after one least-squares gain).
 from __future__ import annotations
 
 import dataclasses
-import statistics
-
 import torch
 
 from matforge.eval.scans import raw_albedo, scan_errors, scan_suite
 from matforge.methods.flatbed.estimator import albedo_from_delit
 from matforge.methods.flatbed.infer import estimate
 from matforge.methods.flatbed.model_io import load_model
-from matforge.methods.flatbed.scanners import lamp_deshaded
+from matforge.methods.flatbed.scanners import lamp_deshaded, told_scanner
 
-from _suite_args import scan_suite_parser  # noqa: E402  (beside this script)
+from _suite_args import print_case_row, print_mean_row, scan_suite_parser  # noqa: E402  (beside this script)
 
 
 def main() -> None:
@@ -39,20 +37,18 @@ def main() -> None:
     rows = []
     for c in scan_suite(a.suite, size=a.size):
         backlit = c.backlit if a.kind == "backlit" else None
-        maps, extra = estimate(model, c.scan, lamp=c.scanner.lamp_side, backlit=backlit, albedo="delit")
+        maps, _ = estimate(model, c.scan, lamp=c.scanner.lamp_side, backlit=backlit, albedo="delit")
 
         def error(diffuse: torch.Tensor, maps=maps, c=c) -> float:
             return scan_errors(dataclasses.replace(maps, diffuse=diffuse), c.maps)["albedo_rmse"]
 
         scan_albedo = albedo_from_delit(c.scan, maps.opacity, model.gamma)
         row = {"raw": error(raw_albedo(c.scan)), "delit": error(maps.diffuse), "scan": error(scan_albedo)}
-        row["deshaded"] = error(estimate(model, c.scan, lamp=c.scanner.lamp_side, backlit=backlit,
-                                         albedo="deshaded")[0].diffuse)
+        row["deshaded"] = error(lamp_deshaded(scan_albedo, maps.normal, told_scanner(c.scanner.lamp_side)))
         row["deshaded, true elevation"] = error(lamp_deshaded(scan_albedo, maps.normal, c.scanner))
         rows.append(row)
-        print(f"{c.name:44s} " + "  ".join(f"{k} {v:.4f}" for k, v in row.items()), flush=True)
-    mean = {k: statistics.mean(r[k] for r in rows) for k in rows[0]}
-    print("mean" + " " * 41 + "  ".join(f"{k} {v:.4f} ({100 * (v / mean['raw'] - 1):+.1f}%)" for k, v in mean.items()))
+        print_case_row(c.name, row)
+    print_mean_row(rows)
 
 
 if __name__ == "__main__":

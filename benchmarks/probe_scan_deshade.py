@@ -14,15 +14,13 @@ albedo 40% below the raw scan's.
 from __future__ import annotations
 
 import dataclasses
-import statistics
-
 import torch
 
 from matforge.eval.scans import lamp_deshaded, raw_maps, scan_errors, scan_suite
 from matforge.materials.maps import height_to_normal
 from matforge.methods.relief.infer import learned_height
 
-from _suite_args import scan_suite_parser  # noqa: E402  (beside this script)
+from _suite_args import print_case_row, print_mean_row, scan_suite_parser  # noqa: E402  (beside this script)
 
 
 def main() -> None:
@@ -46,9 +44,8 @@ def main() -> None:
             row[f"prior x{k:g}"] = albedo_error(lamp_deshaded(raw, height_to_normal(k * z, scale=1.0), c.scanner))
         row["true normal"] = albedo_error(lamp_deshaded(raw, c.maps.normal, c.scanner))
         rows.append(row)
-        print(f"{c.name:44s} " + "  ".join(f"{k} {v:.4f}" for k, v in row.items()), flush=True)
-    mean = {k: statistics.mean(r[k] for r in rows) for k in rows[0]}
-    print("mean" + " " * 41 + "  ".join(f"{k} {v:.4f} ({100 * (v / mean['raw'] - 1):+.1f}%)" for k, v in mean.items()))
+        print_case_row(c.name, row)
+    print_mean_row(rows)
 
 
 if __name__ == "__main__":
