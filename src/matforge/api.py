@@ -80,7 +80,8 @@ def export(maps: MaterialMaps, out: str | os.PathLike, formats=("png",), **optio
 
 def scan(image: str | os.PathLike | torch.Tensor, model: str | os.PathLike | None = None, *,
          backlit: str | os.PathLike | torch.Tensor | None = None, tta: bool = True,
-         tile: int | None = None, lamp: str | None = None, albedo: str = "auto") -> MaterialMaps:
+         tile: int | None = None, lamp: str | None = None, albedo: str = "auto",
+         calibration: str | os.PathLike | None = None) -> MaterialMaps:
     """The flatbed 2025 estimate (maps with opacity and transmittance) of a flatbed scan.
 
     Args:
@@ -95,17 +96,26 @@ def scan(image: str | os.PathLike | torch.Tensor, model: str | os.PathLike | Non
             scans lit from above (``train-scan --lamp-above``).
         albedo: where the albedo comes from (``auto``, ``scan``, ``deshaded`` or ``delit``, the supplementary's;
             :data:`matforge.methods.flatbed.infer.ALBEDO_SOURCES`).
+        calibration: the scanner's calibration from ``matforge calibrate-scanner`` (its folder or
+            ``calibration.json``): its sharpening is undone on both scans before the model, and an albedo from
+            the scan goes through its tone curves and white balance.
     """
     from matforge.methods.flatbed.infer import DEFAULT_TILE, estimate, read_scan
     from matforge.methods.flatbed.model_io import load_model
+    from matforge.methods.flatbed.scanners import unsharpen
+    from matforge.pipeline import load_scanner_calibration
 
     flatbed = load_model(model, backlit=backlit is not None, lamp=lamp is not None)
     if not isinstance(image, torch.Tensor):
         image, _ = read_scan(image, flatbed.gamma)
     if backlit is not None and not isinstance(backlit, torch.Tensor):
         backlit, _ = read_scan(backlit, flatbed.gamma)
+    cal = None if calibration is None else load_scanner_calibration(calibration)
+    if cal is not None:
+        image = unsharpen(image, cal.sharpen)
+        backlit = None if backlit is None else unsharpen(backlit, cal.sharpen)
     maps, _ = estimate(flatbed, image, tta=tta, tile=DEFAULT_TILE if tile is None else tile, backlit=backlit,
-                       lamp=lamp, albedo=albedo)
+                       lamp=lamp, albedo=albedo, calibration=cal)
     return maps
 
 

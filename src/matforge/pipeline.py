@@ -454,7 +454,8 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
                  *, backlit_path: str | os.PathLike | None = None, tta: bool = True, tile: int | None = None, precision: str = "auto",
                  formats: tuple[str, ...] = ("png",), bits: int = 16, normal_convention: str = "opengl",
                  device: str = "auto", force: bool = False, progress: bool = False,
-                 unsharpen: float | str = 0.0, lamp: str | None = None, albedo: str = "auto") -> Path:
+                 unsharpen: float | str = 0.0, lamp: str | None = None, albedo: str = "auto",
+                 calibration: str | os.PathLike | None = None) -> Path:
     """``matforge scan``: estimate albedo, normal, specular, roughness, opacity and transmittance from a scan.
 
     Args:
@@ -482,6 +483,10 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
             scan divided by the opacity, and for a model trained on lamps from above also by the told lamp's
             shading of the estimated relief; ``delit``: the delighting network's output, the supplementary's).
             The manifest records what was asked (``albedo``) and what was used (``albedo_source``).
+        calibration: a scanner calibration from ``matforge calibrate-scanner`` (its folder or ``calibration.json``):
+            its sharpening is undone before the model (so ``unsharpen`` must be left at 0) and an albedo from the
+            scan is linearised by its tone curves, white balance included
+            (:meth:`~matforge.methods.flatbed.calibration.ScannerCalibration.linearise`); the manifest records it.
 
     Returns ``out_dir``.
     """
@@ -506,8 +511,13 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
     path = resolve_model_path(model_path, backlit=backlit_path is not None, lamp=lamp is not None)
     model = load_model(path, dev)
     source = albedo_source(albedo, model, lamp)
+    cal = None
+    if calibration is not None:
+        if unsharpen != 0.0:
+            raise UserError("--calibration undoes the sharpening it measured: leave --unsharpen out")
+        cal = load_scanner_calibration(calibration)
     scan, info = read_scan(scan_path, model.gamma)
-    amount = estimate_sharpening(scan) if unsharpen == "auto" else unsharpen
+    amount = cal.sharpen if cal is not None else estimate_sharpening(scan) if unsharpen == "auto" else unsharpen
     scan = undo_sharpening(scan, amount)
     backlit = None
     if backlit_path is not None:
@@ -523,7 +533,7 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
         info = {**info, "backlit": backlit_info}
     with stage_progress(progress, "scan") as bar:
         maps, extra = estimate(model, scan, tta=tta, tile=tile, precision=precision, progress=bar, backlit=backlit,
-                               lamp=lamp, albedo=source)
+                               lamp=lamp, albedo=source, calibration=cal)
     stage = outdir.begin(out, force)
     aux = []
     for name, t in extra.items():
@@ -543,12 +553,48 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
                config={"model": model_record, "tta": tta, "tile": tile, "precision": precision,
                        "backlit": backlit is not None, "unsharpen": unsharpen, "unsharpen_amount": amount,
                        "lamp": lamp, "lamp_above_model": model.lamp_above, "albedo": albedo, "albedo_source": source,
+                       "calibration": None if cal is None else {"path": str(calibration), **cal.to_dict()},
                        "device": str(dev), "estimator": model.configs["estimator"].to_dict()["network"]},
                extra={"scan": info, "auxiliary": aux}, overwrite=True)
     finish_result(stage, maps, config={"model": model_record, "tta": tta, "tile": tile, "precision": precision},
                   title="matforge scan")
     outdir.commit(stage, out)
     return out
+
+
+CALIBRATION_FILE = "calibration.json"
+
+
+def calibrate_scanner_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, *,
+                              densities: tuple[float, ...] | None = None, force: bool = False) -> Path:
+    """``matforge calibrate-scanner``: a scanner's tone curves, white balance and sharpening from its scan of a grey
+    scale (:mod:`matforge.methods.flatbed.calibration`), written to ``out_dir`` as ``calibration.json`` (for
+    ``matforge scan --calibration``) and ``curves.png``. ``densities``: the steps' optical densities, lightest
+    first (default: a Kodak Q-13 / Q-14's nominal ones). Returns ``out_dir``."""
+    from matforge.io.images import read_image
+    from matforge.methods.flatbed.calibration import (GREY_SCALE_DENSITIES, calibrate, curves_plot,
+                                                      save_calibration)
+
+    out = Path(out_dir)
+    outdir.check_target(out, force)
+    image, info = read_image(scan_path, min_side=16)
+    if info["format"] == "jpeg":
+        raise UserError(f"{scan_path} is a JPEG: its ringing at the steps' edges reads as sharpening; scan the grey "
+                        "scale again to PNG or TIFF (with the same scanner settings as your material scans)")
+    scan = torch.from_numpy(image).permute(2, 0, 1).unsqueeze(0).contiguous()
+    calibration = calibrate(scan, GREY_SCALE_DENSITIES if densities is None else tuple(densities))
+    stage = outdir.begin(out, force)
+    save_calibration(calibration, stage / CALIBRATION_FILE)
+    curves_plot(calibration, stage / "curves.png")
+    return outdir.commit(stage, out)
+
+
+def load_scanner_calibration(path: str | os.PathLike):
+    """A calibration from ``matforge calibrate-scanner``: its folder or its ``calibration.json``."""
+    from matforge.methods.flatbed.calibration import load_calibration
+
+    path = Path(path)
+    return load_calibration(path / CALIBRATION_FILE if path.is_dir() else path)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -152,3 +152,61 @@ def test_train_scan_and_its_hidden_old_name():
     for name in ("train-scan", "train-flatbed"):
         r = invoke(name, "--help")
         assert r.exit_code == 0 and "ship" in r.output
+
+
+@pytest.fixture(scope="module")
+def grey_scale(tmp_path_factory):
+    """A lossless scan of the grey scale by the scanner that scanned ``lace``."""
+    from matforge.methods.flatbed.calibration import grey_scale_maps
+
+    scanner = random_scanner(torch.Generator().manual_seed(HELD_OUT_SEED + 7)).replace(jpeg_quality=0)
+    scan = directional_scan(grey_scale_maps(48, 640), scanner, gen=torch.Generator().manual_seed(1))
+    path = tmp_path_factory.mktemp("grey") / "grey.png"
+    write_png(path, scan[0], bits=16)
+    return path, scanner
+
+
+def test_calibrate_scanner_then_scan_with_it(tmp_path, lace, grey_scale):
+    """``calibrate-scanner`` writes the calibration and its curves' plot and prints its summary; ``scan
+    --calibration`` (its folder) undoes the sharpening it measured and records it in the manifest; the albedo
+    differs from the uncalibrated scan's."""
+    cal_dir = tmp_path / "scanner"
+    r = invoke("calibrate-scanner", grey_scale[0], "-o", cal_dir)
+    assert r.exit_code == 0, r.output
+    assert "tone curve" in r.output and "sharpening" in r.output
+    assert (cal_dir / "calibration.json").is_file() and (cal_dir / "curves.png").is_file()
+    out = tmp_path / "calibrated"
+    r = invoke("scan", lace[0], "-o", out, "--no-tta", "--calibration", cal_dir)
+    assert r.exit_code == 0, r.output
+    config = json.loads((out / "manifest.json").read_text())["config"]
+    saved = json.loads((cal_dir / "calibration.json").read_text())
+    assert config["calibration"]["encoded"] == saved["encoded"]
+    assert config["unsharpen_amount"] == saved["sharpen"]
+    plain = tmp_path / "plain"
+    assert invoke("scan", lace[0], "-o", plain, "--no-tta").exit_code == 0
+    a, _ = read_image(out / "diffuse.png")
+    b, _ = read_image(plain / "diffuse.png")
+    assert abs(a - b).mean() > 1e-3
+
+
+def test_calibration_bad_input_is_one_line(tmp_path, lace, grey_scale):
+    """A JPEG grey scale, a material scan given as a grey scale, bad --densities, an existing calibration without
+    --force, a missing or foreign calibration, and --calibration with --unsharpen: one line, exit code 2."""
+    import cv2
+
+    jpeg = tmp_path / "grey.jpg"
+    image, _ = read_image(grey_scale[0])
+    cv2.imwrite(str(jpeg), (image[..., ::-1] * 255).astype("uint8"))
+    assert_one_line_error(invoke("calibrate-scanner", jpeg, "-o", tmp_path / "a"), "JPEG", "PNG or TIFF")
+    assert_one_line_error(invoke("calibrate-scanner", lace[0], "-o", tmp_path / "b"), "crop")
+    assert_one_line_error(invoke("calibrate-scanner", grey_scale[0], "-o", tmp_path / "c", "--densities", "0.1,x"),
+                          "--densities")
+    done = tmp_path / "done"
+    assert invoke("calibrate-scanner", grey_scale[0], "-o", done).exit_code == 0
+    assert_one_line_error(invoke("calibrate-scanner", grey_scale[0], "-o", done), "--force")
+    assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "d", "--calibration", tmp_path / "none.json"),
+                          "not found")
+    assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "e", "--calibration", lace[0]),
+                          "not a scanner calibration")
+    assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "f", "--calibration", done, "--unsharpen", "0.5"),
+                          "--unsharpen")

@@ -429,6 +429,10 @@ def scan(
                                             "and with a model for a told lamp also by the lamp's shading of the "
                                             "estimated relief: deshaded), scan, deshaded (needs --lamp) or delit "
                                             "(the delighting network's output, as in flatbed 2025)."),
+    calibration: Optional[Path] = typer.Option(None, help="Your scanner's calibration from `matforge "
+                                                          "calibrate-scanner` (its folder or calibration.json): "
+                                                          "undoes the sharpening it measured and takes the albedo "
+                                                          "through its tone curves and white balance."),
     bits: Bits = 16,
     normal: Normal = "opengl",
     device: Device = "auto",
@@ -439,8 +443,39 @@ def scan(
 
     scan_command(scan_path, out, model, backlit_path=backlit, tta=tta, tile=tile, precision=precision, formats=_formats(formats),
                  bits=bits, normal_convention=normal, device=device, force=force, progress=True,
-                 unsharpen=unsharpen, lamp=lamp, albedo=albedo)
+                 unsharpen=unsharpen, lamp=lamp, albedo=albedo, calibration=calibration)
     typer.echo(f"wrote {out}")
+
+
+@_command("calibrate-scanner")
+def calibrate_scanner(
+    scan_path: Path = typer.Argument(..., help="Your scanner's scan of a grey scale (PNG or TIFF, not JPEG), cropped "
+                                               "to its steps, the steps side by side along the width."),
+    out: OutDir = ...,
+    densities: Optional[str] = typer.Option(None, help="The steps' optical densities, comma-separated, lightest "
+                                                       "first (your target's measured ones); default: a Kodak "
+                                                       "Q-13 / Q-14's nominal 0.05, 0.15, ..., 1.95."),
+    force: Force = False,
+) -> None:
+    """A scanner's tone curves, white balance and sharpening from its scan of a grey scale, for `matforge scan
+    --calibration` (scan the grey scale with the settings of your material scans, auto levels off)."""
+    from matforge.methods.flatbed.calibration import load_calibration
+    from matforge.pipeline import CALIBRATION_FILE, calibrate_scanner_command
+
+    steps = None
+    if densities is not None:
+        try:
+            steps = tuple(float(v) for v in densities.split(","))
+        except ValueError:
+            _fail(f"--densities must be numbers separated by commas, got {densities!r}")
+    calibrate_scanner_command(scan_path, out, densities=steps, force=force)
+    cal = load_calibration(out / CALIBRATION_FILE)
+    s = cal.summary()
+    typer.echo(f"tone curve γ R {s['gamma_r']:.2f} G {s['gamma_g']:.2f} B {s['gamma_b']:.2f}; white balance at mid "
+               f"grey R x{s['white_balance_r']:.3f} G x{s['white_balance_g']:.3f} B x{s['white_balance_b']:.3f}; "
+               f"sharpening {s['sharpen']:.2f} (radius 1 px); blur σ {s['blur_sigma']:.2f} px (not undone); "
+               f"{len(cal.reflectance)} steps used")
+    typer.echo(f"wrote {out}/{CALIBRATION_FILE} and {out}/curves.png")
 
 
 def _texture_set_folder(texture_set: str | None) -> Path | None:

@@ -162,7 +162,12 @@ def albedo_from_delit(delit: torch.Tensor, opacity: torch.Tensor, gamma: float) 
     the fill only ever lowers the division's albedo: where the division is darker than the surroundings
     (holes over a black lid), O · A stays what the scan shows. Clamped to [0, 1].
     """
-    linear = delit.clamp(0.0, 1.0) ** gamma
+    return albedo_over_opacity(delit.clamp(0.0, 1.0) ** gamma, opacity)
+
+
+def albedo_over_opacity(linear: torch.Tensor, opacity: torch.Tensor) -> torch.Tensor:
+    """:func:`albedo_from_delit`'s A = linear / Ô with the fill where the opacity is low, for an image that is
+    already linear (a scan linearised by a scanner calibration, :mod:`~.calibration`)."""
     direct = (linear / opacity.clamp_min(MIN_OPACITY)).clamp(0.0, 1.0)
     step = max(1, round((opacity.numel() / 2 ** 20) ** 0.5))    # torch.quantile takes at most 2^24 values
     trusted = opacity[..., ::step, ::step].flatten(1).quantile(0.9, dim=1).clamp(2 * MIN_OPACITY, TRUSTED_OPACITY)

@@ -18,7 +18,9 @@ model is given. Inference:
    A = I^γ / Ô (``"scan"``), and for a model that reads the shading's sign (one trained on lamps from above, told
    the lamp) that albedo with the lamp's shading of the estimated relief divided out (``"deshaded"``: the albedo
    which, with the estimated normals, scans as the scan does flat; the told lamp at
-   :data:`~.scanners.TOLD_LAMP_ELEVATION_DEG`, since one scan does not tell the elevation).
+   :data:`~.scanners.TOLD_LAMP_ELEVATION_DEG`, since one scan does not tell the elevation). With a scanner
+   calibration (:mod:`~.calibration`, ``matforge calibrate-scanner``) the scan is linearised by the scanner's
+   own tone curves and white balance instead of the reference γ.
 
 A model trained on scans all lit from above (:attr:`~.config.TrainConfig.lamp_above`) is told where the
 scan's lamp is (``lamp``): a scan lit from below is turned by 180° before step 1 and its maps turned back
@@ -55,7 +57,8 @@ from matforge.errors import UserError
 from matforge.io.images import read_image
 from matforge.materials.maps import MaterialMaps, normalize
 from matforge.methods.flatbed.augment import half_turn
-from matforge.methods.flatbed.estimator import NO_BACKLIT, albedo_from_delit, estimator_input
+from matforge.methods.flatbed.calibration import ScannerCalibration
+from matforge.methods.flatbed.estimator import NO_BACKLIT, albedo_from_delit, albedo_over_opacity, estimator_input
 from matforge.methods.flatbed.model_io import FlatbedModel
 from matforge.methods.flatbed.scanners import LAMP_SIDES, lamp_deshaded, told_scanner
 
@@ -229,7 +232,8 @@ def _tta_estimate(model: FlatbedModel, inp: torch.Tensor, tta: bool) -> dict[str
 def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile: int = DEFAULT_TILE,
              overlap: int | None = None, precision: str = "auto", progress=None,
              backlit: torch.Tensor | None = None, lamp: str | None = None,
-             albedo: str = "auto") -> tuple[MaterialMaps, dict[str, torch.Tensor]]:
+             albedo: str = "auto", calibration: ScannerCalibration | None = None
+             ) -> tuple[MaterialMaps, dict[str, torch.Tensor]]:
     """Maps and per-pixel uncertainties from a scan ``(1, 3, H, W)`` in [0, 1] (module docstring).
 
     Args:
@@ -245,6 +249,10 @@ def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile:
             ignored by the others, which read both sides alike (but ``albedo="deshaded"`` needs it).
         albedo: :data:`ALBEDO_SOURCES` (module docstring, step 3): ``auto`` is ``deshaded`` for a model
             trained on lamps from above and ``scan`` for the others.
+        calibration: the scanner's :class:`~.calibration.ScannerCalibration`: an albedo from the scan (``scan``,
+            ``deshaded``) is then the scan linearised by its tone curves (white balance included) instead of
+            decoded with the reference γ. ``scan`` must already have the calibration's sharpening undone
+            (:func:`~.scanners.unsharpen`); the networks see it as given.
 
     Returns ``(maps, extra)`` on the CPU; ``extra`` holds ``delit`` (the delighting output) and
     ``uncertainty_<map>`` for normal, specular, roughness, opacity and transmittance, each ``(1, 1, H, W)``.
@@ -261,7 +269,8 @@ def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile:
         # the model knows lamps from above only: the sample turned round on the bed, then its maps turned back
         inputs = half_turn({"scan": scan} if backlit is None else {"scan": scan, "backlit": backlit})
         maps, extra = estimate(model, inputs["scan"], tta, tile=tile, overlap=overlap, precision=precision,
-                               progress=progress, lamp="above", backlit=inputs.get("backlit"), albedo=albedo)
+                               progress=progress, lamp="above", backlit=inputs.get("backlit"), albedo=albedo,
+                               calibration=calibration)
         return MaterialMaps(**half_turn({f: getattr(maps, f) for f in MAP_FIELDS})), half_turn(extra)
     device = next(model.estimator.parameters()).device
     dtype = autocast_dtype(precision, device)
@@ -309,7 +318,12 @@ def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile:
     extra = {"delit": delit, **{k: v for k, v in mean.items() if k.startswith("uncertainty_")}}
     # Every run's normal has z > 0, so their blended mean does too.
     normal = normalize(mean["normal"])
-    diffuse = albedo_from_delit(delit if albedo == "delit" else scan, mean["opacity"], model.gamma)
+    if albedo == "delit":
+        diffuse = albedo_from_delit(delit, mean["opacity"], model.gamma)
+    elif calibration is not None:
+        diffuse = albedo_over_opacity(calibration.linearise(scan), mean["opacity"])
+    else:
+        diffuse = albedo_from_delit(scan, mean["opacity"], model.gamma)
     if albedo == "deshaded":
         diffuse = lamp_deshaded(diffuse, normal, told_scanner(lamp))
     maps = MaterialMaps(diffuse=diffuse, specular=mean["specular"], roughness=mean["roughness"], normal=normal,

@@ -1,0 +1,381 @@
+"""Calibrating a scanner from a scanned grey scale: its tone curve, white balance and sharpening.
+
+A scanner's file is not the light it measured. Its software applies a tone curve, leaves a white-balance
+cast and sharpens (``scanners.py``, "Processing"); on the scan suites those three are a larger part of the raw
+scan's albedo error than the shading (``benchmarks/probe_scan_albedo_budget.py``), and none can be read off a
+scan of an unknown material: a warmer scan of a grey cloth looks like a scan of a beige one. Digitisation
+practice (FADGI, ISO 19264-1) measures them instead, once per scanner setting, on a scanned target of known
+reflectances. This module does it with the commonest such target, a grey scale of steps of known optical
+density (the Kodak Q-13 / Q-14 layout by default: :data:`GREY_SCALE_DENSITIES`):
+
+- **Tone curve and white balance.** The mean of each step's central half, per channel, against the step's
+  reflectance 10^−D gives each channel's curve from encoded value to reflectance at the steps; between them it
+  is interpolated linearly in log-log coordinates (a power law, exact for a γ curve, between each pair of
+  steps) and extended beyond the end steps with the slope of the end three. The grey steps are neutral, so a
+  channel's curve undoes its cast too, and the reflectance comes out absolute (the target's, not up to a gain).
+- **Sharpening.** Along the steps' row-averaged profile, the scanner's unsharp mask (radius 1 px, as
+  ``matforge scan --unsharpen`` undoes it) adds a · (q − G₁ q) to the encoded profile q of the blurred steps.
+  For each optical blur σ on a grid, q is the fitted curve applied to the steps blurred by σ, and the amount a
+  that best explains the profile's detail is a least-squares ratio; the pair with the smallest residual is
+  kept. The blur is reported, not undone (deblurring amplifies the noise), and the steps' edges are located in
+  the scan itself, so that a hand-cropped strip need not be cut exactly at its first step.
+
+:func:`calibrate` fits a :class:`ScannerCalibration` from the strip's scan (cropped to its steps, steps side by
+side along the image's width, either end first); :meth:`ScannerCalibration.linearise` maps a scan of the same
+scanner with the same settings to reflectance, after :func:`~.scanners.unsharpen` with the calibration's
+amount. Software that adapts its curve to each scan (auto levels, auto exposure) makes any calibration
+meaningless: switch it off, as for any colour-managed scanning. :func:`grey_scale_maps` is the target as
+material maps, for the simulated scanners of ``scanners.py`` to scan.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+
+from matforge.errors import UserError
+from matforge.materials.maps import MaterialMaps
+
+#: Optical densities of the Kodak Q-13 / Q-14 grey scale's 20 steps, nominal: 0.05 to 1.95 in steps of 0.10.
+GREY_SCALE_DENSITIES = tuple(round(0.05 + 0.10 * k, 2) for k in range(20))
+#: The part of each step's width, centred, whose pixels give its mean (the rest is the edges' blur and overshoot).
+STEP_CORE = 0.5
+#: Encoded values below which a step is taken as clipped to black, and above which to white.
+CLIP_LOW, CLIP_HIGH = 1.5 / 255.0, 253.5 / 255.0
+#: Fewest unclipped steps a curve is fitted through.
+MIN_STEPS = 4
+#: The optical blurs (Gaussian σ, pixels) the sharpening fit tries.
+BLUR_GRID = tuple(round(0.02 * k, 2) for k in range(81))
+#: The unsharp mask's radius (Gaussian σ in pixels) of ``scanners.finish`` and ``scanners.unsharpen``.
+SHARPEN_SIGMA = 1.0
+#: Detail scale of the sharpening fit: both profiles are high-passed at this σ (pixels), so that slow light
+#: variations along the strip (a lamp's fall-off, the glass's glare) stay out of it.
+DETAIL_SIGMA = 4.0
+#: Encoded values are floored here before their logarithm.
+MIN_ENCODED = 0.5 / 255.0
+
+
+def step_reflectances(densities: tuple[float, ...] | list[float]) -> torch.Tensor:
+    """Reflectance 10^−D of each step, ``(K,)`` float64."""
+    d = torch.as_tensor(list(densities), dtype=torch.float64)
+    if d.dim() != 1 or len(d) < MIN_STEPS or not bool(torch.isfinite(d).all()) or bool((d < 0).any()):
+        raise UserError(f"a grey scale needs at least {MIN_STEPS} non-negative step densities, got {list(densities)}")
+    return 10.0 ** (-d)
+
+
+def step_edges(width: int, steps: int) -> torch.Tensor:
+    """The nominal boundaries of ``steps`` equal steps across ``width`` pixels, ``(steps + 1,)`` in pixels."""
+    return torch.linspace(0.0, float(width), steps + 1, dtype=torch.float64)
+
+
+def grey_scale_maps(height: int, width: int, densities: tuple[float, ...] = GREY_SCALE_DENSITIES) -> MaterialMaps:
+    """The grey scale as flat, opaque, matte thin-layer maps ``(1, ·, height, width)``: the steps side by side,
+    lightest on the left, each pixel the area-weighted reflectance of the steps it covers."""
+    rho = step_reflectances(densities)
+    row = _box_steps(rho, step_edges(width, len(rho)), width).float()
+    diffuse = row.view(1, 1, 1, width).expand(1, 3, height, width).contiguous()
+    ones = torch.ones(1, 1, height, width)
+    normal = torch.cat([torch.zeros(1, 2, height, width), ones], dim=1)
+    return MaterialMaps(diffuse=diffuse, specular=0.0 * ones, roughness=ones.clone(), normal=normal,
+                        opacity=ones.clone(), transmittance=0.0 * ones)
+
+
+def _blur_1d(x: torch.Tensor, sigma: float) -> torch.Tensor:
+    """A Gaussian blur of σ pixels along the last axis of ``(C, W)``, reflected at the ends."""
+    if sigma <= 0:
+        return x
+    r = max(1, math.ceil(3.0 * sigma))
+    r = min(r, x.shape[-1] - 1)
+    t = torch.arange(-r, r + 1, dtype=x.dtype)
+    k = torch.exp(-0.5 * (t / sigma) ** 2)
+    k = (k / k.sum()).view(1, 1, -1)
+    return F.conv1d(F.pad(x.unsqueeze(1), (r, r), mode="reflect"), k).squeeze(1)
+
+
+def _interp(x: torch.Tensor, xs: torch.Tensor, ys: torch.Tensor, lo: float, hi: float) -> torch.Tensor:
+    """Piecewise-linear ``ys(xs)`` at ``x`` (``xs`` ascending), extended with slope ``lo`` below and ``hi`` above."""
+    i = torch.searchsorted(xs, x.contiguous()).clamp(1, len(xs) - 1)
+    x0, x1, y0, y1 = xs[i - 1], xs[i], ys[i - 1], ys[i]
+    inner = y0 + (x - x0) * (y1 - y0) / (x1 - x0)
+    return torch.where(x < xs[0], ys[0] + lo * (x - xs[0]), torch.where(x > xs[-1], ys[-1] + hi * (x - xs[-1]), inner))
+
+
+def _end_slope(xs: torch.Tensor, ys: torch.Tensor) -> float:
+    """The least-squares slope of three points."""
+    xc, yc = xs - xs.mean(), ys - ys.mean()
+    return float((xc * yc).sum() / (xc * xc).sum().clamp_min(1e-12))
+
+
+@dataclass(frozen=True)
+class ScannerCalibration:
+    """One scanner setting's tone curves (per channel, encoded value → reflectance at the grey scale's unclipped
+    steps), its unsharp-mask amount and its optical blur (module docstring).
+
+    Attributes:
+        encoded: per channel, the steps' mean encoded values, ascending, ``[[r...], [g...], [b...]]``.
+        reflectance: the steps' reflectances in the same (ascending) order.
+        sharpen: the unsharp-mask amount (radius :data:`SHARPEN_SIGMA` px) the scanner's software applied.
+        blur_sigma: the optical blur (Gaussian σ, pixels) before the tone curve; reported, not undone.
+    """
+
+    encoded: tuple[tuple[float, ...], ...]
+    reflectance: tuple[float, ...]
+    sharpen: float = 0.0
+    blur_sigma: float = 0.0
+
+    def __post_init__(self) -> None:
+        k = len(self.reflectance)
+        if len(self.encoded) != 3 or any(len(c) != k for c in self.encoded) or k < MIN_STEPS:
+            raise UserError(f"a scanner calibration needs 3 curves of at least {MIN_STEPS} steps each, as many as "
+                            "its reflectances")
+        for c in (*self.encoded, self.reflectance):
+            if any(not math.isfinite(v) or v <= 0 for v in c) or any(b <= a for a, b in zip(c, c[1:])):
+                raise UserError("a scanner calibration's curves must be positive and rising from step to step")
+        if not (math.isfinite(self.sharpen) and 0 <= self.sharpen <= 5 and math.isfinite(self.blur_sigma)
+                and self.blur_sigma >= 0):
+            raise UserError(f"a scanner calibration's sharpening must be in [0, 5] and its blur non-negative, got "
+                            f"{self.sharpen}, {self.blur_sigma}")
+
+    def _log_curves(self) -> list[tuple[torch.Tensor, torch.Tensor, float, float]]:
+        y = torch.tensor(self.reflectance, dtype=torch.float64).log()
+        out = []
+        for c in self.encoded:
+            x = torch.tensor(c, dtype=torch.float64).log()
+            out.append((x, y, _end_slope(x[:3], y[:3]), _end_slope(x[-3:], y[-3:])))
+        return out
+
+    def linearise(self, scan: torch.Tensor) -> torch.Tensor:
+        """Reflectance of a scan ``(B, 3, H, W)`` (encoded, its sharpening already undone), clamped to [0, 1]."""
+        if scan.dim() != 4 or scan.shape[1] != 3:
+            raise UserError(f"a scan to linearise must be (B, 3, H, W), got {tuple(scan.shape)}")
+        log_v = scan.detach().double().clamp_min(MIN_ENCODED).log()
+        out = [_interp(log_v[:, i], x, y, lo, hi).exp() for i, (x, y, lo, hi) in enumerate(self._log_curves())]
+        return torch.stack(out, dim=1).clamp(0.0, 1.0).to(scan.dtype)
+
+    def encode(self, reflectance: torch.Tensor) -> torch.Tensor:
+        """The calibrated curves' inverse: the encoded values of reflectances ``(B, 3, ...)`` (before sharpening)."""
+        log_r = reflectance.double().clamp_min(1e-6).log()
+        out = []
+        for i, (x, y, lo, hi) in enumerate(self._log_curves()):
+            out.append(_interp(log_r[:, i], y, x, 1.0 / lo, 1.0 / hi).exp())
+        return torch.stack(out, dim=1).clamp(0.0, 1.0).to(reflectance.dtype)
+
+    def summary(self) -> dict[str, float]:
+        """What a user reads: each channel's γ (the curve's log-log slope between the steps of reflectance 0.1 and
+        0.6, or the nearest ones), the channels' white balance at mid grey (their reflectance at the green
+        channel's encoded value of 18% grey, over 0.18), the sharpening amount and the blur."""
+        out: dict[str, float] = {}
+        for name, (x, y, _, _) in zip("rgb", self._log_curves()):
+            a, b = int((y - math.log(0.1)).abs().argmin()), int((y - math.log(0.6)).abs().argmin())
+            out[f"gamma_{name}"] = float((y[b] - y[a]) / (x[b] - x[a])) if b != a else float("nan")
+        grey = self.encode(torch.full((1, 3, 1, 1), 0.18, dtype=torch.float64))[0, 1, 0, 0]
+        lin = self.linearise(grey.view(1, 1, 1, 1).expand(1, 3, 1, 1)).view(3)
+        for name, v in zip("rgb", lin):
+            out[f"white_balance_{name}"] = float(v / 0.18)
+        out["sharpen"], out["blur_sigma"] = self.sharpen, self.blur_sigma
+        return out
+
+    def to_dict(self) -> dict:
+        return {"format": "matforge-scanner-calibration/1", "encoded": [list(c) for c in self.encoded],
+                "reflectance": list(self.reflectance), "sharpen": self.sharpen, "blur_sigma": self.blur_sigma,
+                "summary": self.summary()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ScannerCalibration":
+        try:
+            return cls(encoded=tuple(tuple(float(v) for v in c) for c in d["encoded"]),
+                       reflectance=tuple(float(v) for v in d["reflectance"]), sharpen=float(d.get("sharpen", 0.0)),
+                       blur_sigma=float(d.get("blur_sigma", 0.0)))
+        except (KeyError, TypeError, ValueError) as e:
+            raise UserError(f"not a scanner calibration (from `matforge calibrate-scanner`): {e}") from None
+
+
+def save_calibration(calibration: ScannerCalibration, path: str | os.PathLike) -> Path:
+    """Write ``calibration`` as JSON to ``path`` atomically (a temporary file moved into place)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".partial")
+    tmp.write_text(json.dumps(calibration.to_dict(), indent=1))
+    os.replace(tmp, path)
+    return path
+
+
+def load_calibration(path: str | os.PathLike) -> ScannerCalibration:
+    """A calibration written by :func:`save_calibration`; a one-line error for a missing or foreign file."""
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"scanner calibration {path} not found: make one with `matforge calibrate-scanner "
+                        "GREY_SCALE_SCAN -o scanner.json`")
+    try:
+        d = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        raise UserError(f"{path} is not a scanner calibration (JSON from `matforge calibrate-scanner`)") from None
+    if not isinstance(d, dict) or d.get("format") != "matforge-scanner-calibration/1":
+        raise UserError(f"{path} is not a scanner calibration (JSON from `matforge calibrate-scanner`)")
+    return ScannerCalibration.from_dict(d)
+
+
+def _step_means(profile: torch.Tensor, edges: torch.Tensor) -> torch.Tensor:
+    """Each step's mean over the central :data:`STEP_CORE` of its width, ``(K, C)`` from a profile ``(C, W)``."""
+    out = []
+    for a, b in zip(edges[:-1].tolist(), edges[1:].tolist()):
+        pad = 0.5 * (1.0 - STEP_CORE) * (b - a)
+        lo, hi = math.ceil(a + pad), math.floor(b - pad)
+        if hi <= lo:
+            raise UserError("the grey scale's steps are too narrow in this scan (fewer than 4 pixels each): scan it "
+                            "at a higher resolution")
+        out.append(profile[:, lo:hi].mean(1))
+    return torch.stack(out)
+
+
+def _located_edges(lin_profile: torch.Tensor, edges: torch.Tensor, levels: torch.Tensor) -> torch.Tensor:
+    """The steps' inner boundaries in the linear profile ``(W,)`` of steps at ``levels`` ``(K,)``, near the nominal
+    ``edges``: between the middles of two steps, the number of pixels' worth of the first step's level the
+    profile holds (its area above the second's level over the two levels' difference), which a symmetric blur
+    leaves unchanged; the outer two stay at the image's ends."""
+    out = edges.clone()
+    for k in range(1, len(edges) - 1):
+        a = math.floor(0.5 * float(edges[k - 1] + edges[k]))
+        b = math.ceil(0.5 * float(edges[k] + edges[k + 1]))
+        step = float(levels[k - 1] - levels[k])
+        if abs(step) < 1e-9:
+            continue
+        share = float(((lin_profile[a:b] - levels[k]) / step).sum())
+        out[k] = min(max(a + share, float(edges[k - 1])), float(edges[k + 1]))
+    return out
+
+
+def _box_steps(levels: torch.Tensor, edges: torch.Tensor, width: int) -> torch.Tensor:
+    """Steps of ``levels`` ``(K,)`` between ``edges``, each pixel the area-weighted level it covers, ``(W,)``
+    (the outer steps run on to the image's ends)."""
+    x0 = torch.arange(width, dtype=torch.float64)
+    lo = torch.cat([edges[:1].clamp(max=0.0), edges[1:-1]])
+    hi = torch.cat([edges[1:-1], edges[-1:].clamp(min=float(width))])
+    # the share of pixel [x, x + 1) that each step covers
+    cover = (torch.minimum(x0[:, None] + 1, hi[None]) - torch.maximum(x0[:, None], lo[None])).clamp_min(0)
+    return (cover * levels[None]).sum(1)
+
+
+def calibrate(scan: torch.Tensor, densities: tuple[float, ...] | list[float] = GREY_SCALE_DENSITIES
+              ) -> ScannerCalibration:
+    """A :class:`ScannerCalibration` from a scan ``(1, 3, H, W)`` (encoded, in [0, 1]) of a grey scale of
+    ``densities``, cropped to its steps, the steps side by side along the width, either end first
+    (module docstring). One-line errors for a scan whose steps do not darken one after another."""
+    if scan.dim() != 4 or scan.shape[0] != 1 or scan.shape[1] != 3:
+        raise UserError(f"a grey-scale scan must be one RGB image, got {tuple(scan.shape)}")
+    rho = step_reflectances(densities)
+    n = len(rho)
+    _, _, h, w = scan.shape
+    if w < 4 * n:
+        raise UserError(f"the grey-scale scan is {w} px wide for {n} steps: crop it to the steps, side by side along "
+                        "the width, and scan at a higher resolution if they are narrower than 4 px")
+    # rows: the middle 80%, away from the strip's cut edges
+    rows = scan.detach().double()[0, :, int(0.1 * h):max(int(0.1 * h) + 1, int(0.9 * h))]
+    profile = rows.mean(1)                                  # (3, W)
+    edges = step_edges(w, n)
+    means = _step_means(profile, edges)                     # (K, 3)
+    lum = means.mean(1)
+    if float(lum[0]) < float(lum[-1]):                      # darkest step first: turn the strip round
+        profile, means, lum = profile.flip(-1), means.flip(0), lum.flip(0)
+    keep = [i for i in range(n) if CLIP_LOW < float(means[i].min()) and float(means[i].max()) < CLIP_HIGH]
+    kept = [keep[0]] if keep else []
+    for i in keep[1:]:
+        if bool((means[i] < means[kept[-1]]).all()):
+            kept.append(i)
+    if len(kept) < MIN_STEPS or len(kept) < 0.6 * len(keep):
+        raise UserError(f"the scan's {n} steps do not get darker one after another in every channel: crop the scan "
+                        "to the grey scale's steps, side by side along the width, and give their densities "
+                        "(--densities) if they are not a Kodak Q-13 / Q-14's")
+    order = list(reversed(kept))                            # ascending encoded values
+    calibration = ScannerCalibration(encoded=tuple(tuple(float(means[i, c]) for i in order) for c in range(3)),
+                                     reflectance=tuple(float(rho[i]) for i in order))
+    sharpen, blur = _fit_sharpening(calibration, profile, edges, rho)
+    return ScannerCalibration(calibration.encoded, calibration.reflectance, sharpen=sharpen, blur_sigma=blur)
+
+
+def _unsharpened_profile(profile: torch.Tensor, amount: float) -> torch.Tensor:
+    """A row-averaged profile ``(3, W)`` with an unsharp mask of ``amount`` undone (``scanners.unsharpen`` on
+    copies of the row, which is what it does to a scan whose rows are all alike)."""
+    from matforge.methods.flatbed.scanners import UNSHARPEN_PAD, unsharpen
+
+    rows = 2 * UNSHARPEN_PAD + 1
+    block = profile.view(1, 3, 1, -1).expand(1, 3, rows, -1).contiguous()
+    return unsharpen(block, amount)[0, :, UNSHARPEN_PAD]
+
+
+#: Rounds of the sharpening fit: each locates the steps' edges on the profile with the last round's amount
+#: undone (an unsharp mask in encoded values overshoots more on an edge's bright side than on its dark one once
+#: linearised, which moves the located edge), then fits again.
+SHARPENING_ROUNDS = 3
+
+
+def _fit_sharpening(calibration: ScannerCalibration, profile: torch.Tensor, edges: torch.Tensor,
+                    rho: torch.Tensor) -> tuple[float, float]:
+    """The (amount, blur σ) of the module docstring's sharpening fit on the row-averaged profile ``(3, W)``."""
+    w = profile.shape[-1]
+    margin = max(3, math.ceil(3 * (max(BLUR_GRID) + SHARPEN_SIGMA)))
+    inner = slice(margin, w - margin)
+
+    def detail(x: torch.Tensor) -> torch.Tensor:
+        return (x - _blur_1d(x, DETAIL_SIGMA))[:, inner]
+
+    p = detail(profile)
+    # an overshoot that the file clipped says nothing of the amount: those pixels, and their neighbours, are left out
+    near_clip = (profile <= CLIP_LOW) | (profile >= CLIP_HIGH)
+    use = ~F.max_pool1d(near_clip.double().unsqueeze(1), 7, stride=1, padding=3).squeeze(1).bool()[:, inner]
+    best = (math.inf, 0.0, 0.0)
+    for _ in range(SHARPENING_ROUNDS):
+        plain = _unsharpened_profile(profile.float(), best[1]).double() if best[1] > 0 else profile
+        lin = calibration.linearise(plain.view(1, 3, 1, w).float()).double().view(3, w)
+        levels = _step_means(lin, edges)                    # (K, 3): what the scanner saw of each step
+        located = _located_edges(lin.mean(0), edges, levels.mean(1))
+        scene = torch.stack([_box_steps(levels[:, c], located, w) for c in range(3)])
+        best = (math.inf, 0.0, 0.0)
+        for sigma in BLUR_GRID:
+            q = calibration.encode(_blur_1d(scene, sigma).view(1, 3, 1, w)).view(3, w).double()
+            u, r = detail(q - _blur_1d(q, SHARPEN_SIGMA)) * use, (p - detail(q)) * use
+            amount = float((r * u).sum() / (u * u).sum().clamp_min(1e-12))
+            amount = min(max(amount, 0.0), 5.0)
+            residual = float(((r - amount * u) ** 2).sum())
+            if residual < best[0]:
+                best = (residual, amount, sigma)
+    return round(best[1], 3), best[2]
+
+
+def curves_plot(calibration: ScannerCalibration, path: str | os.PathLike) -> Path:
+    """A picture of the calibration: each channel's curve through its steps (encoded value against reflectance,
+    log-log) beside the reference γ of ``scanners.DIFFUSE_REFERENCE``, with the sharpening and blur in the title."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from matforge.methods.flatbed.scanners import DIFFUSE_REFERENCE
+
+    fig, ax = plt.subplots(figsize=(5, 4), dpi=100)
+    r = torch.logspace(-2.2, 0, 200, dtype=torch.float64)
+    curve = calibration.encode(r.view(1, 1, -1).expand(1, 3, -1))[0]
+    for i, (name, colour) in enumerate(zip("RGB", ("#c62828", "#2e7d32", "#1565c0"))):
+        gamma = calibration.summary()["gamma_" + name.lower()]
+        ax.plot(r, curve[i], color=colour, lw=1.2, label=f"{name} (γ {gamma:.2f})")
+        ax.plot(calibration.reflectance, calibration.encoded[i], "o", color=colour, ms=3)
+    ax.plot(r, r ** (1.0 / DIFFUSE_REFERENCE.gamma), "k--", lw=0.8, label=f"reference γ {DIFFUSE_REFERENCE.gamma:g}")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("reflectance of the step")
+    ax.set_ylabel("value in the scan")
+    ax.set_title(f"sharpening {calibration.sharpen:.2f} (radius 1 px), blur σ {calibration.blur_sigma:.2f} px",
+                 fontsize=10)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    tmp = path.with_name(path.stem + ".tmp.png")
+    fig.savefig(tmp)
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
