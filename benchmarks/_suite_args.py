@@ -100,10 +100,13 @@ def print_case_row(name: str, row: dict[str, float]) -> None:
     print(f"{name:44s} " + "  ".join(f"{k} {v:.4f}" for k, v in row.items()), flush=True)
 
 
-def print_mean_row(rows: list[dict[str, float]], reference: str = "raw") -> None:
-    """The suite's mean line of a scan probe: each column's mean and its change against ``reference``'s."""
+def print_mean_row(rows: list[dict[str, float]], reference: str = "raw", compared: tuple[str, ...] | None = None
+                   ) -> None:
+    """The suite's mean line of a scan probe: each column's mean and, for the columns of ``compared`` (default:
+    all), its change against ``reference``'s."""
     import statistics
 
     mean = {k: statistics.mean(r[k] for r in rows) for k in rows[0]}
-    print("mean" + " " * 41 + "  ".join(f"{k} {v:.4f} ({100 * (v / mean[reference] - 1):+.1f}%)"
-                                       for k, v in mean.items()))
+    print("mean" + " " * 41 + "  ".join(
+        f"{k} {v:.4f}" + (f" ({100 * (v / mean[reference] - 1):+.1f}%)" if compared is None or k in compared else "")
+        for k, v in mean.items()))

@@ -571,17 +571,18 @@ def calibrate_scanner_command(scan_path: str | os.PathLike, out_dir: str | os.Pa
     scale (:mod:`matforge.methods.flatbed.calibration`), written to ``out_dir`` as ``calibration.json`` (for
     ``matforge scan --calibration``) and ``curves.png``. ``densities``: the steps' optical densities, lightest
     first (default: a Kodak Q-13 / Q-14's nominal ones). Returns ``out_dir``."""
-    from matforge.io.images import read_image
     from matforge.methods.flatbed.calibration import (GREY_SCALE_DENSITIES, calibrate, curves_plot,
                                                       save_calibration)
+    from matforge.methods.flatbed.infer import read_scan
+    from matforge.methods.flatbed.scanners import DIFFUSE_REFERENCE
 
     out = Path(out_dir)
     outdir.check_target(out, force)
-    image, info = read_image(scan_path, min_side=16)
+    # read as `matforge scan` reads scans, so that a float file is encoded the same way in both
+    scan, info = read_scan(scan_path, DIFFUSE_REFERENCE.gamma)
     if info["format"] == "jpeg":
         raise UserError(f"{scan_path} is a JPEG: its ringing at the steps' edges reads as sharpening; scan the grey "
                         "scale again to PNG or TIFF (with the same scanner settings as your material scans)")
-    scan = torch.from_numpy(image).permute(2, 0, 1).unsqueeze(0).contiguous()
     calibration = calibrate(scan, GREY_SCALE_DENSITIES if densities is None else tuple(densities))
     stage = outdir.begin(out, force)
     save_calibration(calibration, stage / CALIBRATION_FILE)

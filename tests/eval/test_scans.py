@@ -176,3 +176,17 @@ def test_decode_scan_undoes_the_scanners_own_tone_curve(name):
     encoded = finish(linear, scanner)
     assert torch.allclose(decode_scan(encoded, scanner), linear, atol=2e-3)
     assert (encoded ** 2.2 - linear).abs().max() > 0.005
+
+
+def test_methods_with_the_scanners_calibration():
+    """``raw+cal`` and ``flatbed-lamp+cal`` take each case's calibration (its scanner's grey scale, fitted once
+    per case): on the lace suite, whose two scanners sharpen (0.6 and 1.0) and leave a cast, both albedos are
+    closer to the truth than without it; ``+cal`` on a method that has no albedo from the scan is refused."""
+    cases = scan_suite("scans-lace", size=64)
+    fns = scan_methods(["raw", "raw+cal", "flatbed-lamp", "flatbed-lamp+cal"], cases)
+    err = {n: sum(scan_errors(f(c), c.maps)["albedo_rmse"] for c in cases) / len(cases) for n, f in fns.items()}
+    assert err["raw+cal"] < 0.9 * err["raw"] and err["flatbed-lamp+cal"] < 0.9 * err["flatbed-lamp"]
+    assert cases[1].calibration() is cases[1].calibration()
+    assert cases[1].calibration().sharpen == pytest.approx(cases[1].scanner.sharpen, abs=0.2)
+    with pytest.raises(UserError, match=r"\+cal"):
+        scan_methods(["classical+cal"], cases)

@@ -590,8 +590,10 @@ def bench(
                                      "stationary-base (its base alone), stationary-tileable, fast, paper, "
                                      "pixel-aligned, brute-force, joint-quilt, ablation-*. On scan suites: raw, "
                                      "classical, classical-backlit, constant, suite-constant, heuristic, fast (told "
-                                     "the lamp), flatbed, flatbed-ship, flatbed-backlit (given the back-lit scan; "
-                                     "--model, else the model shipped for back-lit scans)."),
+                                     "the lamp), relief, flatbed, flatbed-ship, flatbed-backlit (given the back-lit "
+                                     "scan; --model, else the model shipped for back-lit scans), flatbed-lamp (told "
+                                     "the lamp); raw and the flatbed ones also with +cal (each scanner calibrated "
+                                     "from its scan of a grey scale)."),
     budget: str = typer.Option("120", help="Wall-clock seconds per learned capture; several: 60,120."),
     out: Path = typer.Option(..., "-o", "--out", help="Output folder (results.json, report.md, figures)."),
     size: Optional[int] = typer.Option(None, help="Side of the suite's photos."),

@@ -41,6 +41,11 @@ Baselines (:data:`BASELINES`), each what a user could do without a learned model
 - ``suite-constant``: one constant per map for the whole suite (the median over all its materials: the
   best a model that ignores the scan can do), flat normals, the raw albedo.
 
+``raw`` and the flatbed models also run with a scanner calibration (``raw+cal``, ``flatbed-lamp+cal``, ...;
+:data:`CALIBRATABLE`): each case's scanner scans a grey scale as ``matforge calibrate-scanner`` asks
+(:meth:`ScanCase.calibration`), the sharpening it measures is undone on the scans, and the albedo from the scan
+is linearised by its curves instead of the reference γ (:func:`calibrated_case`).
+
 Measures (:func:`scan_errors`): albedo RMSE (linear) over the material's opaque pixels (true O > 0.5)
 after one least-squares gain per image (a scanner's absolute exposure is unknowable from one scan);
 the mean normal angle (degrees); MAEs of specular, roughness, opacity and transmittance; the
@@ -54,7 +59,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+import dataclasses
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import kornia
@@ -63,9 +69,10 @@ import torch
 from matforge.errors import UserError
 from matforge.eval.metrics import angular_error_deg
 from matforge.materials.maps import MaterialMaps, height_to_normal, luminance, normalize, srgb_to_linear
+from matforge.methods.flatbed.calibration import ScannerCalibration, calibrate, grey_scale_maps
 from matforge.methods.flatbed.families import ALL_FAMILIES, generate_material
 from matforge.methods.flatbed.scanners import (DIFFUSE_REFERENCE, SCANNERS, Scanner, backlit_scan, directional_scan,
-                                               finish, lamp_deshaded)
+                                               finish, lamp_deshaded, unsharpen)
 
 SCAN_SUITES = ("scans-procedural", "scans-supertuxkart", "scans-lace")
 BASELINES = ("raw", "classical", "constant", "suite-constant")
@@ -78,6 +85,13 @@ BASELINES = ("raw", "classical", "constant", "suite-constant")
 #: the lamp).
 SCAN_METHODS = BASELINES + ("classical-backlit", "relief", "heuristic", "fast", "flatbed", "flatbed-ship",
                             "flatbed-backlit", "flatbed-lamp")
+#: The methods that also run with the case scanner's calibration, named with :data:`CALIBRATED` after them
+#: (``raw+cal``, ``flatbed-lamp+cal``): the sharpening it measured undone on the scans, the albedo from the scan
+#: linearised by its curves (:mod:`matforge.methods.flatbed.calibration`).
+CALIBRATABLE = ("raw", "flatbed", "flatbed-ship", "flatbed-backlit", "flatbed-lamp")
+CALIBRATED = "+cal"
+#: The grey scale each case's scanner scans for its calibration, (height, width): 20 steps of about 51 px.
+CALIBRATION_CHART = (96, 1024)
 #: First material seed of the scan suites: the held-out benchmark's (training seeds are below it).
 HELD_OUT_SEED = 10**6
 
@@ -93,6 +107,30 @@ class ScanCase:
     scanner: Scanner
     licence: str
     backlit: torch.Tensor | None = None
+    seed: int = 0
+    #: the calibration these scans were unsharpened with, for the methods to take the albedo through
+    #: (:func:`calibrated_case`); None: the scans as the scanner wrote them
+    calibrated: ScannerCalibration | None = None
+    _calibration: ScannerCalibration | None = field(default=None, repr=False, compare=False)
+
+    def calibration(self) -> ScannerCalibration:
+        """The case's scanner calibrated from its scan of the grey scale (:data:`CALIBRATION_CHART`), saved
+        losslessly as ``matforge calibrate-scanner`` asks, with its own noise; made once."""
+        if self._calibration is None:
+            chart = grey_scale_maps(*CALIBRATION_CHART)
+            target = directional_scan(chart, self.scanner.replace(jpeg_quality=0),
+                                      torch.Generator().manual_seed(self.seed + 104_729))
+            self._calibration = calibrate(target)
+        return self._calibration
+
+
+def calibrated_case(case: ScanCase) -> ScanCase:
+    """``case`` with its scans as its scanner's calibration leaves them: the sharpening it measured undone, and the
+    calibration recorded for the methods' albedo (``raw+cal``, ``flatbed-lamp+cal``, ...)."""
+    cal = case.calibration()
+    return dataclasses.replace(case, scan=unsharpen(case.scan, cal.sharpen),
+                               backlit=None if case.backlit is None else unsharpen(case.backlit, cal.sharpen),
+                               calibrated=cal)
 
 
 def _thin(maps: MaterialMaps) -> MaterialMaps:
@@ -109,7 +147,7 @@ def _scan(name: str, maps: MaterialMaps, scanner: Scanner, seed: int, licence: s
     scan = directional_scan(maps, scanner, torch.Generator().manual_seed(seed))
     # Its own generator, so that the front scans stay those of the records made before back-lit scans came in.
     backlit = backlit_scan(maps, scanner, torch.Generator().manual_seed(seed + 7_919))
-    return ScanCase(f"{name} · {scanner.name}", scan, maps, scanner, licence, backlit)
+    return ScanCase(f"{name} · {scanner.name}", scan, maps, scanner, licence, backlit, seed)
 
 
 def scan_suite(name: str, size: int = 256, limit: int | None = None) -> list[ScanCase]:
@@ -148,13 +186,16 @@ def _constants(like: torch.Tensor, albedo: torch.Tensor, **values: float) -> Mat
                         opacity=values.get("opacity", 1.0) * ones, transmittance=values.get("transmittance", 0.0) * ones)
 
 
-def raw_albedo(scan: torch.Tensor) -> torch.Tensor:
-    """The scan decoded with the reference scanner's γ: the "do nothing" albedo."""
+def raw_albedo(scan: torch.Tensor, calibration: ScannerCalibration | None = None) -> torch.Tensor:
+    """The scan decoded with the reference scanner's γ: the "do nothing" albedo; with a ``calibration``, the scan
+    (its sharpening undone) linearised by it."""
+    if calibration is not None:
+        return calibration.linearise(scan)
     return scan.clamp(0.0, 1.0) ** DIFFUSE_REFERENCE.gamma
 
 
-def raw_maps(scan: torch.Tensor) -> MaterialMaps:
-    return _constants(scan, raw_albedo(scan))
+def raw_maps(scan: torch.Tensor, calibration: ScannerCalibration | None = None) -> MaterialMaps:
+    return _constants(scan, raw_albedo(scan, calibration))
 
 
 def _lowpass(x: torch.Tensor, sigma: float) -> torch.Tensor:
@@ -294,16 +335,24 @@ def run_scan_methods(cases: list[ScanCase], methods: dict[str, Callable[[ScanCas
 
 def scan_methods(names: list[str], cases: list[ScanCase],
                  model_path=None) -> dict[str, Callable[[ScanCase], MaterialMaps]]:
-    """The named methods of :data:`SCAN_METHODS` as functions of a case (``cases``: for the suite constant)."""
-    unknown = [n for n in names if n not in SCAN_METHODS]
+    """The named methods of :data:`SCAN_METHODS` as functions of a case (``cases``: for the suite constant), and
+    those of :data:`CALIBRATABLE` with the case's calibration (:data:`CALIBRATED` after the name)."""
+    wrong_cal = [n for n in names if n.endswith(CALIBRATED) and n.removesuffix(CALIBRATED) not in CALIBRATABLE]
+    if wrong_cal:
+        raise UserError(f"{', '.join(wrong_cal)}: only {', '.join(CALIBRATABLE)} run with a scanner calibration "
+                        f"({CALIBRATED})")
+    unknown = [n for n in names if n.removesuffix(CALIBRATED) not in SCAN_METHODS]
     if unknown:
         raise UserError(f"{', '.join(unknown)} cannot score scans (photo methods need flash photos); on scan "
-                        f"suites use {', '.join(SCAN_METHODS)}")
+                        f"suites use {', '.join(SCAN_METHODS)}, and {', '.join(CALIBRATABLE)} with {CALIBRATED}")
     truths = [c.maps for c in cases]
     out: dict[str, Callable[[ScanCase], MaterialMaps]] = {}
     for name in names:
-        if name == "raw":
-            out[name] = lambda c: raw_maps(c.scan)
+        if name.endswith(CALIBRATED):
+            plain = scan_methods([name.removesuffix(CALIBRATED)], cases, model_path)[name.removesuffix(CALIBRATED)]
+            out[name] = lambda c, f=plain: f(calibrated_case(c))
+        elif name == "raw":
+            out[name] = lambda c: raw_maps(c.scan, c.calibrated)
         elif name == "classical":
             out[name] = lambda c: classical_maps(c.scan, c.scanner)
         elif name == "classical-backlit":
@@ -336,11 +385,13 @@ def scan_methods(names: list[str], cases: list[ScanCase],
                 if not model.takes_backlit:
                     raise UserError("flatbed-backlit needs a model trained with back-lit scans (backlit_p > 0, the "
                                     "ship preset); pass one with --model, or leave --model out for the shipped one")
-                out[name] = lambda c, m=model: estimate(m, c.scan, backlit=c.backlit, lamp=c.scanner.lamp_side)[0]
+                out[name] = lambda c, m=model: estimate(m, c.scan, backlit=c.backlit, lamp=c.scanner.lamp_side,
+                                                        calibration=c.calibrated)[0]
             else:
                 # told the lamp's side, as the classical baselines are told the lamp (models that read both
                 # sides alike ignore it)
-                out[name] = lambda c, m=model: estimate(m, c.scan, lamp=c.scanner.lamp_side)[0]
+                out[name] = lambda c, m=model: estimate(m, c.scan, lamp=c.scanner.lamp_side,
+                                                        calibration=c.calibrated)[0]
     return out
 
 
