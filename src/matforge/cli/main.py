@@ -471,8 +471,8 @@ def calibrate_scanner(
     calibrate_scanner_command(scan_path, out, densities=steps, force=force)
     cal = load_calibration(out / CALIBRATION_FILE)
     s = cal.summary()
-    typer.echo(f"tone curve γ R {s['gamma_r']:.2f} G {s['gamma_g']:.2f} B {s['gamma_b']:.2f}; white balance at mid "
-               f"grey R x{s['white_balance_r']:.3f} G x{s['white_balance_g']:.3f} B x{s['white_balance_b']:.3f}; "
+    typer.echo(f"tone curve γ R {s['gamma_r']:.2f} G {s['gamma_g']:.2f} B {s['gamma_b']:.2f}; white-balance correction at "
+               f"mid grey R x{s['white_balance_r']:.3f} G x{s['white_balance_g']:.3f} B x{s['white_balance_b']:.3f}; "
                f"sharpening {s['sharpen']:.2f} (radius 1 px); blur σ {s['blur_sigma']:.2f} px (not undone); "
                f"{len(cal.reflectance)} steps used")
     typer.echo(f"wrote {out}/{CALIBRATION_FILE} and {out}/curves.png")

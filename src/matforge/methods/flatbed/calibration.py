@@ -142,20 +142,23 @@ class ScannerCalibration:
             raise UserError(f"a scanner calibration's sharpening must be in [0, 5] and its blur non-negative, got "
                             f"{self.sharpen}, {self.blur_sigma}")
 
-    def _log_curves(self) -> list[tuple[torch.Tensor, torch.Tensor, float, float]]:
+    def _log_curves(self, dtype: torch.dtype = torch.float64) -> list[tuple[torch.Tensor, torch.Tensor, float, float]]:
+        """Per channel: log encoded values, log reflectances and the end slopes below and above them."""
         y = torch.tensor(self.reflectance, dtype=torch.float64).log()
         out = []
         for c in self.encoded:
             x = torch.tensor(c, dtype=torch.float64).log()
-            out.append((x, y, _end_slope(x[:3], y[:3]), _end_slope(x[-3:], y[-3:])))
+            out.append((x.to(dtype), y.to(dtype), _end_slope(x[:3], y[:3]), _end_slope(x[-3:], y[-3:])))
         return out
 
     def linearise(self, scan: torch.Tensor) -> torch.Tensor:
         """Reflectance of a scan ``(B, 3, H, W)`` (encoded, its sharpening already undone), clamped to [0, 1]."""
         if scan.dim() != 4 or scan.shape[1] != 3:
             raise UserError(f"a scan to linearise must be (B, 3, H, W), got {tuple(scan.shape)}")
-        log_v = scan.detach().double().clamp_min(MIN_ENCODED).log()
-        out = [_interp(log_v[:, i], x, y, lo, hi).exp() for i, (x, y, lo, hi) in enumerate(self._log_curves())]
+        # in the scan's own precision: a large scan in float64 would take twice the memory for nothing
+        dtype = scan.dtype if scan.is_floating_point() else torch.float32
+        log_v = scan.detach().to(dtype).clamp_min(MIN_ENCODED).log()
+        out = [_interp(log_v[:, i], x, y, lo, hi).exp() for i, (x, y, lo, hi) in enumerate(self._log_curves(dtype))]
         return torch.stack(out, dim=1).clamp(0.0, 1.0).to(scan.dtype)
 
     def encode(self, reflectance: torch.Tensor) -> torch.Tensor:
