@@ -569,8 +569,8 @@ def calibrate_scanner_command(scan_path: str | os.PathLike, out_dir: str | os.Pa
                               densities: tuple[float, ...] | None = None, force: bool = False) -> Path:
     """``matforge calibrate-scanner``: a scanner's tone curves, white balance and sharpening from its scan of a grey
     scale (:mod:`matforge.methods.flatbed.calibration`), written to ``out_dir`` as ``calibration.json`` (for
-    ``matforge scan --calibration``) and ``curves.png``. ``densities``: the steps' optical densities, lightest
-    first (default: a Kodak Q-13 / Q-14's nominal ones). Returns ``out_dir``."""
+    ``matforge scan --calibration``) and ``curves.png``. ``densities``: the steps' optical densities (default: a
+    Kodak Q-13 / Q-14's nominal ones). Returns ``out_dir``."""
     from matforge.methods.flatbed.calibration import (GREY_SCALE_DENSITIES, calibrate, curves_plot,
                                                       save_calibration)
     from matforge.methods.flatbed.infer import read_scan

@@ -452,9 +452,9 @@ def calibrate_scanner(
     scan_path: Path = typer.Argument(..., help="Your scanner's scan of a grey scale (PNG or TIFF, not JPEG), cropped "
                                                "to its steps, the steps side by side along the width."),
     out: OutDir = ...,
-    densities: Optional[str] = typer.Option(None, help="The steps' optical densities, comma-separated, lightest "
-                                                       "first (your target's measured ones); default: a Kodak "
-                                                       "Q-13 / Q-14's nominal 0.05, 0.15, ..., 1.95."),
+    densities: Optional[str] = typer.Option(None, help="The steps' optical densities, comma-separated (your "
+                                                       "target's measured ones); default: a Kodak Q-13 / Q-14's "
+                                                       "nominal 0.05, 0.15, ..., 1.95."),
     force: Force = False,
 ) -> None:
     """A scanner's tone curves, white balance and sharpening from its scan of a grey scale, for `matforge scan

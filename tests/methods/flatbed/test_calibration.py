@@ -68,10 +68,10 @@ def test_sharpening_is_read_and_no_sharpening_reads_none():
 
 
 def test_a_strip_scanned_the_other_way_round_gives_the_same_curves():
-    """The darkest step first: the strip is turned round, and the curves are those of the strip read the right
-    way (to the noise's last digits: the same pixels)."""
+    """The darkest step first (and the densities listed darkest first): the strip is turned round, and the curves
+    are those of the strip read the right way (to the noise's last digits: the same pixels)."""
     scan = _scan(SCANNERS["ccd_archive"])
-    a, b = calibrate(scan), calibrate(scan.flip(-1))
+    a, b = calibrate(scan), calibrate(scan.flip(-1), list(reversed(GREY_SCALE_DENSITIES)))
     assert a.reflectance == b.reflectance
     for ca, cb in zip(a.encoded, b.encoded):
         assert torch.allclose(torch.tensor(ca), torch.tensor(cb), rtol=1e-5)

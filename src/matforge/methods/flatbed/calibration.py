@@ -65,7 +65,8 @@ def step_reflectances(densities: tuple[float, ...] | list[float]) -> torch.Tenso
     """Reflectance 10^−D of each step, ``(K,)`` float64."""
     d = torch.as_tensor(list(densities), dtype=torch.float64)
     if d.dim() != 1 or len(d) < MIN_STEPS or not bool(torch.isfinite(d).all()) or bool((d < 0).any()):
-        raise UserError(f"a grey scale needs at least {MIN_STEPS} non-negative step densities, got {list(densities)}")
+        raise UserError(f"a grey scale needs at least {MIN_STEPS} non-negative step densities (--densities), got "
+                        f"{list(densities)}")
     return 10.0 ** (-d)
 
 
@@ -267,11 +268,12 @@ def _box_steps(levels: torch.Tensor, edges: torch.Tensor, width: int) -> torch.T
 def calibrate(scan: torch.Tensor, densities: tuple[float, ...] | list[float] = GREY_SCALE_DENSITIES
               ) -> ScannerCalibration:
     """A :class:`ScannerCalibration` from a scan ``(1, 3, H, W)`` (encoded, in [0, 1]) of a grey scale of
-    ``densities``, cropped to its steps, the steps side by side along the width, either end first
+    ``densities`` (in any order), cropped to its steps, the steps side by side along the width, either end first
     (module docstring). One-line errors for a scan whose steps do not darken one after another."""
     if scan.dim() != 4 or scan.shape[0] != 1 or scan.shape[1] != 3:
         raise UserError(f"a grey-scale scan must be one RGB image, got {tuple(scan.shape)}")
-    rho = step_reflectances(densities)
+    # lightest first, whichever order they were listed in: the strip's own order is read from the scan
+    rho = step_reflectances(sorted(densities))
     n = len(rho)
     _, _, h, w = scan.shape
     if w < 4 * n:
