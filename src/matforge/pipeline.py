@@ -590,6 +590,42 @@ def calibrate_scanner_command(scan_path: str | os.PathLike, out_dir: str | os.Pa
     return outdir.commit(stage, out)
 
 
+def example_scan_command(out: Path, *, family: str = "leather", size: int = 512, seed: int = 0,
+                         scanner: str = "cis_office", force: bool = False) -> Path:
+    """``matforge example-scan``: a simulated flatbed scan of a thin-layer material (``scan.png``), its back-lit
+    scan (``backlit.png``), the same scanner's scan of a grey scale (``grey_scale.png``, for
+    ``matforge calibrate-scanner``) and the material's true maps (``truth/``); ``scanner`` one of
+    :data:`~matforge.methods.flatbed.scanners.SCANNERS`, whose lamp side ``info.json`` records for ``--lamp``."""
+    import json
+
+    from matforge.export import export_all
+    from matforge.io.images import write_png
+    from matforge.methods.flatbed.calibration import grey_scale_maps
+    from matforge.methods.flatbed.families import ALL_FAMILIES, generate_material
+    from matforge.methods.flatbed.scanners import SCANNERS, backlit_scan, directional_scan
+
+    if family not in ALL_FAMILIES:
+        raise UserError(f"unknown family {family!r}; use one of {', '.join(ALL_FAMILIES)}")
+    if scanner not in SCANNERS:
+        raise UserError(f"unknown scanner {scanner!r}; use one of {', '.join(SCANNERS)}")
+    if not 64 <= size <= 4096:
+        raise UserError(f"--size must be between 64 and 4096, got {size}")
+    model = SCANNERS[scanner]
+    stage = outdir.begin(out, force)
+    maps = generate_material(family, size, seed)
+    write_png(stage / "scan.png", directional_scan(maps, model, torch.Generator().manual_seed(seed))[0], bits=8)
+    write_png(stage / "backlit.png", backlit_scan(maps, model, torch.Generator().manual_seed(seed + 1))[0], bits=8)
+    # the grey scale saved losslessly, as calibrate-scanner asks, whatever the scanner's own file format
+    grey = directional_scan(grey_scale_maps(96, 1024), model.replace(jpeg_quality=0),
+                            torch.Generator().manual_seed(seed + 2))
+    write_png(stage / "grey_scale.png", grey[0], bits=16)
+    export_all(maps, stage / "truth", formats=["png"], bits=16, normal_convention="opengl",
+               config={"family": family, "size": size, "seed": seed, "scanner": model.to_dict()}, overwrite=True)
+    (stage / "info.json").write_text(json.dumps({"scanner": model.to_dict(), "lamp": model.lamp_side,
+                                                 "family": family, "size": size, "seed": seed}, indent=1))
+    return outdir.commit(stage, out)
+
+
 def load_scanner_calibration(path: str | os.PathLike):
     """A calibration from ``matforge calibrate-scanner``: its folder or its ``calibration.json``."""
     from matforge.methods.flatbed.calibration import load_calibration

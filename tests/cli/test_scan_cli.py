@@ -210,3 +210,23 @@ def test_calibration_bad_input_is_one_line(tmp_path, lace, grey_scale):
                           "not a scanner calibration")
     assert_one_line_error(invoke("scan", lace[0], "-o", tmp_path / "f", "--calibration", done, "--unsharpen", "0.5"),
                           "--unsharpen")
+
+
+def test_example_scan_then_calibrate_and_scan(tmp_path):
+    """``example-scan`` writes a scan, its back-lit scan, the scanner's grey scale and the truth, and the commands it
+    prints run on them: ``calibrate-scanner`` reads the scanner's sharpening (cis_office: 0.6) within 0.2, and
+    ``scan --lamp --calibration`` writes the maps. An unknown scanner or family: one line, exit code 2."""
+    ex = tmp_path / "ex"
+    r = invoke("example-scan", "-o", ex, "--size", "128")
+    assert r.exit_code == 0, r.output
+    assert {"scan.png", "backlit.png", "grey_scale.png", "info.json"} <= {p.name for p in ex.iterdir()}
+    assert (ex / "truth" / "opacity.png").is_file()
+    lamp = json.loads((ex / "info.json").read_text())["lamp"]
+    assert invoke("calibrate-scanner", ex / "grey_scale.png", "-o", ex / "scanner").exit_code == 0
+    sharpen = json.loads((ex / "scanner" / "calibration.json").read_text())["sharpen"]
+    assert sharpen == pytest.approx(0.6, abs=0.2)
+    r = invoke("scan", ex / "scan.png", "--lamp", lamp, "--calibration", ex / "scanner", "-o", ex / "maps", "--no-tta")
+    assert r.exit_code == 0, r.output
+    assert (ex / "maps" / "diffuse.png").is_file()
+    assert_one_line_error(invoke("example-scan", "-o", tmp_path / "b", "--scanner", "flatbed9000"), "unknown scanner")
+    assert_one_line_error(invoke("example-scan", "-o", tmp_path / "c", "--family", "velvet"), "unknown family")

@@ -398,6 +398,30 @@ def example(
     typer.echo(f"wrote {out}/photo.png and its ground truth in {out}/truth")
 
 
+@_command("example-scan")
+def example_scan(
+    out: OutDir = ...,
+    family: str = typer.Option("leather", help="A flatbed material family: the photo families, or lace, paper, "
+                                               "plastic (see matforge.methods.flatbed.families)."),
+    scanner: str = typer.Option("cis_office", help="One of the simulated scanners: cis_office, ccd_photo, "
+                                                   "ccd_document, cis_portable, ccd_archive."),
+    size: int = typer.Option(512, help="Side of the scan in pixels."),
+    seed: int = typer.Option(0, help="Random seed."),
+    force: Force = False,
+) -> None:
+    """Write a simulated flatbed scan (scan.png), its back-lit scan, the scanner's grey-scale scan and the true maps,
+    to try `matforge calibrate-scanner` and `matforge scan` on."""
+    import json
+
+    from matforge.pipeline import example_scan_command
+
+    example_scan_command(out, family=family, size=size, seed=seed, scanner=scanner, force=force)
+    lamp = json.loads((out / "info.json").read_text())["lamp"]
+    typer.echo(f"wrote {out}/scan.png, backlit.png, grey_scale.png and the ground truth in {out}/truth; the scanner's "
+               f"lamp lights from {lamp}: matforge calibrate-scanner {out}/grey_scale.png -o {out}/scanner, then "
+               f"matforge scan {out}/scan.png --lamp {lamp} --calibration {out}/scanner -o {out}/maps")
+
+
 @_command()
 def scan(
     scan_path: Path = typer.Argument(..., help="A flatbed scan (PNG, JPEG, TIFF or EXR)."),
