@@ -42,6 +42,22 @@ def scan_suite_parser(doc: str | None) -> argparse.ArgumentParser:
     return ap
 
 
+def add_model_kind(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """``--kind`` (which shipped flatbed model: for a scan alone, for a told lamp, for back-lit scans) and ``--model``
+    (a model file instead), for the scan probes that run one model."""
+    ap.add_argument("--kind", default="lamp", choices=["ship", "lamp", "backlit"],
+                    help="the shipped model for a scan alone, for a told lamp, or for back-lit scans (given them)")
+    ap.add_argument("--model", default=None, help="a model.safetensors instead of the shipped one of --kind")
+    return ap
+
+
+def kind_model(args: argparse.Namespace):
+    """The flatbed model :func:`add_model_kind`'s options name."""
+    from matforge.methods.flatbed.model_io import load_model
+
+    return load_model(args.model, backlit=args.kind == "backlit", lamp=args.kind == "lamp")
+
+
 def write_record(out, script: str, args: argparse.Namespace, **payload) -> None:
     """Write a script's JSON record to ``out``: the command that reproduces it (``script`` with ``args``), the
     machine, then ``payload``; and say where it went."""

@@ -23,22 +23,18 @@ import torch
 
 from matforge.eval.scans import calibrated_case, raw_albedo, scan_errors, scan_suite
 from matforge.methods.flatbed.infer import estimate
-from matforge.methods.flatbed.model_io import load_model
 
-from _suite_args import print_case_row, print_mean_row, scan_suite_parser  # noqa: E402  (beside this script)
+from _suite_args import (add_model_kind, kind_model, print_case_row, print_mean_row,  # noqa: E402  (beside this script)
+                         scan_suite_parser)
 
 #: The columns that are albedo errors (the mean line gives their change against the raw scan's).
 ALBEDO_COLUMNS = ("raw", "raw, calibrated", "model", "model, calibrated")
 
 
 def main() -> None:
-    ap = scan_suite_parser(__doc__)
-    ap.add_argument("--kind", default="lamp", choices=["ship", "lamp", "backlit"],
-                    help="the shipped model for a scan alone, for a told lamp, or for back-lit scans (given them)")
-    ap.add_argument("--model", default=None, help="a model.safetensors instead of the shipped one of --kind")
-    a = ap.parse_args()
+    a = add_model_kind(scan_suite_parser(__doc__)).parse_args()
     torch.set_num_threads(1)
-    model = load_model(a.model, backlit=a.kind == "backlit", lamp=a.kind == "lamp")
+    model = kind_model(a)
     rows = []
     for c in scan_suite(a.suite, size=a.size):
         k = calibrated_case(c)

@@ -299,7 +299,7 @@ def calibrate(scan: torch.Tensor, densities: tuple[float, ...] | list[float] = G
     order = list(reversed(kept))                            # ascending encoded values
     calibration = ScannerCalibration(encoded=tuple(tuple(float(means[i, c]) for i in order) for c in range(3)),
                                      reflectance=tuple(float(rho[i]) for i in order))
-    sharpen, blur = _fit_sharpening(calibration, profile, edges, rho)
+    sharpen, blur = _fit_sharpening(calibration, profile, edges)
     return ScannerCalibration(calibration.encoded, calibration.reflectance, sharpen=sharpen, blur_sigma=blur)
 
 
@@ -319,8 +319,8 @@ def _unsharpened_profile(profile: torch.Tensor, amount: float) -> torch.Tensor:
 SHARPENING_ROUNDS = 3
 
 
-def _fit_sharpening(calibration: ScannerCalibration, profile: torch.Tensor, edges: torch.Tensor,
-                    rho: torch.Tensor) -> tuple[float, float]:
+def _fit_sharpening(calibration: ScannerCalibration, profile: torch.Tensor, edges: torch.Tensor
+                    ) -> tuple[float, float]:
     """The (amount, blur σ) of the module docstring's sharpening fit on the row-averaged profile ``(3, W)``."""
     w = profile.shape[-1]
     margin = max(3, math.ceil(3 * (max(BLUR_GRID) + SHARPEN_SIGMA)))
