@@ -455,7 +455,8 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
                  formats: tuple[str, ...] = ("png",), bits: int = 16, normal_convention: str = "opengl",
                  device: str = "auto", force: bool = False, progress: bool = False,
                  unsharpen: float | str = 0.0, lamp: str | None = None, albedo: str = "auto",
-                 calibration: str | os.PathLike | None = None) -> Path:
+                 calibration: str | os.PathLike | None = None, turned_paths: tuple = (),
+                 turns: str | None = None, register: bool = True) -> Path:
     """``matforge scan``: estimate albedo, normal, specular, roughness, opacity and transmittance from a scan.
 
     Args:
@@ -487,6 +488,13 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
             its sharpening is undone before the model (so ``unsharpen`` must be left at 0) and an albedo from the
             scan is linearised by its tone curves, white balance included
             (:meth:`~matforge.methods.flatbed.calibration.ScannerCalibration.linearise`); the manifest records it.
+        turned_paths: scans of the same sample turned on the glass (one: by 180°; three: by 90°, 180° and 270°),
+            combined with the first by :func:`matforge.methods.flatbed.turns.estimate_turned` (needs ``lamp``); each
+            is processed as the first (the same sharpening undone). The manifest records each one's turn and
+            registration, and ``turn_weight.png`` where the photometric normals were used.
+        turns: each turned scan's turn in degrees counter-clockwise in the image, comma-separated (``"90,180,270"``);
+            None: found from the scans.
+        register: align the turned scans to the first (False: they are only turned back).
 
     Returns ``out_dir``.
     """
@@ -531,9 +539,31 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
             raise UserError(f"--backlit: the back-lit scan is {backlit.shape[-1]}x{backlit.shape[-2]} px, the scan "
                             f"{scan.shape[-1]}x{scan.shape[-2]}; scan both at the same resolution and framing")
         info = {**info, "backlit": backlit_info}
+    registrations = None
+    if turns is not None and not turned_paths:
+        raise UserError("--turns says the turns of the --turned scans: give them with --turned")
+    if turned_paths:
+        if backlit is not None:
+            raise UserError("--turned and --backlit together are not supported: give the turned scans, or the back-lit "
+                            "one")
+        from matforge.methods.flatbed.turns import NEEDS_LAMP, estimate_turned
+
+        if lamp is None:
+            raise UserError(NEEDS_LAMP)
+        quarter_turns = None if turns is None else _quarter_turns(turns, len(turned_paths))
+        turned = []
+        for p in turned_paths:
+            t, t_info = read_scan(p, model.gamma)
+            turned.append(undo_sharpening(t, amount))
+            info.setdefault("turned", []).append(t_info)
     with stage_progress(progress, "scan") as bar:
-        maps, extra = estimate(model, scan, tta=tta, tile=tile, precision=precision, progress=bar, backlit=backlit,
-                               lamp=lamp, albedo=source, calibration=cal)
+        if turned_paths:
+            maps, extra, registrations = estimate_turned(model, scan, turned, lamp=lamp, calibration=cal,
+                                                         turns=quarter_turns, register=register, tta=tta, tile=tile,
+                                                         precision=precision, progress=bar, albedo=source)
+        else:
+            maps, extra = estimate(model, scan, tta=tta, tile=tile, precision=precision, progress=bar,
+                                   backlit=backlit, lamp=lamp, albedo=source, calibration=cal)
     stage = outdir.begin(out, force)
     aux = []
     for name, t in extra.items():
@@ -546,6 +576,7 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
                     "color_space": "scanner" if name == "delit" else "linear",
                     "meaning": ("delighting output (reference scanner encoding)" if name == "delit" else
                                 "1 - |mean normal| over the test-time flips/rotations" if name == "uncertainty_normal"
+                                else "weight of the turned scans' photometric normals" if name == "turn_weight"
                                 else "standard deviation over the test-time flips/rotations")})
     model_record = {"path": str(path), "shipped": path in (SHIPPED_MODEL, SHIPPED_BACKLIT_MODEL, SHIPPED_LAMP_MODEL),
                     "sha256": file_sha256(path)}
@@ -554,12 +585,26 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
                        "backlit": backlit is not None, "unsharpen": unsharpen, "unsharpen_amount": amount,
                        "lamp": lamp, "lamp_above_model": model.lamp_above, "albedo": albedo, "albedo_source": source,
                        "calibration": None if cal is None else {"path": str(calibration), **cal.to_dict()},
+                       "turned": None if registrations is None else [{"path": str(p), **t.to_dict()}
+                                                                     for p, t in zip(turned_paths, registrations)],
+                       "registered": None if registrations is None else register,
                        "device": str(dev), "estimator": model.configs["estimator"].to_dict()["network"]},
                extra={"scan": info, "auxiliary": aux}, overwrite=True)
     finish_result(stage, maps, config={"model": model_record, "tta": tta, "tile": tile, "precision": precision},
                   title="matforge scan")
     outdir.commit(stage, out)
     return out
+
+
+def _quarter_turns(turns: str, count: int) -> list[int]:
+    """``--turns`` ("90,180,270") as quarter turns, one per turned scan."""
+    try:
+        degrees = [float(v) for v in turns.split(",")]
+    except ValueError:
+        raise UserError(f"--turns must be degrees separated by commas (90,180,270), got {turns!r}") from None
+    if len(degrees) != count or any(d % 90 or not 0 < d < 360 for d in degrees):
+        raise UserError(f"--turns must give one of 90, 180, 270 for each of the {count} --turned scans, got {turns!r}")
+    return [int(d) // 90 for d in degrees]
 
 
 CALIBRATION_FILE = "calibration.json"
@@ -593,7 +638,8 @@ def calibrate_scanner_command(scan_path: str | os.PathLike, out_dir: str | os.Pa
 def example_scan_command(out: Path, *, family: str = "leather", size: int = 512, seed: int = 0,
                          scanner: str = "cis_office", force: bool = False) -> Path:
     """``matforge example-scan``: a simulated flatbed scan of a thin-layer material (``scan.png``), its back-lit
-    scan (``backlit.png``), the same scanner's scan of a grey scale (``grey_scale.png``, for
+    scan (``backlit.png``), its scans turned on the glass by 90°, 180° and 270° (``turned_90.png`` ..., for
+    ``matforge scan --turned``), the same scanner's scan of a grey scale (``grey_scale.png``, for
     ``matforge calibrate-scanner``) and the material's true maps (``truth/``); ``scanner`` one of
     :data:`~matforge.methods.flatbed.scanners.SCANNERS`, whose lamp side ``info.json`` records for ``--lamp``."""
     import json
@@ -603,6 +649,7 @@ def example_scan_command(out: Path, *, family: str = "leather", size: int = 512,
     from matforge.methods.flatbed.calibration import grey_scale_maps
     from matforge.methods.flatbed.families import ALL_FAMILIES, generate_material
     from matforge.methods.flatbed.scanners import SCANNERS, backlit_scan, directional_scan
+    from matforge.methods.flatbed.turns import turned_scan
 
     if family not in ALL_FAMILIES:
         raise UserError(f"unknown family {family!r}; use one of {', '.join(ALL_FAMILIES)}")
@@ -615,6 +662,9 @@ def example_scan_command(out: Path, *, family: str = "leather", size: int = 512,
     maps = generate_material(family, size, seed)
     write_png(stage / "scan.png", directional_scan(maps, model, torch.Generator().manual_seed(seed))[0], bits=8)
     write_png(stage / "backlit.png", backlit_scan(maps, model, torch.Generator().manual_seed(seed + 1))[0], bits=8)
+    for k in (1, 2, 3):
+        write_png(stage / f"turned_{90 * k}.png", turned_scan(maps, model, k, torch.Generator().manual_seed(seed + 2 + k))[0],
+                  bits=8)
     # the grey scale saved losslessly, as calibrate-scanner asks, whatever the scanner's own file format
     grey = directional_scan(grey_scale_maps(96, 1024), model.replace(jpeg_quality=0),
                             torch.Generator().manual_seed(seed + 2))

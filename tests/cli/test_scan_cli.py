@@ -230,3 +230,28 @@ def test_example_scan_then_calibrate_and_scan(tmp_path):
     assert (ex / "maps" / "diffuse.png").is_file()
     assert_one_line_error(invoke("example-scan", "-o", tmp_path / "b", "--scanner", "flatbed9000"), "unknown scanner")
     assert_one_line_error(invoke("example-scan", "-o", tmp_path / "c", "--family", "velvet"), "unknown family")
+
+
+def test_scan_with_turned_scans(tmp_path):
+    """``example-scan``'s turned scans, given to ``scan --turned`` in a shuffled order: each turn is found and
+    recorded in the manifest with ``turn_weight.png``; a turned scan of another sample, a wrong count, ``--turns``
+    without ``--turned`` and ``--turned`` without ``--lamp``: one line each, exit code 2, nothing written."""
+    ex = tmp_path / "ex"
+    assert invoke("example-scan", "-o", ex, "--size", "128", "--family", "bricks", "--scanner", "ccd_archive").exit_code == 0
+    lamp = json.loads((ex / "info.json").read_text())["lamp"]
+    turned = ["--turned", ex / "turned_270.png", "--turned", ex / "turned_90.png", "--turned", ex / "turned_180.png"]
+    r = invoke("scan", ex / "scan.png", "--lamp", lamp, "-o", ex / "maps", "--no-tta", *turned)
+    assert r.exit_code == 0, r.output
+    recorded = json.loads((ex / "maps" / "manifest.json").read_text())["config"]["turned"]
+    assert [t["degrees"] for t in recorded] == [270, 90, 180]
+    assert (ex / "maps" / "turn_weight.png").is_file()
+    other = tmp_path / "other"
+    assert invoke("example-scan", "-o", other, "--size", "128", "--family", "fabric", "--seed", "3").exit_code == 0
+    assert_one_line_error(invoke("scan", ex / "scan.png", "--lamp", lamp, "-o", tmp_path / "a", "--no-tta",
+                                 "--turned", other / "turned_180.png"), "does not match the first scan")
+    assert_one_line_error(invoke("scan", ex / "scan.png", "--lamp", lamp, "-o", tmp_path / "b", "--no-tta",
+                                 *turned[:4]), "one turned scan", "got 2")
+    assert_one_line_error(invoke("scan", ex / "scan.png", "--lamp", lamp, "-o", tmp_path / "c", "--turns", "180"),
+                          "give them with --turned")
+    assert_one_line_error(invoke("scan", ex / "scan.png", "-o", tmp_path / "d", *turned), "--lamp above")
+    assert not any((tmp_path / d).exists() for d in "abcd")

@@ -409,17 +409,19 @@ def example_scan(
     seed: int = typer.Option(0, help="Random seed."),
     force: Force = False,
 ) -> None:
-    """Write a simulated flatbed scan (scan.png), its back-lit scan, the scanner's grey-scale scan and the true maps,
-    to try `matforge calibrate-scanner` and `matforge scan` on."""
+    """Write a simulated flatbed scan (scan.png), its back-lit scan, its scans turned by 90°, 180° and 270°, the
+    scanner's grey-scale scan and the true maps, to try `matforge calibrate-scanner` and `matforge scan` on."""
     import json
 
     from matforge.pipeline import example_scan_command
 
     example_scan_command(out, family=family, size=size, seed=seed, scanner=scanner, force=force)
     lamp = json.loads((out / "info.json").read_text())["lamp"]
-    typer.echo(f"wrote {out}/scan.png, backlit.png, grey_scale.png and the ground truth in {out}/truth; the scanner's "
-               f"lamp lights from {lamp}: matforge calibrate-scanner {out}/grey_scale.png -o {out}/scanner, then "
-               f"matforge scan {out}/scan.png --lamp {lamp} --calibration {out}/scanner -o {out}/maps")
+    typer.echo(f"wrote {out}/scan.png, backlit.png, turned_90.png, turned_180.png, turned_270.png, grey_scale.png and "
+               f"the ground truth in {out}/truth; the scanner's lamp lights from {lamp}: matforge calibrate-scanner "
+               f"{out}/grey_scale.png -o {out}/scanner, then matforge scan {out}/scan.png --lamp {lamp} --calibration "
+               f"{out}/scanner -o {out}/maps (add --turned {out}/turned_90.png --turned {out}/turned_180.png --turned "
+               f"{out}/turned_270.png to use the turned scans)")
 
 
 @_command()
@@ -457,6 +459,19 @@ def scan(
                                                           "calibrate-scanner` (its folder or calibration.json): "
                                                           "undoes the sharpening it measured and takes the albedo "
                                                           "through its tone curves and white balance."),
+    turned: Optional[list[Path]] = typer.Option(None, help="A scan of the same sample turned on the glass, same "
+                                                           "settings: give it once (turned by 180°) or three times "
+                                                           "(90°, 180°, 270°, any order and direction: each turn is "
+                                                           "found). The lamp then lights the sample from 2 or 4 "
+                                                           "sides: a photometric-stereo relief and an albedo with "
+                                                           "the shading averaged out. Needs --lamp."),
+    turns: Optional[str] = typer.Option(None, help="Each --turned scan's turn in degrees, counter-clockwise in the "
+                                                   "saved image, comma-separated in their order (e.g. 90,180,270); "
+                                                   "default: found from the scans."),
+    aligned: bool = typer.Option(False, help="The turned scans lie exactly on the first once turned back (a jig, "
+                                             "a square carrier against the corner guide): skip the registration, "
+                                             "which can be off by up to a pixel where the relief follows the "
+                                             "pattern."),
     bits: Bits = 16,
     normal: Normal = "opengl",
     device: Device = "auto",
@@ -467,7 +482,8 @@ def scan(
 
     scan_command(scan_path, out, model, backlit_path=backlit, tta=tta, tile=tile, precision=precision, formats=_formats(formats),
                  bits=bits, normal_convention=normal, device=device, force=force, progress=True,
-                 unsharpen=unsharpen, lamp=lamp, albedo=albedo, calibration=calibration)
+                 unsharpen=unsharpen, lamp=lamp, albedo=albedo, calibration=calibration,
+                 turned_paths=tuple(turned or ()), turns=turns, register=not aligned)
     typer.echo(f"wrote {out}")
 
 

@@ -84,11 +84,21 @@ BASELINES = ("raw", "classical", "constant", "suite-constant")
 #: the back-lit classical baseline and ``relief`` (the raw baseline with the photo capture's relief prior told
 #: the lamp).
 SCAN_METHODS = BASELINES + ("classical-backlit", "relief", "heuristic", "fast", "flatbed", "flatbed-ship",
-                            "flatbed-backlit", "flatbed-lamp")
+                            "flatbed-backlit", "flatbed-lamp", "turns", "flatbed-turns", "flatbed-turns180",
+                            "flatbed-turns-registered")
+#: The methods that also take the case's turned scans (:mod:`matforge.methods.flatbed.turns`), with the quarter turns
+#: each takes and whether it registers them: ``turns`` (their mean as albedo and the photometric normals where the
+#: four readings are Lambertian, flat elsewhere; constants: the base of the next), ``flatbed-turns`` (the lamp model on
+#: each of the four, combined), ``flatbed-turns180`` (the same with the 180° turn only) and
+#: ``flatbed-turns-registered`` (``flatbed-turns`` with the scans registered, as for scans placed by hand: the
+#: simulated ones are aligned, so what it loses is the registration's own error). Each is told the turns, as a user
+#: can say them (``--turns``).
+TURNED_METHODS = {"turns": ((1, 2, 3), False), "flatbed-turns": ((1, 2, 3), False),
+                  "flatbed-turns180": ((2,), False), "flatbed-turns-registered": ((1, 2, 3), True)}
 #: The methods that also run with the case scanner's calibration, named with :data:`CALIBRATED` after them
 #: (``raw+cal``, ``flatbed-lamp+cal``): the sharpening it measured undone on the scans, the albedo from the scan
 #: linearised by its curves (:mod:`matforge.methods.flatbed.calibration`).
-CALIBRATABLE = ("raw", "flatbed", "flatbed-ship", "flatbed-backlit", "flatbed-lamp")
+CALIBRATABLE = ("raw", "flatbed", "flatbed-ship", "flatbed-backlit", "flatbed-lamp", *TURNED_METHODS)
 CALIBRATED = "+cal"
 #: The grey scale each case's scanner scans for its calibration, (height, width): 20 steps of about 51 px.
 CALIBRATION_CHART = (96, 1024)
@@ -112,6 +122,18 @@ class ScanCase:
     #: (:func:`calibrated_case`); None: the scans as the scanner wrote them
     calibrated: ScannerCalibration | None = None
     _calibration: ScannerCalibration | None = field(default=None, repr=False, compare=False)
+    _turned: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def turned(self, k: int) -> torch.Tensor:
+        """The scan of the sample turned by ``k`` quarter turns on the glass (:func:`~.turns.turned_scan`), by the same
+        scanner with its own noise; made once, then with the calibration's sharpening undone where the case has it."""
+        from matforge.methods.flatbed.turns import turned_scan
+
+        if k not in self._turned:
+            self._turned[k] = turned_scan(_thin(self.maps), self.scanner, k,
+                                          torch.Generator().manual_seed(self.seed + 1_299_709 * k))
+        scan = self._turned[k]
+        return scan if self.calibrated is None else unsharpen(scan, self.calibrated.sharpen)
 
     def calibration(self) -> ScannerCalibration:
         """The case's scanner calibrated from its scan of the grey scale (:data:`CALIBRATION_CHART`), saved
@@ -253,6 +275,19 @@ def classical_backlit_maps(scan: torch.Tensor, backlit: torch.Tensor, scanner: S
     return maps
 
 
+def turns_maps(case: ScanCase, ks: tuple[int, ...] = (1, 2, 3)) -> MaterialMaps:
+    """The ``turns`` baseline (:data:`TURNED_METHODS`): the raw baseline of each turned scan (aligned, as simulated),
+    combined by :func:`~matforge.methods.flatbed.turns.combine_turns`."""
+    from matforge.methods.flatbed.infer import inverse_image
+    from matforge.methods.flatbed.turns import combine_turns
+
+    linear = [raw_albedo(case.scan, case.calibrated)]
+    linear += [inverse_image(raw_albedo(case.turned(k), case.calibrated), k, False) for k in ks]
+    valid = [torch.ones_like(linear[0][:, :1]) for _ in linear]
+    azimuth = 90.0 if case.scanner.lamp_side == "above" else 270.0
+    return combine_turns([_constants(x, x) for x in linear], linear, [0, *ks], valid, azimuth)[0]
+
+
 CONSTANT_MAPS = ("specular", "roughness", "opacity", "transmittance")
 
 
@@ -363,6 +398,8 @@ def scan_methods(names: list[str], cases: list[ScanCase],
             out[name] = lambda c: constant_maps(c.scan, truths)
         elif name == "relief":
             out[name] = lambda c: relief_maps(c.scan, c.scanner)
+        elif name == "turns":
+            out[name] = lambda c: turns_maps(c)
         elif name == "heuristic":
             from matforge.methods.registry import get
 
@@ -380,8 +417,15 @@ def scan_methods(names: list[str], cases: list[ScanCase],
 
             backlit = name == "flatbed-backlit"
             model = load_model(None if name == "flatbed-ship" else model_path, backlit=backlit,
-                               lamp=name == "flatbed-lamp")
-            if backlit:
+                               lamp=name == "flatbed-lamp" or name in TURNED_METHODS)
+            if name in TURNED_METHODS:
+                from matforge.methods.flatbed.turns import estimate_turned
+
+                ks, register = TURNED_METHODS[name]
+                out[name] = lambda c, m=model, ks=ks, r=register: estimate_turned(
+                    m, c.scan, [c.turned(k) for k in ks], lamp=c.scanner.lamp_side, calibration=c.calibrated,
+                    turns=list(ks), register=r)[0]
+            elif backlit:
                 if not model.takes_backlit:
                     raise UserError("flatbed-backlit needs a model trained with back-lit scans (backlit_p > 0, the "
                                     "ship preset); pass one with --model, or leave --model out for the shipped one")

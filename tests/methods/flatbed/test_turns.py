@@ -1,0 +1,159 @@
+"""Turned scans (:mod:`matforge.methods.flatbed.turns`): the photometric normals against the closed form, the
+Lambertian consistency, the turns found in any order, a hand placement registered, and the shipped lamp model's maps
+from four turned scans against its maps from one."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from matforge.eval.scans import HELD_OUT_SEED, raw_albedo, scan_errors
+from matforge.materials.maps import MaterialMaps, luminance
+from matforge.methods.flatbed.augment import rotate_normals
+from matforge.methods.flatbed.families import generate_material
+from matforge.methods.flatbed.infer import estimate, inverse_image
+from matforge.methods.flatbed.scanners import SCANNERS, Scanner
+from matforge.methods.flatbed.turns import (
+    Turn,
+    assign_turns,
+    estimate_turned,
+    lambertian_consistency,
+    opposite_slope,
+    photometric_normals,
+    register_turn,
+    turn_responses,
+    turned_scan,
+)
+
+#: A scanner that adds nothing to the lamp's reflection: linear values, no glass, lid or processing.
+IDEAL = Scanner("ideal", elevation_deg=50.0, azimuth_deg=90.0, gamma=1.0)
+
+
+def angle_deg(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    return torch.rad2deg(torch.acos((a * b).sum(dim=1).clamp(-1.0, 1.0)))
+
+
+def with_lobe(maps: MaterialMaps, specular: float, roughness: float) -> MaterialMaps:
+    ones = torch.ones_like(maps.roughness)
+    return MaterialMaps(diffuse=maps.diffuse, specular=specular * ones, roughness=roughness * ones, normal=maps.normal,
+                        opacity=ones, transmittance=0.0 * ones)
+
+
+def readings(maps: MaterialMaps, scanner: Scanner, ks=(0, 1, 2, 3)) -> torch.Tensor:
+    """Each turned scan's linear luminance turned back, ``(K, 1, H, W)``, in units of a flat white layer."""
+    scale = math.sin(math.radians(scanner.elevation_deg))
+    return torch.cat([luminance(inverse_image(turned_scan(maps, scanner, k), k, False)) / scale for k in ks])
+
+
+@pytest.fixture(scope="module")
+def bricks() -> MaterialMaps:
+    torch.set_num_threads(1)
+    return generate_material("bricks", 96, HELD_OUT_SEED + 3)
+
+
+def test_photometric_normals_are_exact_on_a_lambertian_layer(bricks):
+    """Four turns of a Lambertian layer under a directional lamp give back its normals (no attached shadows at these
+    slopes), and the opposite pair gives the slope toward the lamp, tan e (I − I') / (I + I')."""
+    maps = with_lobe(bricks, 0.0, 0.5)
+    r = readings(maps, IDEAL)
+    n = photometric_normals(r, [90.0 - 90.0 * k for k in range(4)], IDEAL.elevation_deg)
+    assert float(angle_deg(n, maps.normal).max()) < 0.05
+    slope = opposite_slope(r[0:1], r[2:3], IDEAL.elevation_deg)
+    assert torch.allclose(slope, maps.normal[:, 1:2] / maps.normal[:, 2:], atol=1e-4)
+
+
+def test_consistency_is_zero_for_lambertian_pixels_and_flags_specular_ones(bricks):
+    """Opposite lamps' readings of a Lambertian pixel sum to the same 2 ρ n_z; a glossy coat breaks that."""
+    assert float(lambertian_consistency(readings(with_lobe(bricks, 0.0, 0.5), IDEAL)).max()) < 1e-4
+    assert float(lambertian_consistency(readings(with_lobe(bricks, 0.3, 0.25), IDEAL)).mean()) > 0.05
+
+
+def test_turns_are_found_in_any_order(bricks):
+    """Turned scans by a real scanner (lamp spread, glass, lid, sharpening, noise, JPEG) given in a shuffled order get
+    their own turns; a scan of another sample is refused with a message that says what to do."""
+    scanner = SCANNERS["cis_office"]
+    first = turned_scan(bricks, scanner, 0, torch.Generator().manual_seed(0))
+    order = [3, 1, 2]
+    scans = [turned_scan(bricks, scanner, k, torch.Generator().manual_seed(k)) for k in order]
+    assert assign_turns([turn_responses(first, s) for s in scans]) == order
+    other = turned_scan(generate_material("fabric", 96, HELD_OUT_SEED + 40), scanner, 2)
+    with pytest.raises(Exception, match="does not match the first scan"):
+        assign_turns([turn_responses(first, other)])
+
+
+def test_registration_recovers_a_hand_placement():
+    """A turned scan of a relief-free sample put back 1.5° and a few pixels off is aligned onto the first (the shading
+    cannot bias it here); the recovered rotation is the one applied, and normals follow the same rotation."""
+    flat = generate_material("fabric", 128, HELD_OUT_SEED + 5)
+    flat = MaterialMaps(diffuse=flat.diffuse, specular=flat.specular, roughness=flat.roughness,
+                        normal=torch.cat([0 * flat.normal[:, :2], torch.ones_like(flat.normal[:, 2:])], dim=1),
+                        opacity=flat.opacity, transmittance=flat.transmittance)
+    scanner = SCANNERS["ccd_archive"]
+    first = turned_scan(flat, scanner, 0, torch.Generator().manual_seed(0))
+    turned = turned_scan(flat, scanner, 2, torch.Generator().manual_seed(1))
+    # the sample 1.5° counter-clockwise and (6.3, -4.2) px off, once turned back
+    placed = cv2.getRotationMatrix2D((64.0, 64.0), 1.5, 1.0)
+    placed[:, 2] += (6.3, -4.2)
+    back = inverse_image(turned, 2, False)[0].permute(1, 2, 0).numpy()
+    moved = cv2.warpAffine(np.ascontiguousarray(back), placed, (128, 128), flags=cv2.INTER_LINEAR,
+                           borderMode=cv2.BORDER_REFLECT)
+    scan = torch.rot90(torch.from_numpy(moved).permute(2, 0, 1)[None], 2, dims=(-2, -1))
+    k, (_, dx, dy) = 2, turn_responses(first, scan)[2]
+    turn = register_turn(first, scan, k, (dx, dy))
+    assert turn.angle_deg == pytest.approx(1.5, abs=0.02)
+    assert np.abs(np.array(turn.matrix) - placed).max() < 0.05
+    # resampled with it, the scan is the unmoved one up to the two interpolations' own loss
+    aligned = turn.to_reference(scan, (128, 128))[..., 16:-16, 16:-16]
+    unmoved = inverse_image(turned, 2, False)[..., 16:-16, 16:-16]
+    round_trip = cv2.warpAffine(moved, placed, (128, 128), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
+    floor = np.abs(round_trip - back)[16:-16, 16:-16].mean()
+    assert float((aligned - unmoved).abs().mean()) < 1.05 * floor
+    # a normal field seen rotated by the placement comes back as it was
+    n = rotate_normals(torch.tensor([0.3, 0.1, 1.0]).view(1, 3, 1, 1).expand(1, 3, 128, 128), 0.0)
+    seen = rotate_normals(n, 1.5)
+    fixed = Turn(0, tuple(tuple(float(v) for v in row) for row in placed)).normals_to_reference(seen, (128, 128))
+    assert float(angle_deg(fixed, n)[0, 20:-20, 20:-20].max()) < 0.1   # float32 acos; the wrong way round is 3°
+
+
+def test_four_turned_scans_beat_one_with_the_shipped_lamp_model(bricks):
+    """The shipped lamp model on an unseen brick wall: from four aligned turns (told), the normals and the albedo are
+    closer to the truth than from the first scan alone, and the normals closer than a flat normal by a third."""
+    from matforge.methods.flatbed.model_io import load_model
+
+    scanner = SCANNERS["ccd_archive"]
+    model = load_model(None, lamp=True)
+    scans = [turned_scan(bricks, scanner, k, torch.Generator().manual_seed(k)) for k in range(4)]
+    one, _ = estimate(model, scans[0], tta=False, tile=0, lamp=scanner.lamp_side)
+    four, extra, turns = estimate_turned(model, scans[0], scans[1:], lamp=scanner.lamp_side, turns=[1, 2, 3],
+                                         register=False, tta=False, tile=0)
+    e1, e4 = scan_errors(one, bricks), scan_errors(four, bricks)
+    flat = scan_errors(MaterialMaps(diffuse=raw_albedo(scans[0]), specular=one.specular, roughness=one.roughness,
+                                    normal=torch.cat([0 * one.normal[:, :2], torch.ones_like(one.normal[:, 2:])], 1),
+                                    opacity=one.opacity, transmittance=one.transmittance), bricks)
+    assert e4["normal_deg"] < e1["normal_deg"] and e4["albedo_rmse"] < e1["albedo_rmse"]
+    assert e4["normal_deg"] < 2 / 3 * flat["normal_deg"]
+    assert [t.quarter_turns for t in turns] == [1, 2, 3] and extra["turn_weight"].shape == (1, 1, 96, 96)
+
+
+def test_the_registrations_bias_toward_the_lamps_is_taken_out():
+    """Aligned turned scans of a brick wall whose mortar is both dark and low: registered on their pattern, each one
+    comes out moved toward its own lamp (the shading moves the pattern), by more than half a pixel for the half turn;
+    the common shift that makes the four readings most Lambertian takes that out (:func:`fit_lamp_shift`)."""
+    from matforge.methods.flatbed.turns import fit_lamp_shift, lamp_axis_px
+
+    maps = generate_material("bricks", 128, HELD_OUT_SEED)
+    scanner = SCANNERS["ccd_archive"].replace(azimuth_deg=90.0)
+    scans = [turned_scan(maps, scanner, k, torch.Generator().manual_seed(k)) for k in range(4)]
+    turns = [register_turn(scans[0], s, k, turn_responses(scans[0], s)[k][1:]) for k, s in zip((1, 2, 3), scans[1:])]
+    biased = max(math.hypot(*t.shift_px) for t in turns)
+    lum = [luminance(s.clamp(0, 1) ** scanner.gamma) for s in scans]
+    delta = fit_lamp_shift(lum[0], lum[1:], turns, 90.0)
+    a0 = lamp_axis_px(90.0)
+    fixed = [t.shifted(*(-delta * (a - b) for a, b in zip(lamp_axis_px(90.0 - 90.0 * t.quarter_turns), a0)))
+             for t in turns]
+    assert biased > 0.5
+    assert max(math.hypot(*t.shift_px) for t in fixed) < 0.25 * biased
