@@ -22,7 +22,6 @@ from matforge.methods.flatbed.turns import (
     assign_turns,
     estimate_turned,
     lambertian_consistency,
-    opposite_slope,
     photometric_normals,
     register_turn,
     turn_responses,
@@ -57,13 +56,11 @@ def bricks() -> MaterialMaps:
 
 def test_photometric_normals_are_exact_on_a_lambertian_layer(bricks):
     """Four turns of a Lambertian layer under a directional lamp give back its normals (no attached shadows at these
-    slopes), and the opposite pair gives the slope toward the lamp, tan e (I − I') / (I + I')."""
+    slopes)."""
     maps = with_lobe(bricks, 0.0, 0.5)
     r = readings(maps, IDEAL)
     n = photometric_normals(r, [90.0 - 90.0 * k for k in range(4)], IDEAL.elevation_deg)
     assert float(angle_deg(n, maps.normal).max()) < 0.05
-    slope = opposite_slope(r[0:1], r[2:3], IDEAL.elevation_deg)
-    assert torch.allclose(slope, maps.normal[:, 1:2] / maps.normal[:, 2:], atol=1e-4)
 
 
 def test_consistency_is_zero_for_lambertian_pixels_and_flags_specular_ones(bricks):

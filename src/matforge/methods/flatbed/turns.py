@@ -30,8 +30,9 @@ What the turns give (:func:`combine_turns`):
   pairs sum to the same 2 ρ n_z, so c = |I₀ + I₂ − I₁ − I₃| / Ī is 0 for a Lambertian pixel
   (:func:`lambertian_consistency`). The normal is the photometric one weighted by exp(−(c / σ)²), σ =
   :data:`CONSISTENCY_SIGMA`, and by the estimated opacity, and the models' mean normal elsewhere. With two
-  opposite turns the photometric slope along their axis, tan e · (I₀ − I₂) / (I₀ + I₂), replaces the models'
-  there, with the opacity's weight only (no reading is left over to check it).
+  opposite turns the normals are the models' mean: their slope along the lamps' axis, tan e · (I₀ − I₂) / (I₀ + I₂),
+  has no reading left over to check it against, and taken unchecked it made procedural materials and lace worse
+  than one scan (``benchmarks/results/notes/flatbed.md``, session 26).
 
 Registration (:func:`register_turn`): a turned scan is turned back by the quarter turn that matches the first
 scan best (phase correlation of their high-passed log luminance, OpenCV's ``phaseCorrelate``), then aligned to
@@ -127,13 +128,6 @@ def lambertian_consistency(readings: torch.Tensor) -> torch.Tensor:
     return ((r[0] + r[2] - r[1] - r[3]).abs() / r.mean(dim=0).clamp_min(1e-4))[None]
 
 
-def opposite_slope(reading: torch.Tensor, opposite: torch.Tensor, elevation_deg: float = TOLD_LAMP_ELEVATION_DEG
-                   ) -> torch.Tensor:
-    """The slope n_h / n_z toward a lamp from the readings under it and under its opposite (a Lambertian pixel):
-    tan e · (I − I') / (I + I'), ``(1, 1, H, W)``."""
-    return math.tan(math.radians(elevation_deg)) * (reading - opposite) / (reading + opposite).clamp_min(1e-4)
-
-
 def _smoothstep(x: torch.Tensor) -> torch.Tensor:
     t = x.clamp(0.0, 1.0)
     return t * t * (3.0 - 2.0 * t)
@@ -172,15 +166,9 @@ def combine_turns(maps: list[MaterialMaps], linear: list[torch.Tensor], turns: l
         weight = trust * torch.exp(-(lambertian_consistency(readings) / sigma) ** 2)
         normal = normalize(weight * photometric_normals(readings, azimuths, elevation_deg) + (1 - weight) * model_normal)
     else:
-        # the slope along the lamps' axis from the two readings, the models' across it
-        weight = trust
-        a = math.radians(lamp_azimuth_deg)
-        along = torch.tensor([math.cos(a), math.sin(a)], dtype=model_normal.dtype).view(1, 2, 1, 1)
-        slopes = model_normal[:, :2] / model_normal[:, 2:].clamp_min(1e-3)
-        model_along = (slopes * along).sum(dim=1, keepdim=True)
-        seen = opposite_slope(readings[0], readings[1], elevation_deg)
-        slopes = slopes + weight * (seen - model_along) * along
-        normal = normalize(torch.cat([slopes, torch.ones_like(slopes[:, :1])], dim=1))
+        # two opposite readings leave nothing over to check a photometric slope with: the models' normals stand
+        weight = torch.zeros_like(trust)
+        normal = model_normal
     out = MaterialMaps(diffuse=albedo_over_opacity(mean_linear, mean["opacity"]), specular=mean["specular"].clamp(0.0, 1.0),
                        roughness=mean["roughness"].clamp(0.0, 1.0), normal=normal,
                        opacity=mean["opacity"].clamp(0.0, 1.0), transmittance=mean["transmittance"].clamp(0.0, 1.0))
