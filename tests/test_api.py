@@ -22,3 +22,21 @@ def test_capture_writes_a_folder_when_asked_and_scan_returns_thin_layer_maps(tmp
     scanned = matforge.scan(torch.full((1, 3, 64, 64), 0.5), tta=False)
     assert scanned.opacity is not None and scanned.transmittance is not None
     assert isinstance(scanned, matforge.MaterialMaps)
+
+
+def test_scan_takes_turned_scans():
+    """``matforge.scan(turned=...)``: scans of the sample turned on the glass, as tensors, give maps of the first
+    scan's size; without the lamp's side it says what is missing."""
+    import pytest
+
+    from matforge.errors import UserError
+    from matforge.methods.flatbed.families import generate_material
+    from matforge.methods.flatbed.scanners import SCANNERS
+    from matforge.methods.flatbed.turns import turned_scan
+
+    maps = generate_material("bricks", 64, 10**6)
+    scans = [turned_scan(maps, SCANNERS["ccd_archive"], k) for k in range(4)]
+    out = matforge.scan(scans[0], lamp="above", turned=scans[1:], turns=[1, 2, 3], register=False, tta=False)
+    assert out.normal.shape == (1, 3, 64, 64)
+    with pytest.raises(UserError, match="--lamp"):
+        matforge.scan(scans[0], turned=scans[2:3], tta=False)

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import torch
 
+from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps
 
 
@@ -81,7 +82,9 @@ def export(maps: MaterialMaps, out: str | os.PathLike, formats=("png",), **optio
 def scan(image: str | os.PathLike | torch.Tensor, model: str | os.PathLike | None = None, *,
          backlit: str | os.PathLike | torch.Tensor | None = None, tta: bool = True,
          tile: int | None = None, lamp: str | None = None, albedo: str = "auto",
-         calibration: str | os.PathLike | None = None) -> MaterialMaps:
+         calibration: str | os.PathLike | None = None,
+         turned: list[str | os.PathLike | torch.Tensor] | None = None, turns: list[int] | None = None,
+         register: bool = True) -> MaterialMaps:
     """The flatbed 2025 estimate (maps with opacity and transmittance) of a flatbed scan.
 
     Args:
@@ -99,6 +102,10 @@ def scan(image: str | os.PathLike | torch.Tensor, model: str | os.PathLike | Non
         calibration: the scanner's calibration from ``matforge calibrate-scanner`` (its folder or
             ``calibration.json``): its sharpening is undone on both scans before the model, and an albedo from
             the scan goes through its tone curves and white balance.
+        turned: scans of the same sample turned on the glass (paths or tensors, as ``image``): one turned by 180°, or
+            three turned by 90°, 180° and 270° (:mod:`matforge.methods.flatbed.turns`); needs ``lamp``.
+        turns: each turned scan's quarter turn (1, 2, 3: 90°, 180°, 270° counter-clockwise in the image); None: found.
+        register: align the turned scans to the first (False: already aligned, only turned back).
     """
     from matforge.methods.flatbed.infer import DEFAULT_TILE, estimate, read_scan
     from matforge.methods.flatbed.model_io import load_model
@@ -114,8 +121,18 @@ def scan(image: str | os.PathLike | torch.Tensor, model: str | os.PathLike | Non
     if cal is not None:
         image = unsharpen(image, cal.sharpen)
         backlit = None if backlit is None else unsharpen(backlit, cal.sharpen)
-    maps, _ = estimate(flatbed, image, tta=tta, tile=DEFAULT_TILE if tile is None else tile, backlit=backlit,
-                       lamp=lamp, albedo=albedo, calibration=cal)
+    tile = DEFAULT_TILE if tile is None else tile
+    if turned:
+        from matforge.methods.flatbed.turns import estimate_turned
+
+        if backlit is not None:
+            raise UserError("turned scans and a back-lit scan together are not supported: give one or the other")
+        scans = [t if isinstance(t, torch.Tensor) else read_scan(t, flatbed.gamma)[0] for t in turned]
+        scans = [s if cal is None else unsharpen(s, cal.sharpen) for s in scans]
+        return estimate_turned(flatbed, image, scans, lamp=lamp, calibration=cal, turns=turns, register=register,
+                               tta=tta, tile=tile, albedo=albedo)[0]
+    maps, _ = estimate(flatbed, image, tta=tta, tile=tile, backlit=backlit, lamp=lamp, albedo=albedo,
+                       calibration=cal)
     return maps
 
 
