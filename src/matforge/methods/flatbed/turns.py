@@ -222,7 +222,7 @@ class Turn:
 
         back = inverse_image(image.detach().float(), self.quarter_turns, False)[0].permute(1, 2, 0).numpy()
         warped = cv2.warpAffine(np.ascontiguousarray(back), np.array(self.matrix, dtype=np.float32),
-                                (shape[1], shape[0]), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                (shape[1], shape[0]), flags=cv2.INTER_CUBIC | cv2.WARP_INVERSE_MAP,
                                 borderMode=cv2.BORDER_REPLICATE)
         warped = warped.reshape(shape[0], shape[1], -1)
         return torch.from_numpy(warped).permute(2, 0, 1)[None].to(image.dtype)
