@@ -1,12 +1,14 @@
 """The README's flatbed figure: a material no training run drew, scanned, delit, estimated and relit.
 
     .venv/bin/python benchmarks/figure_flatbed.py --lamp --size 128 [--model PATH] [--family leather] [-o docs/images/flatbed_unseen.png]
-    .venv/bin/python benchmarks/figure_flatbed.py --lamp --turned --calibrated --family bricks -o docs/images/flatbed_turned.png
+    .venv/bin/python benchmarks/figure_flatbed.py --lamp --turned --calibrated --family bricks --size 128 \
+        -o docs/images/flatbed_turned.png
 
 Rows: the truth, then the estimate (of the shipped model for a scan alone, or with ``--lamp`` of the one for a
 told lamp, told the scanner's side), and with ``--turned`` a third: the same model given the scans of the sample
 turned by 90°, 180° and 270° too (registered, ``matforge scan --turned``). ``--calibrated``: the scanner's
-calibration from its scan of a grey scale is used, as ``matforge scan --calibration`` uses it. Columns: the scan (the named scanner ``--scanner``), the delighting
+calibration from its scan of a grey scale is used, as ``matforge scan --calibration`` uses it.
+Columns: the scan (the named scanner ``--scanner``), the delighting
 output (estimate row; the true diffuse scan O · A in the truth row), the albedo, the normal, the roughness,
 the opacity, and a render under a lamp the scanner never had (35° elevation from the image's left).
 The material is procedural (seed 10^6 + ``--index``, the scan suites' held-out range), so the figure holds
@@ -51,7 +53,8 @@ def main() -> None:
     model = load_model(a.model, lamp=a.lamp)
     cal = None
     if a.calibrated:
-        chart = directional_scan(grey_scale_maps(96, 1024), scanner.replace(jpeg_quality=0), torch.Generator().manual_seed(1))
+        chart = directional_scan(grey_scale_maps(96, 1024), scanner.replace(jpeg_quality=0),
+                                 torch.Generator().manual_seed(1))
         cal = calibrate(chart)
     prepared = scan if cal is None else unsharpen(scan, cal.sharpen)
     lamp = scanner.lamp_side if a.lamp or a.turned else None

@@ -86,8 +86,8 @@ def main() -> None:
         registered, _, turns = estimate_turned(model, k.scan, by_hand, lamp=lamp, calibration=cal, turns=[1, 2, 3])
         try:
             first = estimate(model, k.scan, lamp=lamp, calibration=cal)[0]
-            found = assign_turns([turn_responses(first.diffuse, estimate(model, t, lamp=lamp, calibration=cal)[0].diffuse)
-                                  for t in by_hand]) == [1, 2, 3]
+            own = [estimate(model, t, lamp=lamp, calibration=cal)[0] for t in by_hand]
+            found = assign_turns([turn_responses(first.diffuse, m.diffuse) for m in own]) == [1, 2, 3]
         except UserError:
             found = False
         row = {}

@@ -663,8 +663,8 @@ def example_scan_command(out: Path, *, family: str = "leather", size: int = 512,
     write_png(stage / "scan.png", directional_scan(maps, model, torch.Generator().manual_seed(seed))[0], bits=8)
     write_png(stage / "backlit.png", backlit_scan(maps, model, torch.Generator().manual_seed(seed + 1))[0], bits=8)
     for k in (1, 2, 3):
-        write_png(stage / f"turned_{90 * k}.png", turned_scan(maps, model, k, torch.Generator().manual_seed(seed + 2 + k))[0],
-                  bits=8)
+        turned = turned_scan(maps, model, k, torch.Generator().manual_seed(seed + 2 + k))
+        write_png(stage / f"turned_{90 * k}.png", turned[0], bits=8)
     # the grey scale saved losslessly, as calibrate-scanner asks, whatever the scanner's own file format
     grey = directional_scan(grey_scale_maps(96, 1024), model.replace(jpeg_quality=0),
                             torch.Generator().manual_seed(seed + 2))

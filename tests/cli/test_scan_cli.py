@@ -237,7 +237,8 @@ def test_scan_with_turned_scans(tmp_path):
     recorded in the manifest with ``turn_weight.png``; a turned scan of another sample, a wrong count, ``--turns``
     without ``--turned`` and ``--turned`` without ``--lamp``: one line each, exit code 2, nothing written."""
     ex = tmp_path / "ex"
-    assert invoke("example-scan", "-o", ex, "--size", "128", "--family", "bricks", "--scanner", "ccd_archive").exit_code == 0
+    made = invoke("example-scan", "-o", ex, "--size", "128", "--family", "bricks", "--scanner", "ccd_archive")
+    assert made.exit_code == 0, made.output
     lamp = json.loads((ex / "info.json").read_text())["lamp"]
     turned = ["--turned", ex / "turned_270.png", "--turned", ex / "turned_90.png", "--turned", ex / "turned_180.png"]
     r = invoke("scan", ex / "scan.png", "--lamp", lamp, "-o", ex / "maps", "--no-tta", *turned)

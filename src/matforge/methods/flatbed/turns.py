@@ -164,14 +164,16 @@ def combine_turns(maps: list[MaterialMaps], linear: list[torch.Tensor], turns: l
     if len(turns) == 4:
         azimuths = [lamp_azimuth_deg - 90.0 * k for k in turns]
         weight = trust * torch.exp(-(lambertian_consistency(readings) / sigma) ** 2)
-        normal = normalize(weight * photometric_normals(readings, azimuths, elevation_deg) + (1 - weight) * model_normal)
+        photometric = photometric_normals(readings, azimuths, elevation_deg)
+        normal = normalize(weight * photometric + (1 - weight) * model_normal)
     else:
         # two opposite readings leave nothing over to check a photometric slope with: the models' normals stand
         weight = torch.zeros_like(trust)
         normal = model_normal
-    out = MaterialMaps(diffuse=albedo_over_opacity(mean_linear, mean["opacity"]), specular=mean["specular"].clamp(0.0, 1.0),
-                       roughness=mean["roughness"].clamp(0.0, 1.0), normal=normal,
-                       opacity=mean["opacity"].clamp(0.0, 1.0), transmittance=mean["transmittance"].clamp(0.0, 1.0))
+    out = MaterialMaps(diffuse=albedo_over_opacity(mean_linear, mean["opacity"]),
+                       specular=mean["specular"].clamp(0.0, 1.0), roughness=mean["roughness"].clamp(0.0, 1.0),
+                       normal=normal, opacity=mean["opacity"].clamp(0.0, 1.0),
+                       transmittance=mean["transmittance"].clamp(0.0, 1.0))
     return out, {"turn_weight": weight}
 
 
@@ -378,7 +380,8 @@ NEEDS_LAMP = ("turned scans need the lamp's side (--lamp above or --lamp below):
 
 def estimate_turned(model, scan: torch.Tensor, turned: list[torch.Tensor], *, lamp: str | None,
                     calibration=None, elevation_deg: float = TOLD_LAMP_ELEVATION_DEG,
-                    turns: list[int] | None = None, register: bool = True, **estimate_options) -> tuple[MaterialMaps, dict[str, torch.Tensor], list[Turn]]:
+                    turns: list[int] | None = None, register: bool = True, **estimate_options
+                    ) -> tuple[MaterialMaps, dict[str, torch.Tensor], list[Turn]]:
     """Maps of a sample from its scan and its turned scans (module docstring), in the first scan's frame.
 
     Args:
