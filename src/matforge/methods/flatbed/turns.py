@@ -72,6 +72,8 @@ from matforge.methods.flatbed.scanners import (
 CONSISTENCY_SIGMA = 0.1
 #: The sets of quarter turns :func:`combine_turns` takes (besides the first scan's 0).
 TURN_SETS = ((0, 2), (0, 1, 2, 3))
+#: The largest side of the window :func:`fit_lamp_shift` judges the readings on (pixels).
+FIT_WINDOW = 1024
 #: Below this phase-correlation peak a turned scan is taken not to show the first scan's sample (scans of other
 #: samples peak below 0.08, a turned scan of the same one at 0.4-0.5 on the example leather).
 MIN_RESPONSE = 0.15
@@ -252,6 +254,11 @@ class Turn:
                for f in _MAP_FIELDS if f != "normal" and getattr(maps, f) is not None}
         return MaterialMaps(**out, normal=self.normals_to_reference(maps.normal, shape))
 
+    def cropped(self, top: int, left: int) -> Turn:
+        """This turn for a window of the first scan whose corner is at (``top``, ``left``)."""
+        (a, b, tx), (c, d, ty) = self.matrix
+        return dataclasses.replace(self, matrix=((a, b, tx + a * left + b * top), (c, d, ty + c * left + d * top)))
+
     def shifted(self, dx: float, dy: float) -> Turn:
         """This turn with (dx, dy) px added to its translation."""
         (a, b, tx), (c, d, ty) = self.matrix
@@ -337,32 +344,43 @@ def fit_lamp_shift(first: torch.Tensor, turned: list[torch.Tensor], registration
     Under its own lamp a relief that follows the pattern moves a scan's pattern by the same δ along that lamp's axis
     in every turn, so the registrations found m_k = t_k + δ (a_k − a_0) for placements t_k, a_k the lamp's direction
     in the first scan's frame. The δ taken out is the one whose aligned readings are most Lambertian: the least
-    mean |c| (:func:`lambertian_consistency`) over a grid of step 1/4 px within ±``reach_px`` (default max(4, S / 64)),
-    refined by a parabola through the best three.
+    mean |c| (:func:`lambertian_consistency`) over whole pixels within ±``reach_px`` (default max(4, S / 64)), then
+    quarter pixels around the best, refined by a parabola through the best three; judged on a central window of at
+    most :data:`FIT_WINDOW` px.
 
     Args:
         first: the first scan's reading ``(1, 1, H, W)``; turned: each turned scan's, in its own frame; registrations:
             theirs (the turns 90°, 180° and 270° in some order).
     """
-    shape = tuple(first.shape[-2:])
-    reach = max(4.0, min(shape) / 64.0) if reach_px is None else reach_px
+    h, w = first.shape[-2:]
+    reach = max(4.0, min(h, w) / 64.0) if reach_px is None else reach_px
     a0 = lamp_axis_px(lamp_azimuth_deg)
     margin = max(8, math.ceil(reach) + 2)
+    # judged on a central window of at most FIT_WINDOW px a side, at full resolution, so that a large scan costs
+    # what a small one does
+    ch, cw = min(h, FIT_WINDOW + 2 * margin), min(w, FIT_WINDOW + 2 * margin)
+    top, left = (h - ch) // 2, (w - cw) // 2
+    window = first[..., top:top + ch, left:left + cw]
+    moved = [r.cropped(top, left) for r in registrations]
 
     def cost(delta: float) -> float:
-        aligned = []
-        for r, x in zip(registrations, turned):
+        aligned = {0: window}
+        for r, x in zip(moved, turned):
             ak = lamp_axis_px(lamp_azimuth_deg - 90.0 * r.quarter_turns)
-            aligned.append((r.quarter_turns, r.shifted(-delta * (ak[0] - a0[0]), -delta * (ak[1] - a0[1]))
-                            .to_reference(x, shape)))
-        by_turn = dict([(0, first), *aligned])
-        c = lambertian_consistency(torch.cat([by_turn[k] for k in range(4)]))
+            aligned[r.quarter_turns] = r.shifted(-delta * (ak[0] - a0[0]), -delta * (ak[1] - a0[1])).to_reference(
+                x, (ch, cw))
+        c = lambertian_consistency(torch.cat([aligned[k] for k in range(4)]))
         return float(c[..., margin:-margin, margin:-margin].mean())
 
-    steps = round(reach * 4)
-    grid = [i / 4.0 for i in range(-steps, steps + 1)]
-    costs = [cost(d) for d in grid]
-    i = min(range(len(grid)), key=costs.__getitem__)
+    def best(grid: list[float]) -> tuple[int, list[float]]:
+        costs = [cost(d) for d in grid]
+        return min(range(len(grid)), key=costs.__getitem__), costs
+
+    # whole pixels over the reach, then quarter pixels around the best
+    coarse = [float(i) for i in range(-math.ceil(reach), math.ceil(reach) + 1)]
+    centre = coarse[best(coarse)[0]]
+    grid = [centre + i / 4.0 for i in range(-4, 5)]
+    i, costs = best(grid)
     if 0 < i < len(grid) - 1:
         lo, mid, hi = costs[i - 1], costs[i], costs[i + 1]
         curvature = lo - 2.0 * mid + hi
