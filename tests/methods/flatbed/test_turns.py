@@ -154,3 +154,21 @@ def test_the_registrations_bias_toward_the_lamps_is_taken_out():
              for t in turns]
     assert biased > 0.5
     assert max(math.hypot(*t.shift_px) for t in fixed) < 0.25 * biased
+
+
+def test_a_half_turn_averages_the_albedo_and_keeps_the_models_normals(bricks):
+    """With the 180° turn alone: the albedo is the two readings' mean (the first-order shading of a Lambertian relief
+    cancels: closer to the truth than either), the normals the models' (no photometric weight)."""
+    from matforge.methods.flatbed.turns import combine_turns
+
+    maps = with_lobe(bricks, 0.0, 0.5)
+    r = [inverse_image(turned_scan(maps, IDEAL, k), k, False) / math.sin(math.radians(IDEAL.elevation_deg))
+         for k in (0, 2)]
+    flat = torch.cat([0 * maps.normal[:, :2], torch.ones_like(maps.normal[:, 2:])], dim=1)
+    guesses = [MaterialMaps(diffuse=x.clamp(0, 1), specular=maps.specular, roughness=maps.roughness, normal=flat,
+                            opacity=maps.opacity, transmittance=maps.transmittance) for x in r]
+    valid = [torch.ones_like(maps.roughness)] * 2
+    out, extra = combine_turns(guesses, r, [0, 2], valid, IDEAL.azimuth_deg)
+    error = [float((x - maps.diffuse).abs().mean()) for x in (*r, out.diffuse)]
+    assert error[2] < 0.5 * min(error[:2])
+    assert torch.equal(out.normal, flat) and float(extra["turn_weight"].abs().max()) == 0.0

@@ -25,7 +25,7 @@ What the turns give (:func:`combine_turns`):
 - **Normals.** With the four turns, the least-squares Lambertian normal of the four readings
   (:func:`photometric_normals`): I_k = ρ (n · l_k) / l_z in the scanner's linear units (a flat white layer
   reads 1), at the told elevation (:data:`~.scanners.TOLD_LAMP_ELEVATION_DEG`). Specular light breaks the
-  Lambertian model (on glossy leather a quarter of the signal), and so do holes over a lid (the lid's light
+  Lambertian model (on procedural glossy leather under a 55° lamp, as much as the diffuse), and so do holes over a lid (the lid's light
   through a hole moves with the lamp). Both show in the one reading four Lambertian lamps leave over: opposite
   pairs sum to the same 2 ρ n_z, so c = |I₀ + I₂ − I₁ − I₃| / Ī is 0 for a Lambertian pixel
   (:func:`lambertian_consistency`). The normal is the photometric one weighted by exp(−(c / σ)²), σ =
@@ -34,11 +34,14 @@ What the turns give (:func:`combine_turns`):
   has no reading left over to check it against, and taken unchecked it made procedural materials and lace worse
   than one scan (``benchmarks/results/notes/flatbed.md``, session 26).
 
-Registration (:func:`register_turn`): a turned scan is turned back by the quarter turn that matches the first
-scan best (phase correlation of their high-passed log luminance, OpenCV's ``phaseCorrelate``), then aligned to
-it by a rotation and a translation (OpenCV's ``findTransformECC``, Evangelidis and Psarakis 2008), since a
-sample put back by hand is never exactly a quarter turn off. Where a turned scan does not cover the first one,
-the others' maps are used.
+Registration: a turned scan is turned back by the quarter turn that matches the first scan best
+(:func:`turn_responses`, :func:`assign_turns`: phase correlation of their high-passed log luminance, OpenCV's
+``phaseCorrelate``), then aligned to it by a rotation and a translation (:func:`register_turn`: OpenCV's
+``findTransformECC``, Evangelidis and Psarakis 2008), since a sample put back by hand is never exactly a quarter
+turn off; both on the models' albedos, and resampled bicubic. Under its own lamp a relief that follows the pattern
+moves each scan's pattern toward that lamp (dark low mortar, leather's creases), by the same δ in every turn; with
+four turns :func:`fit_lamp_shift` takes out the δ that leaves the aligned readings most Lambertian. Where a turned
+scan does not cover the first one, the others' maps are used.
 """
 
 from __future__ import annotations
@@ -54,17 +57,8 @@ from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps, luminance, normalize
 from matforge.methods.flatbed.augment import rotate_normals
 from matforge.methods.flatbed.estimator import albedo_over_opacity
-from matforge.methods.flatbed.infer import (
-    inverse_image,
-    inverse_normals,
-    transform_image,
-    transform_normals,
-)
-from matforge.methods.flatbed.scanners import (
-    TOLD_LAMP_ELEVATION_DEG,
-    Scanner,
-    directional_scan,
-)
+from matforge.methods.flatbed.infer import inverse_image, inverse_normals, transform_image, transform_normals
+from matforge.methods.flatbed.scanners import TOLD_LAMP_ELEVATION_DEG, Scanner, directional_scan
 
 #: σ of the Lambertian consistency c in the normals' weight exp(−(c / σ)²). Set a priori from the scanners'
 #: noise, not fitted: c sums four readings whose relative noise is about 0.01-0.03 each after 8-bit
