@@ -172,3 +172,13 @@ def test_a_half_turn_averages_the_albedo_and_keeps_the_models_normals(bricks):
     error = [float((x - maps.diffuse).abs().mean()) for x in (*r, out.diffuse)]
     assert error[2] < 0.5 * min(error[:2])
     assert torch.equal(out.normal, flat) and float(extra["turn_weight"].abs().max()) == 0.0
+
+
+def test_a_turn_cropped_to_a_window_resamples_that_window():
+    """:meth:`Turn.cropped` (how :func:`fit_lamp_shift` judges a large scan on a window): resampling with the cropped
+    turn gives the window of what the whole turn gives."""
+    x = torch.rand(1, 1, 80, 96, generator=torch.Generator().manual_seed(0))
+    turn = Turn(1, ((0.9994, 0.0349, 3.2), (-0.0349, 0.9994, -1.7)))
+    whole = turn.to_reference(x, (96, 80))
+    window = turn.cropped(20, 10).to_reference(x, (40, 50))
+    assert torch.allclose(window, whole[..., 20:60, 10:60], atol=1e-5)

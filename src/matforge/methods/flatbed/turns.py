@@ -25,8 +25,8 @@ What the turns give (:func:`combine_turns`):
 - **Normals.** With the four turns, the least-squares Lambertian normal of the four readings
   (:func:`photometric_normals`): I_k = ρ (n · l_k) / l_z in the scanner's linear units (a flat white layer
   reads 1), at the told elevation (:data:`~.scanners.TOLD_LAMP_ELEVATION_DEG`). Specular light breaks the
-  Lambertian model (on procedural glossy leather under a 55° lamp, as much as the diffuse), and so do holes over a lid (the lid's light
-  through a hole moves with the lamp). Both show in the one reading four Lambertian lamps leave over: opposite
+  Lambertian model (on procedural glossy leather under a 55° lamp, as much as the diffuse), and so do holes over a
+  lid (the lid's light through a hole moves with the lamp). Both show in the one reading four Lambertian lamps leave over: opposite
   pairs sum to the same 2 ρ n_z, so c = |I₀ + I₂ − I₁ − I₃| / Ī is 0 for a Lambertian pixel
   (:func:`lambertian_consistency`). The normal is the photometric one weighted by exp(−(c / σ)²), σ =
   :data:`CONSISTENCY_SIGMA`, and by the estimated opacity, and the models' mean normal elsewhere. With two
@@ -95,10 +95,10 @@ def turned_scan(maps: MaterialMaps, scanner: Scanner, k: int, gen: torch.Generat
 # photometric stereo
 # ---------------------------------------------------------------------------------------------
 def lamp_directions(azimuths_deg: list[float], elevation_deg: float) -> torch.Tensor:
-    """Unit directions toward lamps at ``elevation_deg`` and the given azimuths (x right, y up), ``(K, 3)``."""
-    el = math.radians(elevation_deg)
-    return torch.tensor([[math.cos(el) * math.cos(math.radians(a)), math.cos(el) * math.sin(math.radians(a)),
-                          math.sin(el)] for a in azimuths_deg], dtype=torch.float64)
+    """Unit directions toward lamps at ``elevation_deg`` and the given azimuths, ``(K, 3)``, in the convention of
+    :attr:`~.scanners.Scanner.light_direction`."""
+    return torch.tensor([Scanner("lamp", elevation_deg=elevation_deg, azimuth_deg=a).light_direction
+                         for a in azimuths_deg], dtype=torch.float64)
 
 
 def photometric_normals(readings: torch.Tensor, azimuths_deg: list[float],
