@@ -26,17 +26,21 @@ def test_capture_writes_a_folder_when_asked_and_scan_returns_thin_layer_maps(tmp
 
 def test_scan_takes_turned_scans():
     """``matforge.scan(turned=...)``: scans of the sample turned on the glass, as tensors, give maps of the first
-    scan's size; without the lamp's side it says what is missing."""
+    scan's size, with a back-lit scan too its opacity; without the lamp's side it says what is missing."""
     import pytest
 
     from matforge.errors import UserError
     from matforge.methods.flatbed.families import generate_material
-    from matforge.methods.flatbed.scanners import SCANNERS
+    from matforge.methods.flatbed.scanners import SCANNERS, backlit_scan
     from matforge.methods.flatbed.turns import turned_scan
 
     maps = generate_material("bricks", 64, 10**6)
     scans = [turned_scan(maps, SCANNERS["ccd_archive"], k) for k in range(4)]
     out = matforge.scan(scans[0], lamp="above", turned=scans[1:], turns=[1, 2, 3], register=False, tta=False)
     assert out.normal.shape == (1, 3, 64, 64)
+    back = backlit_scan(maps, SCANNERS["ccd_archive"])
+    with_back = matforge.scan(scans[0], lamp="above", turned=scans[1:], turns=[1, 2, 3], register=False, tta=False,
+                              backlit=back)
+    assert with_back.opacity.shape == (1, 1, 64, 64) and not torch.equal(with_back.opacity, out.opacity)
     with pytest.raises(UserError, match="--lamp"):
         matforge.scan(scans[0], turned=scans[2:3], tta=False)

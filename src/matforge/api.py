@@ -33,7 +33,6 @@ from pathlib import Path
 
 import torch
 
-from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps
 
 
@@ -92,7 +91,8 @@ def scan(image: str | os.PathLike | torch.Tensor, model: str | os.PathLike | Non
         model: a trained model (default: the shipped one; with ``backlit``, the one shipped for back-lit scans;
             else with ``lamp``, the one shipped for a told lamp).
         backlit: a back-lit scan of the same sample at the same size (path or tensor, as ``image``), for a
-            model trained with them: it tells holes from dark or white texture.
+            model trained with them: it tells holes from dark or white texture. With ``turned``, of the first
+            scan's placement, through the model shipped for back-lit scans (``model`` is then the turns' own).
         tta: average over the 8 flips and rotations.
         tile: tile side for large scans (default: the estimator's).
         lamp: ``"above"`` or ``"below"``, where the scanner's lamp lights the scan from, for a model trained on
@@ -112,7 +112,7 @@ def scan(image: str | os.PathLike | torch.Tensor, model: str | os.PathLike | Non
     from matforge.methods.flatbed.scanners import unsharpen
     from matforge.pipeline import load_scanner_calibration
 
-    flatbed = load_model(model, backlit=backlit is not None, lamp=lamp is not None)
+    flatbed = load_model(model, backlit=backlit is not None and not turned, lamp=lamp is not None)
     if not isinstance(image, torch.Tensor):
         image, _ = read_scan(image, flatbed.gamma)
     if backlit is not None and not isinstance(backlit, torch.Tensor):
@@ -125,12 +125,11 @@ def scan(image: str | os.PathLike | torch.Tensor, model: str | os.PathLike | Non
     if turned:
         from matforge.methods.flatbed.turns import estimate_turned
 
-        if backlit is not None:
-            raise UserError("turned scans and a back-lit scan together are not supported: give one or the other")
         scans = [t if isinstance(t, torch.Tensor) else read_scan(t, flatbed.gamma)[0] for t in turned]
         scans = [s if cal is None else unsharpen(s, cal.sharpen) for s in scans]
+        backlit_model = None if backlit is None else load_model(None, backlit=True)
         return estimate_turned(flatbed, image, scans, lamp=lamp, calibration=cal, turns=turns, register=register,
-                               tta=tta, tile=tile, albedo=albedo)[0]
+                               backlit=backlit, backlit_model=backlit_model, tta=tta, tile=tile, albedo=albedo)[0]
     maps, _ = estimate(flatbed, image, tta=tta, tile=tile, backlit=backlit, lamp=lamp, albedo=albedo,
                        calibration=cal)
     return maps

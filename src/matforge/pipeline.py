@@ -465,8 +465,10 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
             ``uncertainty_<map>.png`` and ``manifest.json``, which records the model file and its SHA-256).
         model_path: a ``model.safetensors`` from ``matforge train-scan`` (or its folder); None: the shipped model
             (with ``backlit_path``, the one shipped for back-lit scans; else with ``lamp``, the one shipped for a
-            told lamp).
-        backlit_path: a back-lit scan of the same sample at the same size (for a model trained with them).
+            told lamp). With ``turned_paths`` it is the model of every front-lit scan.
+        backlit_path: a back-lit scan of the same sample at the same size (for a model trained with them); with
+            ``turned_paths``, of the first scan's placement, through the model shipped for back-lit scans (it gives
+            the opacity and transmittance, :func:`matforge.methods.flatbed.turns.estimate_turned`).
         tta: average over the 8 flips and rotations and write the uncertainties.
         tile, precision: as for :func:`matforge.methods.flatbed.infer.estimate` (tile None: its default).
         formats, bits, normal_convention: as for ``matforge capture``.
@@ -502,8 +504,7 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
     from matforge.io.images import write_png
     from matforge.methods.flatbed.ddp import resolve_device
     from matforge.methods.flatbed.infer import DEFAULT_TILE, MIN_TILE, PRECISIONS, albedo_source, estimate, read_scan
-    from matforge.methods.flatbed.model_io import (SHIPPED_BACKLIT_MODEL, SHIPPED_LAMP_MODEL, SHIPPED_MODEL, file_sha256,
-                                                   load_model, resolve_model_path)
+    from matforge.methods.flatbed.model_io import load_model, resolve_model_path
     from matforge.methods.flatbed.scanners import estimate_sharpening
     from matforge.methods.flatbed.scanners import unsharpen as undo_sharpening
 
@@ -516,8 +517,10 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
     if tile and tile < MIN_TILE:
         raise UserError(f"--tile must be 0 (no tiling) or at least {MIN_TILE} pixels, got {tile}")
     dev = resolve_device(device)
-    path = resolve_model_path(model_path, backlit=backlit_path is not None, lamp=lamp is not None)
+    # with turned scans the model given is the turns' own; their back-lit scan goes through the one shipped for it
+    path = resolve_model_path(model_path, backlit=backlit_path is not None and not turned_paths, lamp=lamp is not None)
     model = load_model(path, dev)
+    backlit_model = load_model(None, dev, backlit=True) if backlit_path is not None and turned_paths else model
     source = albedo_source(albedo, model, lamp)
     cal = None
     if calibration is not None:
@@ -529,10 +532,10 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
     scan = undo_sharpening(scan, amount)
     backlit = None
     if backlit_path is not None:
-        if not model.takes_backlit:
+        if not backlit_model.takes_backlit:
             raise UserError(f"--backlit: the model {path.name} was trained without back-lit scans; leave --backlit "
                             "out or pass a model trained with them (--model)")
-        backlit, backlit_info = read_scan(backlit_path, model.gamma)
+        backlit, backlit_info = read_scan(backlit_path, backlit_model.gamma)
         # the same software sharpened both scans, so the amount read from the directional one undoes both
         backlit = undo_sharpening(backlit, amount)
         if backlit.shape[-2:] != scan.shape[-2:]:
@@ -543,9 +546,6 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
     if turns is not None and not turned_paths:
         raise UserError("--turns says the turns of the --turned scans: give them with --turned")
     if turned_paths:
-        if backlit is not None:
-            raise UserError("--turned and --backlit together are not supported: give the turned scans, or the back-lit "
-                            "one")
         from matforge.methods.flatbed.turns import NEEDS_LAMP, estimate_turned
 
         if lamp is None:
@@ -559,7 +559,8 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
     with stage_progress(progress, "scan") as bar:
         if turned_paths:
             maps, extra, registrations = estimate_turned(model, scan, turned, lamp=lamp, calibration=cal,
-                                                         turns=quarter_turns, register=register, tta=tta, tile=tile,
+                                                         turns=quarter_turns, register=register, backlit=backlit,
+                                                         backlit_model=backlit_model, tta=tta, tile=tile,
                                                          precision=precision, progress=bar, albedo=source)
         else:
             maps, extra = estimate(model, scan, tta=tta, tile=tile, precision=precision, progress=bar,
@@ -578,8 +579,9 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
                                 "1 - |mean normal| over the test-time flips/rotations" if name == "uncertainty_normal"
                                 else "weight of the turned scans' photometric normals" if name == "turn_weight"
                                 else "standard deviation over the test-time flips/rotations")})
-    model_record = {"path": str(path), "shipped": path in (SHIPPED_MODEL, SHIPPED_BACKLIT_MODEL, SHIPPED_LAMP_MODEL),
-                    "sha256": file_sha256(path)}
+    model_record = _model_record(path)
+    if backlit_model is not model:
+        model_record["backlit_model"] = _model_record(backlit_model.path)
     export_all(maps, stage, formats=list(formats), bits=bits, normal_convention=normal_convention,
                config={"model": model_record, "tta": tta, "tile": tile, "precision": precision,
                        "backlit": backlit is not None, "unsharpen": unsharpen, "unsharpen_amount": amount,
@@ -594,6 +596,14 @@ def scan_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, model
                   title="matforge scan")
     outdir.commit(stage, out)
     return out
+
+
+def _model_record(path: Path) -> dict:
+    """A flatbed model file as the manifest records it."""
+    from matforge.methods.flatbed.model_io import SHIPPED_BACKLIT_MODEL, SHIPPED_LAMP_MODEL, SHIPPED_MODEL, file_sha256
+
+    return {"path": str(path), "shipped": path in (SHIPPED_MODEL, SHIPPED_BACKLIT_MODEL, SHIPPED_LAMP_MODEL),
+            "sha256": file_sha256(path)}
 
 
 def _quarter_turns(turns: str, count: int) -> list[int]:

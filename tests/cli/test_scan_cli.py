@@ -234,7 +234,7 @@ def test_example_scan_then_calibrate_and_scan(tmp_path):
 
 def test_scan_with_turned_scans(tmp_path):
     """``example-scan``'s turned scans, given to ``scan --turned`` in a shuffled order: each turn is found and
-    recorded in the manifest with ``turn_weight.png``; a turned scan of another sample, a wrong count, ``--turns``
+    recorded in the manifest with ``turn_weight.png``; with the back-lit scan too, its model is recorded; a turned scan of another sample, a wrong count, ``--turns``
     without ``--turned`` and ``--turned`` without ``--lamp``: one line each, exit code 2, nothing written."""
     ex = tmp_path / "ex"
     made = invoke("example-scan", "-o", ex, "--size", "128", "--family", "bricks", "--scanner", "ccd_archive")
@@ -246,6 +246,11 @@ def test_scan_with_turned_scans(tmp_path):
     recorded = json.loads((ex / "maps" / "manifest.json").read_text())["config"]["turned"]
     assert [t["degrees"] for t in recorded] == [270, 90, 180]
     assert (ex / "maps" / "turn_weight.png").is_file()
+    r = invoke("scan", ex / "scan.png", "--lamp", lamp, "-o", ex / "maps_backlit", "--no-tta", *turned,
+               "--backlit", ex / "backlit.png")
+    assert r.exit_code == 0, r.output
+    config = json.loads((ex / "maps_backlit" / "manifest.json").read_text())["config"]
+    assert config["backlit"] and config["model"]["backlit_model"]["shipped"] and len(config["turned"]) == 3
     other = tmp_path / "other"
     assert invoke("example-scan", "-o", other, "--size", "128", "--family", "fabric", "--seed", "3").exit_code == 0
     assert_one_line_error(invoke("scan", ex / "scan.png", "--lamp", lamp, "-o", tmp_path / "a", "--no-tta",

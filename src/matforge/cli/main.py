@@ -435,7 +435,9 @@ def scan(
     backlit: Optional[Path] = typer.Option(None, help="A back-lit scan of the same sample (lit from below, e.g. a "
                                                       "transparency unit), same size: tells holes from dark or "
                                                       "white texture. Needs a model trained with back-lit scans "
-                                                      "(the shipped one for them is used when --model is left out)."),
+                                                      "(the shipped one for them is used when --model is left out; "
+                                                      "with --turned, of the first scan's placement, always "
+                                                      "through it: it gives the opacity)."),
     tta: bool = typer.Option(True, help="Average the 8 flips/rotations (the 2 mirrors that keep the lamp "
                                          "where it is, for a model trained with --lamp-above) and write per-map "
                                          "uncertainty."),

@@ -85,16 +85,18 @@ BASELINES = ("raw", "classical", "constant", "suite-constant")
 #: the lamp).
 SCAN_METHODS = BASELINES + ("classical-backlit", "relief", "heuristic", "fast", "flatbed", "flatbed-ship",
                             "flatbed-backlit", "flatbed-lamp", "turns", "flatbed-turns", "flatbed-turns180",
-                            "flatbed-turns-registered")
+                            "flatbed-turns-registered", "flatbed-turns-backlit")
 #: The methods that also take the case's turned scans (:mod:`matforge.methods.flatbed.turns`), with the quarter turns
-#: each takes and whether it registers them: ``turns`` (their mean as albedo and the photometric normals where the
-#: four readings are Lambertian, flat elsewhere; constants: the base of the next), ``flatbed-turns`` (the lamp model on
-#: each of the four, combined), ``flatbed-turns180`` (the same with the 180° turn only) and
-#: ``flatbed-turns-registered`` (``flatbed-turns`` with the scans registered, as for scans placed by hand: the
-#: simulated ones are aligned, so what it loses is the registration's own error). Each is told the turns, as a user
-#: can say them (``--turns``).
-TURNED_METHODS = {"turns": ((1, 2, 3), False), "flatbed-turns": ((1, 2, 3), False),
-                  "flatbed-turns180": ((2,), False), "flatbed-turns-registered": ((1, 2, 3), True)}
+#: each takes, whether it registers them and whether it takes the back-lit scan too: ``turns`` (their mean as albedo
+#: and the photometric normals where the four readings are Lambertian, flat elsewhere; constants: the base of the
+#: next), ``flatbed-turns`` (the lamp model on each of the four, combined), ``flatbed-turns180`` (the same with the
+#: 180° turn only), ``flatbed-turns-registered`` (``flatbed-turns`` with the scans registered, as for scans placed by
+#: hand: the simulated ones are aligned, so what it loses is the registration's own error) and
+#: ``flatbed-turns-backlit`` (``flatbed-turns`` with the first placement's back-lit scan, through the model shipped
+#: for back-lit scans). Each is told the turns, as a user can say them (``--turns``).
+TURNED_METHODS = {"turns": ((1, 2, 3), False, False), "flatbed-turns": ((1, 2, 3), False, False),
+                  "flatbed-turns180": ((2,), False, False), "flatbed-turns-registered": ((1, 2, 3), True, False),
+                  "flatbed-turns-backlit": ((1, 2, 3), False, True)}
 #: The methods that also run with the case scanner's calibration, named with :data:`CALIBRATED` after them
 #: (``raw+cal``, ``flatbed-lamp+cal``): the sharpening it measured undone on the scans, the albedo from the scan
 #: linearised by its curves (:mod:`matforge.methods.flatbed.calibration`).
@@ -421,10 +423,11 @@ def scan_methods(names: list[str], cases: list[ScanCase],
             if name in TURNED_METHODS:
                 from matforge.methods.flatbed.turns import estimate_turned
 
-                ks, register = TURNED_METHODS[name]
-                out[name] = lambda c, m=model, ks=ks, r=register: estimate_turned(
+                ks, register, with_backlit = TURNED_METHODS[name]
+                backlit_model = load_model(None, backlit=True) if with_backlit else None
+                out[name] = lambda c, m=model, ks=ks, r=register, bm=backlit_model: estimate_turned(
                     m, c.scan, [c.turned(k) for k in ks], lamp=c.scanner.lamp_side, calibration=c.calibrated,
-                    turns=list(ks), register=r)[0]
+                    turns=list(ks), register=r, backlit=None if bm is None else c.backlit, backlit_model=bm)[0]
             elif backlit:
                 if not model.takes_backlit:
                     raise UserError("flatbed-backlit needs a model trained with back-lit scans (backlit_p > 0, the "

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import torch
 
+from matforge.errors import UserError
 from matforge.eval.scans import HELD_OUT_SEED, raw_albedo, scan_errors
 from matforge.materials.maps import MaterialMaps, luminance
 from matforge.methods.flatbed.augment import rotate_normals
@@ -182,3 +183,29 @@ def test_a_turn_cropped_to_a_window_resamples_that_window():
     whole = turn.to_reference(x, (96, 80))
     window = turn.cropped(20, 10).to_reference(x, (40, 50))
     assert torch.allclose(window, whole[..., 20:60, 10:60], atol=1e-5)
+
+
+def test_a_backlit_scan_gives_the_turns_their_opacity_over_a_white_lid():
+    """Lace over a white lid (unseen seed): four front-lit turns alone read its holes as white material (opacity
+    about 1) and trust their photometric normals there, where the lid seen through a hole breaks them; with the first
+    placement's back-lit scan the holes' opacity is the back-lit model's (< 0.2, threads > 0.8) and the normals are
+    closer to the truth."""
+    from matforge.methods.flatbed.model_io import load_model
+    from matforge.methods.flatbed.scanners import backlit_scan
+
+    maps = generate_material("lace", 128, HELD_OUT_SEED + 50)
+    scanner = SCANNERS["cis_office"]
+    assert scanner.lid == "white"
+    scans = [turned_scan(maps, scanner, k, torch.Generator().manual_seed(k)) for k in range(4)]
+    back = backlit_scan(maps, scanner, torch.Generator().manual_seed(7))
+    lamp_model, backlit_model = load_model(None, lamp=True), load_model(None, backlit=True)
+    options = {"lamp": scanner.lamp_side, "turns": [1, 2, 3], "register": False, "tta": False, "tile": 0}
+    alone = estimate_turned(lamp_model, scans[0], scans[1:], **options)[0]
+    with_back = estimate_turned(lamp_model, scans[0], scans[1:], backlit=back, backlit_model=backlit_model,
+                                **options)[0]
+    e_alone, e_back = scan_errors(alone, maps), scan_errors(with_back, maps)
+    assert e_alone["opacity_holes"] > 0.5
+    assert e_back["opacity_holes"] < 0.2 and e_back["opacity_threads"] > 0.8
+    assert e_back["normal_deg"] < e_alone["normal_deg"] - 0.5
+    with pytest.raises(UserError, match="back-lit"):
+        estimate_turned(lamp_model, scans[0], scans[1:], backlit=back, backlit_model=lamp_model, **options)

@@ -33,6 +33,13 @@ What the turns give (:func:`combine_turns`):
   opposite turns the normals are the models' mean: their slope along the lamps' axis, tan e · (I₀ − I₂) / (I₀ + I₂),
   has no reading left over to check it against, and taken unchecked it made procedural materials and lace worse
   than one scan (``benchmarks/results/notes/flatbed.md``, session 26).
+- **With a back-lit scan** of the first placement (flatbed 2025's second scan, lit through the sample from the
+  lid): the first scan goes through a model that takes it (the one shipped for back-lit scans) with its back-lit
+  scan, the turned ones through the model for a told lamp. A front-lit scan over a white lid cannot tell a hole
+  from white material (the model reads opacity about 1 in lace's holes), and there the lid seen through a hole
+  breaks the photometric normals while the opacity still trusts them; so the opacity and the transmittance are
+  the back-lit estimate's alone, and the other maps the mean of the four estimates as before
+  (``benchmarks/results/notes/flatbed.md``, session 27).
 
 Registration: a turned scan is turned back by the quarter turn that matches the first scan best
 (:func:`turn_responses`, :func:`assign_turns`: phase correlation of their high-passed log luminance, OpenCV's
@@ -392,8 +399,8 @@ NEEDS_LAMP = ("turned scans need the lamp's side (--lamp above or --lamp below):
 
 def estimate_turned(model, scan: torch.Tensor, turned: list[torch.Tensor], *, lamp: str | None,
                     calibration=None, elevation_deg: float = TOLD_LAMP_ELEVATION_DEG,
-                    turns: list[int] | None = None, register: bool = True, **estimate_options
-                    ) -> tuple[MaterialMaps, dict[str, torch.Tensor], list[Turn]]:
+                    turns: list[int] | None = None, register: bool = True, backlit: torch.Tensor | None = None,
+                    backlit_model=None, **estimate_options) -> tuple[MaterialMaps, dict[str, torch.Tensor], list[Turn]]:
     """Maps of a sample from its scan and its turned scans (module docstring), in the first scan's frame.
 
     Args:
@@ -408,6 +415,10 @@ def estimate_turned(model, scan: torch.Tensor, turned: list[torch.Tensor], *, la
             found by :func:`assign_turns`.
         register: align the turned scans to the first (module docstring); False: each is only turned back, for
             scans aligned on the bed (a jig, the scanner's corner guide).
+        backlit: the back-lit scan of the first placement ``(1, 3, H, W)``, processed as ``scan``; the first scan then
+            goes through ``backlit_model`` with it and gives the opacity and transmittance (module docstring).
+        backlit_model: a model that takes back-lit scans (:attr:`~.model_io.FlatbedModel.takes_backlit`), for
+            ``backlit``.
         estimate_options: passed to :func:`~.infer.estimate` (``tta``, ``tile``, ``precision``, ``progress``).
 
     Returns ``(maps, extra, turns)``: ``extra`` is the first scan's (``delit``, uncertainties) with ``turn_weight``;
@@ -422,6 +433,8 @@ def estimate_turned(model, scan: torch.Tensor, turned: list[torch.Tensor], *, la
         raise UserError(f"give one turned scan (the sample turned by 180°) or three (90°, 180°, 270°), got "
                         f"{len(turned)}")
     shape = tuple(scan.shape[-2:])
+    if backlit is not None and (backlit_model is None or not backlit_model.takes_backlit):
+        raise UserError("a back-lit scan with turned scans needs a model trained with back-lit scans for the first one")
 
     def linearise(x: torch.Tensor) -> torch.Tensor:
         return calibration.linearise(x) if calibration is not None else x.clamp(0.0, 1.0) ** model.gamma
@@ -433,7 +446,11 @@ def estimate_turned(model, scan: torch.Tensor, turned: list[torch.Tensor], *, la
             peak = max(r[0] for r in turn_responses(scan, t))
             if peak < MIN_RESPONSE:
                 raise UserError(_no_match(i, peak))
-    first, extra = estimate(model, scan, lamp=lamp, calibration=calibration, **estimate_options)
+    if backlit is None:
+        first, extra = estimate(model, scan, lamp=lamp, calibration=calibration, **estimate_options)
+    else:
+        first, extra = estimate(backlit_model, scan, backlit=backlit, lamp=lamp, calibration=calibration,
+                                **estimate_options)
     own = [estimate(model, t, lamp=lamp, calibration=calibration, **estimate_options)[0] for t in turned]
     linear0, linears = linearise(scan), [linearise(t) for t in turned]
     # Registered on the models' albedos rather than the scans: each scan's shading moves its pattern toward its lamp
@@ -458,5 +475,8 @@ def estimate_turned(model, scan: torch.Tensor, turned: list[torch.Tensor], *, la
     maps = [first] + [r.maps_to_reference(m, shape) for r, m in zip(registrations, own)]
     linear = [linear0] + [r.to_reference(x, shape).clamp(0.0, 1.0) for r, x in zip(registrations, linears)]
     valid = [torch.ones(1, 1, *shape)] + [r.valid(tuple(t.shape[-2:]), shape) for r, t in zip(registrations, turned)]
+    if backlit is not None:
+        # only the back-lit scan sees through the sample
+        maps = [dataclasses.replace(m, opacity=first.opacity, transmittance=first.transmittance) for m in maps]
     combined, more = combine_turns(maps, linear, ks, valid, lamp_azimuth, elevation_deg)
     return combined, {**extra, **more}, registrations
