@@ -234,8 +234,9 @@ def test_example_scan_then_calibrate_and_scan(tmp_path):
 
 def test_scan_with_turned_scans(tmp_path):
     """``example-scan``'s turned scans, given to ``scan --turned`` in a shuffled order: each turn is found and
-    recorded in the manifest with ``turn_weight.png``; with the back-lit scan too, its model is recorded; a turned scan of another sample, a wrong count, ``--turns``
-    without ``--turned`` and ``--turned`` without ``--lamp``: one line each, exit code 2, nothing written."""
+    recorded in the manifest with ``turn_weight.png``; with the back-lit scan too, its model is recorded; a turned
+    scan of another sample, a wrong count, ``--turns`` without ``--turned`` and ``--turned`` without ``--lamp``: one
+    line each, exit code 2, nothing written."""
     ex = tmp_path / "ex"
     made = invoke("example-scan", "-o", ex, "--size", "128", "--family", "bricks", "--scanner", "ccd_archive")
     assert made.exit_code == 0, made.output

@@ -421,7 +421,7 @@ def example_scan(
                f"the ground truth in {out}/truth; the scanner's lamp lights from {lamp}: matforge calibrate-scanner "
                f"{out}/grey_scale.png -o {out}/scanner, then matforge scan {out}/scan.png --lamp {lamp} --calibration "
                f"{out}/scanner -o {out}/maps (add --turned {out}/turned_90.png --turned {out}/turned_180.png --turned "
-               f"{out}/turned_270.png to use the turned scans)")
+               f"{out}/turned_270.png to use the turned scans, and --backlit {out}/backlit.png for the opacity)")
 
 
 @_command()

@@ -209,3 +209,23 @@ def test_a_backlit_scan_gives_the_turns_their_opacity_over_a_white_lid():
     assert e_back["normal_deg"] < e_alone["normal_deg"] - 0.5
     with pytest.raises(UserError, match="back-lit"):
         estimate_turned(lamp_model, scans[0], scans[1:], backlit=back, backlit_model=lamp_model, **options)
+
+
+def test_a_glossy_leather_trusts_its_photometric_normals_less():
+    """A glossy leather (unseen seed) under a 45° lamp: opposite lamps' specular light adds alike to much of it and
+    passes the Lambertian check unseen, so the photometric normals are weighted by the share of the sample that passes
+    (less than half a brick wall's weight here) and the four turns' normals beat one scan's."""
+    from matforge.methods.flatbed.model_io import load_model
+
+    maps = generate_material("leather", 96, HELD_OUT_SEED + 1)
+    scanner = SCANNERS["cis_office"]
+    model = load_model(None, lamp=True)
+    options = {"lamp": scanner.lamp_side, "turns": [1, 2, 3], "register": False, "tta": False, "tile": 0}
+    scans = [turned_scan(maps, scanner, k, torch.Generator().manual_seed(k)) for k in range(4)]
+    one, _ = estimate(model, scans[0], tta=False, tile=0, lamp=scanner.lamp_side)
+    four, extra, _ = estimate_turned(model, scans[0], scans[1:], **options)
+    bricks = generate_material("bricks", 96, HELD_OUT_SEED + 3)
+    brick_scans = [turned_scan(bricks, scanner, k, torch.Generator().manual_seed(k)) for k in range(4)]
+    brick_weight = estimate_turned(model, brick_scans[0], brick_scans[1:], **options)[1]["turn_weight"]
+    assert float(extra["turn_weight"].mean()) < 0.5 * float(brick_weight.mean())
+    assert scan_errors(four, maps)["normal_deg"] < scan_errors(one, maps)["normal_deg"] - 0.3

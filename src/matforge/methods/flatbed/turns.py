@@ -29,7 +29,10 @@ What the turns give (:func:`combine_turns`):
   lid (the lid's light through a hole moves with the lamp). Both show in the one reading four Lambertian lamps leave over: opposite
   pairs sum to the same 2 ρ n_z, so c = |I₀ + I₂ − I₁ − I₃| / Ī is 0 for a Lambertian pixel
   (:func:`lambertian_consistency`). The normal is the photometric one weighted by exp(−(c / σ)²), σ =
-  :data:`CONSISTENCY_SIGMA`, and by the estimated opacity, and the models' mean normal elsewhere. With two
+  :data:`CONSISTENCY_SIGMA`, by the estimated opacity and by the sample's Lambertian share (the mean of that weight
+  over the opaque pixels), and the models' mean normal elsewhere: specular light that adds alike to opposite lamps
+  passes the check unseen, and it is the more likely the more of the sample fails it (a glossy leather passes on a
+  third of its pixels, and there its photometric normals were still worse than one scan's; session 27). With two
   opposite turns the normals are the models' mean: their slope along the lamps' axis, tan e · (I₀ − I₂) / (I₀ + I₂),
   has no reading left over to check it against, and taken unchecked it made procedural materials and lace worse
   than one scan (``benchmarks/results/notes/flatbed.md``, session 26).
@@ -166,7 +169,11 @@ def combine_turns(maps: list[MaterialMaps], linear: list[torch.Tensor], turns: l
     trust = _smoothstep((mean["opacity"] - 0.5) / 0.4) * all_valid
     if len(turns) == 4:
         azimuths = [lamp_azimuth_deg - 90.0 * k for k in turns]
-        weight = trust * torch.exp(-(lambertian_consistency(readings) / sigma) ** 2)
+        lambertian = torch.exp(-(lambertian_consistency(readings) / sigma) ** 2)
+        # The check sees only the specular light that differs between opposite lamps; what adds alike to both passes
+        # it. The sample's share of pixels that pass says how likely that is, so each pixel's weight is scaled by it.
+        share = (trust * lambertian).sum() / trust.sum().clamp_min(1e-6)
+        weight = trust * lambertian * share
         photometric = photometric_normals(readings, azimuths, elevation_deg)
         normal = normalize(weight * photometric + (1 - weight) * model_normal)
     else:
