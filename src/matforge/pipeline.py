@@ -621,12 +621,15 @@ CALIBRATION_FILE = "calibration.json"
 
 
 def calibrate_scanner_command(scan_path: str | os.PathLike, out_dir: str | os.PathLike, *,
-                              densities: tuple[float, ...] | None = None, force: bool = False) -> Path:
+                              densities: tuple[float, ...] | None = None,
+                              backlit_empty: str | os.PathLike | None = None, force: bool = False) -> Path:
     """``matforge calibrate-scanner``: a scanner's tone curves, white balance and sharpening from its scan of a grey
     scale (:mod:`matforge.methods.flatbed.calibration`), written to ``out_dir`` as ``calibration.json`` (for
     ``matforge scan --calibration``) and ``curves.png``. ``densities``: the steps' optical densities (default: a
-    Kodak Q-13 / Q-14's nominal ones). Returns ``out_dir``."""
-    from matforge.methods.flatbed.calibration import (GREY_SCALE_DENSITIES, calibrate, curves_plot,
+    Kodak Q-13 / Q-14's nominal ones). ``backlit_empty``: a back-lit scan of the empty bed, whose level the
+    calibration then holds (:func:`~matforge.methods.flatbed.calibration.backlit_level`: ``matforge scan
+    --backlit`` bounds the opacity with it). Returns ``out_dir``."""
+    from matforge.methods.flatbed.calibration import (GREY_SCALE_DENSITIES, backlit_level, calibrate, curves_plot,
                                                       save_calibration)
     from matforge.methods.flatbed.infer import read_scan
     from matforge.methods.flatbed.scanners import DIFFUSE_REFERENCE
@@ -639,6 +642,9 @@ def calibrate_scanner_command(scan_path: str | os.PathLike, out_dir: str | os.Pa
         raise UserError(f"{scan_path} is a JPEG: its ringing at the steps' edges reads as sharpening; scan the grey "
                         "scale again to PNG or TIFF (with the same scanner settings as your material scans)")
     calibration = calibrate(scan, GREY_SCALE_DENSITIES if densities is None else tuple(densities))
+    if backlit_empty is not None:
+        empty, _ = read_scan(backlit_empty, DIFFUSE_REFERENCE.gamma)
+        calibration = backlit_level(calibration, empty)
     stage = outdir.begin(out, force)
     save_calibration(calibration, stage / CALIBRATION_FILE)
     curves_plot(calibration, stage / "curves.png")
@@ -650,7 +656,8 @@ def example_scan_command(out: Path, *, family: str = "leather", size: int = 512,
     """``matforge example-scan``: a simulated flatbed scan of a thin-layer material (``scan.png``), its back-lit
     scan (``backlit.png``), its scans turned on the glass by 90°, 180° and 270° (``turned_90.png`` ..., for
     ``matforge scan --turned``), the same scanner's scan of a grey scale (``grey_scale.png``, for
-    ``matforge calibrate-scanner``) and the material's true maps (``truth/``); ``scanner`` one of
+    ``matforge calibrate-scanner``), its back-lit scan of the empty bed (``backlit_empty.png``, for
+    ``calibrate-scanner --backlit-empty``) and the material's true maps (``truth/``); ``scanner`` one of
     :data:`~matforge.methods.flatbed.scanners.SCANNERS`, whose lamp side ``info.json`` records for ``--lamp``."""
     import json
 
@@ -658,7 +665,7 @@ def example_scan_command(out: Path, *, family: str = "leather", size: int = 512,
     from matforge.io.images import write_png
     from matforge.methods.flatbed.calibration import grey_scale_maps
     from matforge.methods.flatbed.families import ALL_FAMILIES, generate_material
-    from matforge.methods.flatbed.scanners import SCANNERS, backlit_scan, directional_scan
+    from matforge.methods.flatbed.scanners import SCANNERS, backlit_scan, directional_scan, empty_backlit_scan
     from matforge.methods.flatbed.turns import turned_scan
 
     if family not in ALL_FAMILIES:
@@ -679,6 +686,8 @@ def example_scan_command(out: Path, *, family: str = "leather", size: int = 512,
     grey = directional_scan(grey_scale_maps(96, 1024), model.replace(jpeg_quality=0),
                             torch.Generator().manual_seed(seed + 2))
     write_png(stage / "grey_scale.png", grey[0], bits=16)
+    bed = empty_backlit_scan(model, torch.Generator().manual_seed(seed + 6))
+    write_png(stage / "backlit_empty.png", bed[0], bits=8)
     export_all(maps, stage / "truth", formats=["png"], bits=16, normal_convention="opengl",
                config={"family": family, "size": size, "seed": seed, "scanner": model.to_dict()}, overwrite=True)
     (stage / "info.json").write_text(json.dumps({"scanner": model.to_dict(), "lamp": model.lamp_side,

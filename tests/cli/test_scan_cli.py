@@ -234,9 +234,10 @@ def test_example_scan_then_calibrate_and_scan(tmp_path):
 
 def test_scan_with_turned_scans(tmp_path):
     """``example-scan``'s turned scans, given to ``scan --turned`` in a shuffled order: each turn is found and
-    recorded in the manifest with ``turn_weight.png``; with the back-lit scan too, its model is recorded; a turned
-    scan of another sample, a wrong count, ``--turns`` without ``--turned`` and ``--turned`` without ``--lamp``: one
-    line each, exit code 2, nothing written."""
+    recorded in the manifest with ``turn_weight.png``; with the back-lit scan and a calibration that knows the empty
+    bed's back light, its model is recorded and the opaque wall's opacity is 1; a turned scan of another sample, a
+    wrong count, ``--turns`` without ``--turned`` and ``--turned`` without ``--lamp``: one line each, exit code 2,
+    nothing written."""
     ex = tmp_path / "ex"
     made = invoke("example-scan", "-o", ex, "--size", "128", "--family", "bricks", "--scanner", "ccd_archive")
     assert made.exit_code == 0, made.output
@@ -247,11 +248,17 @@ def test_scan_with_turned_scans(tmp_path):
     recorded = json.loads((ex / "maps" / "manifest.json").read_text())["config"]["turned"]
     assert [t["degrees"] for t in recorded] == [270, 90, 180]
     assert (ex / "maps" / "turn_weight.png").is_file()
+    r = invoke("calibrate-scanner", ex / "grey_scale.png", "--backlit-empty", ex / "backlit_empty.png", "-o",
+               ex / "scanner")
+    assert r.exit_code == 0 and "back light reads" in r.output, r.output
     r = invoke("scan", ex / "scan.png", "--lamp", lamp, "-o", ex / "maps_backlit", "--no-tta", *turned,
-               "--backlit", ex / "backlit.png")
+               "--backlit", ex / "backlit.png", "--calibration", ex / "scanner", "--turns", "270,90,180")
     assert r.exit_code == 0, r.output
     config = json.loads((ex / "maps_backlit" / "manifest.json").read_text())["config"]
     assert config["backlit"] and config["model"]["backlit_model"]["shipped"] and len(config["turned"]) == 3
+    assert 0.8 < config["calibration"]["backlit_white"] <= 1.0
+    opacity, _ = read_image(ex / "maps_backlit" / "opacity.png")
+    assert opacity.mean() > 0.99   # a brick wall: no light comes through
     other = tmp_path / "other"
     assert invoke("example-scan", "-o", other, "--size", "128", "--family", "fabric", "--seed", "3").exit_code == 0
     assert_one_line_error(invoke("scan", ex / "scan.png", "--lamp", lamp, "-o", tmp_path / "a", "--no-tta",

@@ -410,17 +410,19 @@ def example_scan(
     force: Force = False,
 ) -> None:
     """Write a simulated flatbed scan (scan.png), its back-lit scan, its scans turned by 90°, 180° and 270°, the
-    scanner's grey-scale scan and the true maps, to try `matforge calibrate-scanner` and `matforge scan` on."""
+    scanner's grey-scale scan, its back-lit scan of the empty bed and the true maps, to try `matforge
+    calibrate-scanner` and `matforge scan` on."""
     import json
 
     from matforge.pipeline import example_scan_command
 
     example_scan_command(out, family=family, size=size, seed=seed, scanner=scanner, force=force)
     lamp = json.loads((out / "info.json").read_text())["lamp"]
-    typer.echo(f"wrote {out}/scan.png, backlit.png, turned_90.png, turned_180.png, turned_270.png, grey_scale.png and "
-               f"the ground truth in {out}/truth; the scanner's lamp lights from {lamp}: matforge calibrate-scanner "
-               f"{out}/grey_scale.png -o {out}/scanner, then matforge scan {out}/scan.png --lamp {lamp} --calibration "
-               f"{out}/scanner -o {out}/maps (add --turned {out}/turned_90.png --turned {out}/turned_180.png --turned "
+    typer.echo(f"wrote {out}/scan.png, backlit.png, turned_90.png, turned_180.png, turned_270.png, grey_scale.png, "
+               f"backlit_empty.png and the ground truth in {out}/truth; the scanner's lamp lights from {lamp}: "
+               f"matforge calibrate-scanner {out}/grey_scale.png --backlit-empty {out}/backlit_empty.png -o "
+               f"{out}/scanner, then matforge scan {out}/scan.png --lamp {lamp} --calibration {out}/scanner -o "
+               f"{out}/maps (add --turned {out}/turned_90.png --turned {out}/turned_180.png --turned "
                f"{out}/turned_270.png to use the turned scans, and --backlit {out}/backlit.png for the opacity)")
 
 
@@ -497,6 +499,10 @@ def calibrate_scanner(
     densities: Optional[str] = typer.Option(None, help="The steps' optical densities, comma-separated (your "
                                                        "target's measured ones); default: a Kodak Q-13 / Q-14's "
                                                        "nominal 0.05, 0.15, ..., 1.95."),
+    backlit_empty: Optional[Path] = typer.Option(None, help="A back-lit scan of the empty bed (transparency unit on, "
+                                                            "nothing on the glass, the settings of your back-lit "
+                                                            "scans): `matforge scan --backlit` then takes what light "
+                                                            "comes through a sample as a floor on its opacity."),
     force: Force = False,
 ) -> None:
     """A scanner's tone curves, white balance and sharpening from its scan of a grey scale, for `matforge scan
@@ -510,13 +516,14 @@ def calibrate_scanner(
             steps = tuple(float(v) for v in densities.split(","))
         except ValueError:
             _fail(f"--densities must be numbers separated by commas, got {densities!r}")
-    calibrate_scanner_command(scan_path, out, densities=steps, force=force)
+    calibrate_scanner_command(scan_path, out, densities=steps, backlit_empty=backlit_empty, force=force)
     cal = load_calibration(out / CALIBRATION_FILE)
     s = cal.summary()
     typer.echo(f"tone curve γ R {s['gamma_r']:.2f} G {s['gamma_g']:.2f} B {s['gamma_b']:.2f}; white-balance correction at "
                f"mid grey R x{s['white_balance_r']:.3f} G x{s['white_balance_g']:.3f} B x{s['white_balance_b']:.3f}; "
                f"sharpening {s['sharpen']:.2f} (radius 1 px); blur σ {s['blur_sigma']:.2f} px (not undone); "
-               f"{len(cal.reflectance)} steps used")
+               f"{len(cal.reflectance)} steps used"
+               + ("" if cal.backlit_white is None else f"; the empty bed's back light reads {cal.backlit_white:.3f}"))
     typer.echo(f"wrote {out}/{CALIBRATION_FILE} and {out}/curves.png")
 
 

@@ -69,10 +69,10 @@ import torch
 from matforge.errors import UserError
 from matforge.eval.metrics import angular_error_deg
 from matforge.materials.maps import MaterialMaps, height_to_normal, luminance, normalize, srgb_to_linear
-from matforge.methods.flatbed.calibration import ScannerCalibration, calibrate, grey_scale_maps
+from matforge.methods.flatbed.calibration import ScannerCalibration, backlit_level, calibrate, grey_scale_maps
 from matforge.methods.flatbed.families import ALL_FAMILIES, generate_material
 from matforge.methods.flatbed.scanners import (DIFFUSE_REFERENCE, SCANNERS, Scanner, backlit_scan, directional_scan,
-                                               finish, lamp_deshaded, unsharpen)
+                                               empty_backlit_scan, finish, lamp_deshaded, unsharpen)
 
 SCAN_SUITES = ("scans-procedural", "scans-supertuxkart", "scans-lace")
 BASELINES = ("raw", "classical", "constant", "suite-constant")
@@ -139,12 +139,14 @@ class ScanCase:
 
     def calibration(self) -> ScannerCalibration:
         """The case's scanner calibrated from its scan of the grey scale (:data:`CALIBRATION_CHART`), saved
-        losslessly as ``matforge calibrate-scanner`` asks, with its own noise; made once."""
+        losslessly as ``matforge calibrate-scanner`` asks, and from its back-lit scan of the empty bed (saved as its
+        back-lit scans are), each with its own noise; made once."""
         if self._calibration is None:
             chart = grey_scale_maps(*CALIBRATION_CHART)
             target = directional_scan(chart, self.scanner.replace(jpeg_quality=0),
                                       torch.Generator().manual_seed(self.seed + 104_729))
-            self._calibration = calibrate(target)
+            bed = empty_backlit_scan(self.scanner, torch.Generator().manual_seed(self.seed + 130_363))
+            self._calibration = backlit_level(calibrate(target), bed)
         return self._calibration
 
 

@@ -102,3 +102,27 @@ def test_what_is_not_a_grey_scale_is_refused():
         calibrate(torch.rand(1, 3, 16, 40))
     with pytest.raises(UserError, match="rising"):
         ScannerCalibration(encoded=((0.1, 0.3, 0.2, 0.5),) * 3, reflectance=(0.01, 0.1, 0.3, 0.9))
+
+
+def test_the_empty_beds_back_light_bounds_the_opacity(tmp_path):
+    """With the empty bed's back-lit level (:func:`backlit_level`), a back-lit scan bounds the opacity from below:
+    about 1 on an opaque sample, about 0 in lace's holes; the level is saved and loaded with the rest, and a scan too
+    dark for an empty bed is refused."""
+    from matforge.methods.flatbed.calibration import backlit_level
+    from matforge.methods.flatbed.families import generate_material
+    from matforge.methods.flatbed.scanners import backlit_scan, empty_backlit_scan
+
+    scanner = SCANNERS["cis_portable"]
+    plain = calibrate(_scan(scanner.replace(jpeg_quality=0)))
+    assert plain.opacity_floor(torch.zeros(1, 3, 4, 4)) is None
+    cal = backlit_level(plain, empty_backlit_scan(scanner, torch.Generator().manual_seed(3)))
+    assert 0.8 < cal.backlit_white <= 1.0
+    assert load_calibration(save_calibration(cal, tmp_path / "c.json")) == cal
+    lace = generate_material("lace", 96, 10**6 + 50)
+    floor = cal.opacity_floor(unsharpen(backlit_scan(lace, scanner, torch.Generator().manual_seed(4)), cal.sharpen))
+    assert float(floor[lace.opacity < 0.1].mean()) < 0.05
+    stone = generate_material("stone", 96, 10**6 + 4)
+    opaque = cal.opacity_floor(unsharpen(backlit_scan(stone, scanner, torch.Generator().manual_seed(5)), cal.sharpen))
+    assert float(opaque.mean()) > 0.97
+    with pytest.raises(UserError, match="empty bed"):
+        backlit_level(plain, torch.full((1, 3, 8, 8), 0.05))

@@ -26,10 +26,16 @@ scanner with the same settings to reflectance, after :func:`~.scanners.unsharpen
 amount. Software that adapts its curve to each scan (auto levels, auto exposure) makes any calibration
 meaningless: switch it off, as for any colour-managed scanning. :func:`grey_scale_maps` is the target as
 material maps, for the simulated scanners of ``scanners.py`` to scan.
+
+- **The back light.** Given a back-lit scan of the empty bed (:func:`backlit_level`), the calibration also holds the
+  back light's level, and a back-lit scan of a sample then bounds its opacity from below
+  (:meth:`ScannerCalibration.opacity_floor`): where almost no light comes through, the sample is opaque whatever a
+  model reads.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -40,7 +46,7 @@ import torch
 import torch.nn.functional as F
 
 from matforge.errors import UserError
-from matforge.materials.maps import MaterialMaps
+from matforge.materials.maps import MaterialMaps, luminance
 
 #: Optical densities of the Kodak Q-13 / Q-14 grey scale's 20 steps, nominal: 0.05 to 1.95 in steps of 0.10.
 GREY_SCALE_DENSITIES = tuple(round(0.05 + 0.10 * k, 2) for k in range(20))
@@ -123,12 +129,16 @@ class ScannerCalibration:
         reflectance: the steps' reflectances in the same (ascending) order.
         sharpen: the unsharp-mask amount (radius :data:`SHARPEN_SIGMA` px) the scanner's software applied.
         blur_sigma: the optical blur (Gaussian σ, pixels) before the tone curve; reported, not undone.
+        backlit_white: the luminance a back-lit scan of the empty bed reads through these curves
+            (:func:`backlit_level`); None: not measured. With it, a back-lit scan bounds the opacity from below
+            (:meth:`opacity_floor`).
     """
 
     encoded: tuple[tuple[float, ...], ...]
     reflectance: tuple[float, ...]
     sharpen: float = 0.0
     blur_sigma: float = 0.0
+    backlit_white: float | None = None
 
     def __post_init__(self) -> None:
         k = len(self.reflectance)
@@ -142,6 +152,9 @@ class ScannerCalibration:
                 and self.blur_sigma >= 0):
             raise UserError(f"a scanner calibration's sharpening must be in [0, 5] and its blur non-negative, got "
                             f"{self.sharpen}, {self.blur_sigma}")
+        if self.backlit_white is not None and not (math.isfinite(self.backlit_white) and self.backlit_white > 0.02):
+            raise UserError(f"the empty bed's back-lit reading must be a positive luminance, got {self.backlit_white}: "
+                            "scan the empty bed with the transparency unit on and nothing on the glass")
 
     def _log_curves(self, dtype: torch.dtype = torch.float64) -> list[tuple[torch.Tensor, torch.Tensor, float, float]]:
         """Per channel: log encoded values, log reflectances and the end slopes below and above them."""
@@ -161,6 +174,15 @@ class ScannerCalibration:
         log_v = scan.detach().to(dtype).clamp_min(MIN_ENCODED).log()
         out = [_interp(log_v[:, i], x, y, lo, hi).exp() for i, (x, y, lo, hi) in enumerate(self._log_curves(dtype))]
         return torch.stack(out, dim=1).clamp(0.0, 1.0).to(scan.dtype)
+
+    def opacity_floor(self, backlit: torch.Tensor) -> torch.Tensor | None:
+        """The least opacity a back-lit scan ``(B, 3, H, W)`` (encoded, its sharpening undone) allows, ``(B, 1, H, W)``;
+        None without :attr:`backlit_white`. A thin layer of opacity O and transmittance T passes 1 − O + O T of the
+        back light, so O ≥ 1 − b / b_empty whatever T is."""
+        if self.backlit_white is None:
+            return None
+        through = luminance(self.linearise(backlit)) / self.backlit_white
+        return (1.0 - through).clamp(0.0, 1.0)
 
     def encode(self, reflectance: torch.Tensor) -> torch.Tensor:
         """The calibrated curves' inverse: the encoded values of reflectances ``(B, 3, ...)`` (before sharpening)."""
@@ -188,14 +210,15 @@ class ScannerCalibration:
     def to_dict(self) -> dict:
         return {"format": "matforge-scanner-calibration/1", "encoded": [list(c) for c in self.encoded],
                 "reflectance": list(self.reflectance), "sharpen": self.sharpen, "blur_sigma": self.blur_sigma,
-                "summary": self.summary()}
+                "backlit_white": self.backlit_white, "summary": self.summary()}
 
     @classmethod
     def from_dict(cls, d: dict) -> "ScannerCalibration":
         try:
             return cls(encoded=tuple(tuple(float(v) for v in c) for c in d["encoded"]),
                        reflectance=tuple(float(v) for v in d["reflectance"]), sharpen=float(d.get("sharpen", 0.0)),
-                       blur_sigma=float(d.get("blur_sigma", 0.0)))
+                       blur_sigma=float(d.get("blur_sigma", 0.0)),
+                       backlit_white=None if d.get("backlit_white") is None else float(d["backlit_white"]))
         except (KeyError, TypeError, ValueError) as e:
             raise UserError(f"not a scanner calibration (from `matforge calibrate-scanner`): {e}") from None
 
@@ -301,6 +324,20 @@ def calibrate(scan: torch.Tensor, densities: tuple[float, ...] | list[float] = G
                                      reflectance=tuple(float(rho[i]) for i in order))
     sharpen, blur = _fit_sharpening(calibration, profile, edges)
     return ScannerCalibration(calibration.encoded, calibration.reflectance, sharpen=sharpen, blur_sigma=blur)
+
+
+def backlit_level(calibration: ScannerCalibration, empty: torch.Tensor) -> ScannerCalibration:
+    """``calibration`` with :attr:`~ScannerCalibration.backlit_white` read from a back-lit scan of the empty bed
+    ``(1, 3, H, W)`` (encoded, by the same scanner and settings): the median luminance through its curves, after its
+    sharpening is undone. A one-line error for a reading too dark to be an empty bed."""
+    from matforge.methods.flatbed.scanners import unsharpen
+
+    lum = luminance(calibration.linearise(unsharpen(empty.detach().float(), calibration.sharpen)))
+    level = float(lum.median())
+    if not level > 0.1:
+        raise UserError(f"the empty bed's back-lit scan reads {level:.3f} of white: scan the bed with the transparency "
+                        "unit on and nothing on the glass, with the settings of your back-lit scans")
+    return dataclasses.replace(calibration, backlit_white=level)
 
 
 def _unsharpened_profile(profile: torch.Tensor, amount: float) -> torch.Tensor:

@@ -251,8 +251,9 @@ def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile:
             trained on lamps from above and ``scan`` for the others.
         calibration: the scanner's :class:`~.calibration.ScannerCalibration`: an albedo from the scan (``scan``,
             ``deshaded``) is then the scan linearised by its tone curves (white balance included) instead of
-            decoded with the reference γ. ``scan`` must already have the calibration's sharpening undone
-            (:func:`~.scanners.unsharpen`); the networks see it as given.
+            decoded with the reference γ; with ``backlit`` and the empty bed's back-lit level in it, the opacity is at
+            least :meth:`~.calibration.ScannerCalibration.opacity_floor`. ``scan`` must already have the
+            calibration's sharpening undone (:func:`~.scanners.unsharpen`); the networks see it as given.
 
     Returns ``(maps, extra)`` on the CPU; ``extra`` holds ``delit`` (the delighting output) and
     ``uncertainty_<map>`` for normal, specular, roughness, opacity and transmittance, each ``(1, 1, H, W)``.
@@ -318,6 +319,10 @@ def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile:
     extra = {"delit": delit, **{k: v for k, v in mean.items() if k.startswith("uncertainty_")}}
     # Every run's normal has z > 0, so their blended mean does too.
     normal = normalize(mean["normal"])
+    floor = None if backlit is None or calibration is None else calibration.opacity_floor(backlit)
+    if floor is not None:
+        # what light the back-lit scan shows through the sample bounds its opacity from below
+        mean["opacity"] = torch.maximum(mean["opacity"], floor.to(mean["opacity"].dtype))
     if albedo == "delit":
         diffuse = albedo_from_delit(delit, mean["opacity"], model.gamma)
     elif calibration is not None:

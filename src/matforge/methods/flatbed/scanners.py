@@ -535,6 +535,15 @@ def backlit_scan(maps: MaterialMaps, scanner: Scanner, gen: torch.Generator | No
     return finish(thin_layer_transmission(maps, scanner.settings()), scanner, gen)
 
 
+def empty_backlit_scan(scanner: Scanner, gen: torch.Generator | None = None, size: int = 64) -> torch.Tensor:
+    """The back-lit scan of the empty bed, ``(1, 3, size, size)`` encoded: the back light's level through the glass
+    alone (for :func:`~.calibration.backlit_level`)."""
+    zeros = torch.zeros(1, 1, size, size)
+    empty = MaterialMaps(diffuse=zeros.expand(1, 3, size, size).contiguous(), specular=zeros, roughness=zeros + 1.0,
+                         normal=torch.cat([zeros, zeros, zeros + 1.0], dim=1), opacity=zeros, transmittance=zeros)
+    return backlit_scan(empty, scanner, gen)
+
+
 def simulate_scans(maps: MaterialMaps, scanner: Scanner, diffuse_mode: str = "hemisphere",
                    samples: tuple[int, int] = (4, 8), gen: torch.Generator | None = None) -> dict[str, torch.Tensor]:
     """``scan`` (directional), ``backlit_scan`` by ``scanner`` and ``diffuse_scan`` by the reference."""
