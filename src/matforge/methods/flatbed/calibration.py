@@ -63,6 +63,9 @@ SHARPEN_SIGMA = 1.0
 #: Detail scale of the sharpening fit: both profiles are high-passed at this σ (pixels), so that slow light
 #: variations along the strip (a lamp's fall-off, the glass's glare) stay out of it.
 DETAIL_SIGMA = 4.0
+#: The least luminance (through the curves) a back-lit scan of the empty bed may read: below it the back light is
+#: off, or the scan is of something on the glass.
+MIN_BACKLIT_WHITE = 0.1
 #: Encoded values are floored here before their logarithm.
 MIN_ENCODED = 0.5 / 255.0
 
@@ -152,9 +155,11 @@ class ScannerCalibration:
                 and self.blur_sigma >= 0):
             raise UserError(f"a scanner calibration's sharpening must be in [0, 5] and its blur non-negative, got "
                             f"{self.sharpen}, {self.blur_sigma}")
-        if self.backlit_white is not None and not (math.isfinite(self.backlit_white) and self.backlit_white > 0.02):
-            raise UserError(f"the empty bed's back-lit reading must be a positive luminance, got {self.backlit_white}: "
-                            "scan the empty bed with the transparency unit on and nothing on the glass")
+        if self.backlit_white is not None and not (math.isfinite(self.backlit_white)
+                                                   and self.backlit_white > MIN_BACKLIT_WHITE):
+            raise UserError(f"the empty bed's back-lit reading must be above {MIN_BACKLIT_WHITE} of white, got "
+                            f"{self.backlit_white}: scan the empty bed with the transparency unit on and nothing on "
+                            "the glass")
 
     def _log_curves(self, dtype: torch.dtype = torch.float64) -> list[tuple[torch.Tensor, torch.Tensor, float, float]]:
         """Per channel: log encoded values, log reflectances and the end slopes below and above them."""
@@ -334,7 +339,7 @@ def backlit_level(calibration: ScannerCalibration, empty: torch.Tensor) -> Scann
 
     lum = luminance(calibration.linearise(unsharpen(empty.detach().float(), calibration.sharpen)))
     level = float(lum.median())
-    if not level > 0.1:
+    if not level > MIN_BACKLIT_WHITE:
         raise UserError(f"the empty bed's back-lit scan reads {level:.3f} of white: scan the bed with the transparency "
                         "unit on and nothing on the glass, with the settings of your back-lit scans")
     return dataclasses.replace(calibration, backlit_white=level)
