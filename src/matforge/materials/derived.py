@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
-from matforge.materials.maps import PAPER_HEIGHT_SCALE, MaterialMaps, luminance
+from matforge.materials.maps import PAPER_HEIGHT_SCALE, MaterialMaps, luminance, smoothstep
 
 #: The F0 that metal/rough engines give every non-metal (glTF, Unreal, Unity, Godot, Blender).
 DIELECTRIC_F0 = 0.04
@@ -58,11 +58,6 @@ METAL_F0_MIN = 0.3
 AO_DIRECTIONS = 16
 
 
-def _smoothstep(e0: float, e1: float, x: torch.Tensor) -> torch.Tensor:
-    t = ((x - e0) / (e1 - e0)).clamp(0.0, 1.0)
-    return t * t * (3.0 - 2.0 * t)
-
-
 def metallic_from_specular(diffuse: torch.Tensor, specular: torch.Tensor) -> torch.Tensor:
     """Metallic ``(B, 1, H, W)`` from linear diffuse albedo and F0 (1 or 3 channels); see the module docstring."""
     d = luminance(diffuse)
@@ -72,7 +67,7 @@ def metallic_from_specular(diffuse: torch.Tensor, specular: torch.Tensor) -> tor
     c = a - s
     root = (-b + torch.sqrt((b * b - 4.0 * a * c).clamp_min(0.0))) / (2.0 * a)
     exact = torch.where(s > a, root, torch.zeros_like(root)).clamp(0.0, 1.0)
-    return exact * _smoothstep(DIELECTRIC_F0_MAX, METAL_F0_MIN, s)
+    return exact * smoothstep(DIELECTRIC_F0_MAX, METAL_F0_MIN, s)
 
 
 def base_color(diffuse: torch.Tensor, specular: torch.Tensor, metallic: torch.Tensor) -> torch.Tensor:

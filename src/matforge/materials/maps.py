@@ -98,6 +98,13 @@ def encode_photo(x: torch.Tensor, curve: str = "srgb") -> torch.Tensor:
     raise MapError(f"unknown colour curve {curve!r}; use srgb, gamma2.2 or linear")
 
 
+def smoothstep(e0: float, e1: float, x: torch.Tensor) -> torch.Tensor:
+    """0 below ``e0``, 1 above ``e1`` and the cubic 3t² − 2t³ of t = (x − e0) / (e1 − e0) between: a step with no
+    kink at either end (GLSL's ``smoothstep``)."""
+    t = ((x - e0) / (e1 - e0)).clamp(0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
 def luminance(rgb: torch.Tensor) -> torch.Tensor:
     """Rec. 709 luminance of a linear ``(B, 3, H, W)`` image, shape ``(B, 1, H, W)``."""
     w = rgb.new_tensor([0.2126, 0.7152, 0.0722]).view(1, 3, 1, 1)

@@ -33,7 +33,7 @@ import math
 import torch
 
 from matforge.errors import UserError
-from matforge.materials.maps import MaterialMaps, height_to_normal, srgb_to_linear
+from matforge.materials.maps import MaterialMaps, height_to_normal, smoothstep, srgb_to_linear
 
 Size = int | tuple[int, int]
 
@@ -103,11 +103,6 @@ def _mix(a: torch.Tensor, b: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
     return a + (b - a) * t
 
 
-def _smoothstep(e0: float, e1: float, x: torch.Tensor) -> torch.Tensor:
-    t = ((x - e0) / (e1 - e0)).clamp(0.0, 1.0)
-    return t * t * (3.0 - 2.0 * t)
-
-
 def _unit(x: torch.Tensor) -> torch.Tensor:
     """Min-max to [0, 1]."""
     return (x - x.min()) / (x.max() - x.min()).clamp_min(1e-12)
@@ -154,7 +149,7 @@ def _bricks(gen, h, w, *, rows: int = 8, cols: int = 4, offset: float = 0.5, mor
     dy = torch.minimum(fv, 1 - fv)
     edge = spectral_noise(gen, h, w, beta=1.5, f_min=4.0, f_max=w / 4)
     d = torch.minimum(dx, dy) + 0.015 * edge
-    block = _smoothstep(mortar / 2, mortar / 2 + bevel, d)
+    block = smoothstep(mortar / 2, mortar / 2 + bevel, d)
 
     ids = (row.long() % rows) * cols + col.long()
     per_block = torch.rand(rows * cols, 2, generator=gen)[ids]          # colour pick, brightness
@@ -177,11 +172,11 @@ def _leather(gen, h, w, *, cells: int = 24, colour=(0.36, 0.20, 0.11), crease_co
     """Worley grain of ``cells`` cells per tile width: raised cells, dark creases on F2 - F1 ~ 0, pores."""
     f1, f2, _ = worley(gen, h, w, cells)
     gap = f2 - f1
-    crease = 1.0 - _smoothstep(0.0, 0.18, gap)
+    crease = 1.0 - smoothstep(0.0, 0.18, gap)
     dome = 1.0 - (f1 / 0.8).clamp(0.0, 1.0) ** 2
     fine = spectral_noise(gen, h, w, beta=0.5, f_min=cells * 3.0)
     low = spectral_noise(gen, h, w, beta=2.5, f_min=1.0, f_max=cells / 2)
-    pore = _smoothstep(1.8, 2.6, -fine) * pores
+    pore = smoothstep(1.8, 2.6, -fine) * pores
 
     height = _unit((1 - crease) * (0.7 + 0.3 * dome) - 0.3 * pore + 0.03 * low)
     base = _rgb(colour) * (1.0 + 0.08 * low).unsqueeze(0)
@@ -207,7 +202,7 @@ def _wood(gen, h, w, *, rings: int = 14, boards: int = 4, warp: float = 0.7,
     phase = rings * y + per_board[..., 0] * rings + warp * flow
     ring = phase - phase.floor()
     # Earlywood (light) grows slowly into a narrow dark latewood band, then ends sharply.
-    late = _smoothstep(0.55, 0.9, ring) * (1 - _smoothstep(0.93, 1.0, ring))
+    late = smoothstep(0.55, 0.9, ring) * (1 - smoothstep(0.93, 1.0, ring))
     grain = spectral_noise(gen, h, w, beta=1.0, f_min=4.0, stretch=(12.0, 1.0))
     tint = 1.0 + 0.12 * (per_board[..., 1] - 0.5) + 0.05 * grain
     t = (late + 0.12 * grain).clamp(0.0, 1.0)
@@ -215,7 +210,7 @@ def _wood(gen, h, w, *, rings: int = 14, boards: int = 4, warp: float = 0.7,
 
     fb = y * boards - board
     d_seam = torch.minimum(fb, 1 - fb) / boards
-    groove = 1.0 - _smoothstep(seam / 2, seam, d_seam.expand(h, w))
+    groove = 1.0 - smoothstep(seam / 2, seam, d_seam.expand(h, w))
     diffuse = diffuse * (1.0 - 0.6 * groove)
     height = _unit(0.15 * late + 0.05 * grain - groove)
     rough = _range(roughness, _unit(0.6 * late + 0.4 * grain) * (1 - groove) + groove)
@@ -284,7 +279,7 @@ def _stone(gen, h, w, *, colour_a=(0.55, 0.53, 0.50), colour_b=(0.35, 0.34, 0.33
     if speckle > 0:
         # The grain is ~N(0, 1): this threshold leaves a `speckle` fraction above it.
         t = math.sqrt(2.0) * torch.erfinv(torch.tensor(1.0 - 2.0 * speckle)).item()
-        spots = _smoothstep(t - 0.2, t + 0.2, grain)
+        spots = smoothstep(t - 0.2, t + 0.2, grain)
         diffuse = _mix(diffuse, _rgb(speckle_colour), spots)
     vein = torch.zeros(h, w)
     if veins > 0:

@@ -229,3 +229,21 @@ def test_a_glossy_leather_trusts_its_photometric_normals_less():
     brick_weight = estimate_turned(model, brick_scans[0], brick_scans[1:], **options)[1]["turn_weight"]
     assert float(extra["turn_weight"].mean()) < 0.5 * float(brick_weight.mean())
     assert scan_errors(four, maps)["normal_deg"] < scan_errors(one, maps)["normal_deg"] - 0.3
+
+
+def test_a_turn_resamples_bicubic():
+    """A fine pattern (period 5 px) placed half a pixel off and put back by :meth:`Turn.to_reference`: within 2% of its
+    amplitude (bicubic), where bilinear resampling, whose blur cost the hand-placed turns as much as the
+    registration's own error (``benchmarks/results/notes/flatbed.md``, session 26), is off by 18%."""
+    y, x = torch.meshgrid(torch.arange(64.0), torch.arange(64.0), indexing="ij")
+    period = 5.0
+
+    def pattern(dx: float) -> torch.Tensor:
+        return torch.sin(2 * math.pi * (x - dx) / period)[None, None]
+
+    shift = 0.5
+    turn = Turn(0, ((1.0, 0.0, shift), (0.0, 1.0, 0.0)))
+    back = turn.to_reference(pattern(shift), (64, 64))
+    error = float((back - pattern(0.0))[..., 8:-8, 8:-8].abs().max())
+    bilinear = float((0.5 * (pattern(shift) + pattern(shift).roll(-1, -1)) - pattern(0.0))[..., 8:-8, 8:-8].abs().max())
+    assert error < 0.03 and bilinear > 0.15

@@ -64,7 +64,7 @@ import numpy as np
 import torch
 
 from matforge.errors import UserError
-from matforge.materials.maps import MaterialMaps, luminance, normalize
+from matforge.materials.maps import MaterialMaps, luminance, normalize, smoothstep
 from matforge.methods.flatbed.augment import rotate_normals
 from matforge.methods.flatbed.estimator import albedo_over_opacity
 from matforge.methods.flatbed.infer import inverse_image, inverse_normals, transform_image, transform_normals
@@ -134,11 +134,6 @@ def lambertian_consistency(readings: torch.Tensor) -> torch.Tensor:
     return ((r[0] + r[2] - r[1] - r[3]).abs() / r.mean(dim=0).clamp_min(1e-4))[None]
 
 
-def _smoothstep(x: torch.Tensor) -> torch.Tensor:
-    t = x.clamp(0.0, 1.0)
-    return t * t * (3.0 - 2.0 * t)
-
-
 def combine_turns(maps: list[MaterialMaps], linear: list[torch.Tensor], turns: list[int], valid: list[torch.Tensor],
                   lamp_azimuth_deg: float, elevation_deg: float = TOLD_LAMP_ELEVATION_DEG,
                   sigma: float = CONSISTENCY_SIGMA) -> tuple[MaterialMaps, dict[str, torch.Tensor]]:
@@ -166,7 +161,7 @@ def combine_turns(maps: list[MaterialMaps], linear: list[torch.Tensor], turns: l
     model_normal = normalize(sum(m.normal * v for m, v in zip(maps, valid)))
     all_valid = torch.stack(valid).prod(dim=0)
     readings = torch.stack([luminance(x)[0] for x in linear])
-    trust = _smoothstep((mean["opacity"] - 0.5) / 0.4) * all_valid
+    trust = smoothstep(0.5, 0.9, mean["opacity"]) * all_valid
     if len(turns) == 4:
         azimuths = [lamp_azimuth_deg - 90.0 * k for k in turns]
         lambertian = torch.exp(-(lambertian_consistency(readings) / sigma) ** 2)
