@@ -47,6 +47,7 @@ import torch.nn.functional as F
 
 from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps, luminance
+from matforge.methods.flatbed.scanners import DIFFUSE_REFERENCE, UNSHARPEN_PAD, unsharpen
 
 #: Optical densities of the Kodak Q-13 / Q-14 grey scale's 20 steps, nominal: 0.05 to 1.95 in steps of 0.10.
 GREY_SCALE_DENSITIES = tuple(round(0.05 + 0.10 * k, 2) for k in range(20))
@@ -335,8 +336,6 @@ def backlit_level(calibration: ScannerCalibration, empty: torch.Tensor) -> Scann
     """``calibration`` with :attr:`~ScannerCalibration.backlit_white` read from a back-lit scan of the empty bed
     ``(1, 3, H, W)`` (encoded, by the same scanner and settings): the median luminance through its curves, after its
     sharpening is undone. A one-line error for a reading too dark to be an empty bed."""
-    from matforge.methods.flatbed.scanners import unsharpen
-
     lum = luminance(calibration.linearise(unsharpen(empty.detach().float(), calibration.sharpen)))
     level = float(lum.median())
     if not level > MIN_BACKLIT_WHITE:
@@ -348,8 +347,6 @@ def backlit_level(calibration: ScannerCalibration, empty: torch.Tensor) -> Scann
 def _unsharpened_profile(profile: torch.Tensor, amount: float) -> torch.Tensor:
     """A row-averaged profile ``(3, W)`` with an unsharp mask of ``amount`` undone (``scanners.unsharpen`` on
     copies of the row, which is what it does to a scan whose rows are all alike)."""
-    from matforge.methods.flatbed.scanners import UNSHARPEN_PAD, unsharpen
-
     rows = 2 * UNSHARPEN_PAD + 1
     block = profile.view(1, 3, 1, -1).expand(1, 3, rows, -1).contiguous()
     return unsharpen(block, amount)[0, :, UNSHARPEN_PAD]
@@ -401,8 +398,6 @@ def curves_plot(calibration: ScannerCalibration, path: str | os.PathLike) -> Pat
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from matforge.methods.flatbed.scanners import DIFFUSE_REFERENCE
 
     fig, ax = plt.subplots(figsize=(5, 4), dpi=100)
     r = torch.logspace(-2.2, 0, 200, dtype=torch.float64)
