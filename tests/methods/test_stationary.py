@@ -421,3 +421,25 @@ def test_shading_leak_is_nil_for_true_maps_and_sees_shading_left_in_the_diffuse(
     assert abs(true) < 0.05 and leaked > 0.15   # 0.003 and 0.21: the albedo's own detail dominates the leather
     # the probes' form: the flash of the settings and the imprint score's blur (S/64 = 2 px here)
     assert shading_leak_under(shaded, maps.normal, PAPER) == pytest.approx(leaked, abs=1e-6)
+
+
+def test_the_start_under_the_highlight_takes_the_level_the_photo_gives(leather):
+    """``level_start`` (the default): where the lobe dominates, the fit starts from the base's flat-lit diffuse
+    scaled to the level of the diffuse solved from the photo where it does not. A base whose flat-lit diffuse is
+    three times too bright (what its lobe leaves unexplained of a glossy dark material's highlight) then starts
+    the fit where the unbiased one does; without it the disc under the highlight keeps the bias."""
+    _, photo = leather
+    n = photo.shape[-1]
+    c = (n - 1) / 2
+    r = torch.sqrt((torch.arange(n) - c).view(-1, 1) ** 2 + (torch.arange(n) - c).view(1, -1) ** 2) / n
+    inner = r < 0.1
+    base = learned_base(photo, PAPER)
+    biased = dataclasses.replace(base, extra={**base.extra, "flat_diffuse": 3.0 * base.extra["flat_diffuse"]})
+
+    def disc(b, level):
+        m = stationary_maps(photo, settings=PAPER, base=b, config=StationaryConfig(iterations=0, level_start=level))
+        return float(m.diffuse.mean(1)[0][inner].mean())
+
+    assert StationaryConfig().level_start
+    assert disc(biased, True) == pytest.approx(disc(base, True), rel=0.02)   # 0.1294 and 0.1302
+    assert disc(biased, False) > 2.0 * disc(base, False)                     # 0.3137 and 0.1301

@@ -69,6 +69,12 @@ from matforge.methods.heuristic import CLIP_LEVEL, HEIGHT_RELIEF, flat_terms, he
 from matforge.render.flash import (PAPER, RenderSettings, deshade, light_and_view, shade, shade_terms,
                                    surface_points)
 
+#: The features of the specular's and roughness's detail (:func:`_brdf_features`, z-scores) are soft-clipped to
+#: ±this (c · tanh(f / c)): a linear function of an unbounded feature sends a material's outlying pixels to the
+#: roughness's clamp at 0.05, where they get no gradient back (procedural seed 2's weathered pine at 800 steps:
+#: roughness 0.05–0.63 against the truth's 0.65–0.8; with the clip the suite's 800-step error 0.0463 → 0.0451, the
+#: 200-step 0.0444 → 0.0445; ``benchmarks/results/notes/capture_maps.md``, session 28).
+FEATURE_CLIP = 2.0
 #: Where the starting height comes from (:class:`StationaryConfig`).
 RELIEF_PRIORS = ("learned", "heuristic", "both")
 #: The parameter groups the fit can optimise (:attr:`StationaryConfig.fitted`): the per-pixel diffuse,
@@ -198,6 +204,14 @@ class StationaryConfig:
             flat there, and the relief's gains can be fitted (``relief_gain``, ``heuristic_gain``) by
             what the other terms say of the diffuse (chosen on procedural materials of seed 2, 0.0481
             to 0.0466; ``benchmarks/probe_from_photo.py``, ``benchmarks/results/notes/capture_maps.md``).
+        level_start: with ``from_photo`` (the default), the deshaded flat-lit diffuse that stands in where the lobe
+            dominates is scaled, per channel and at every step, to the level of the diffuse solved from the photo
+            where the base's fit sees no highlight (weights (1 − share)², clipped pixels left out). The flat-lit
+            diffuse keeps what the base's lobe does not explain of the highlight (on a glossy near-black leather the
+            base's specular is half the truth's and its diffuse three times the truth's), and the rings' mean terms
+            then pull the diffuse solved from the photo up to it; the material's level is one number the photo
+            gives where it is well conditioned (chosen on procedural seed 2, 0.0461 → 0.0444 at 200 steps;
+            ``benchmarks/results/notes/capture_maps.md``, session 28).
         relief_model: the learned relief prior's weights (a ``matforge train-relief`` run's
             ``relief.safetensors``); None: ``$MATFORGE_RELIEF_MODEL``, else the shipped prior.
     """
@@ -223,6 +237,7 @@ class StationaryConfig:
     diffuse_floor: float = DIFFUSE_FLOOR
     deshade: bool = True
     from_photo: bool = True
+    level_start: bool = True
     heuristic_mix: float = 0.5
     coarse_side: int | None = 512
     coarse_share: float = 0.75
@@ -427,12 +442,13 @@ def learned_base(photo: torch.Tensor, settings: RenderSettings = PAPER, highpass
 
 def _brdf_features(z: torch.Tensor, diffuse: torch.Tensor) -> torch.Tensor:
     """``(1, 2, H, W)``: the height and the diffuse's log luminance, each less its mean over its
-    standard deviation, detached. The specular and roughness of a material follow what it is made of at each
-    place (a groove rougher than the grain around it), which the relief and the diffuse show everywhere
-    while the highlight shows the lobe in one place only."""
+    standard deviation, soft-clipped to ±:data:`FEATURE_CLIP`, detached. The specular and roughness of a
+    material follow what it is made of at each place (a groove rougher than the grain around it), which the
+    relief and the diffuse show everywhere while the highlight shows the lobe in one place only."""
     logl = torch.log(luminance(diffuse).clamp_min(1e-4))
     f = torch.cat([z, logl], dim=1).detach()
-    return (f - f.mean(dim=(-2, -1), keepdim=True)) / f.std(dim=(-2, -1), keepdim=True).clamp_min(1e-6)
+    f = (f - f.mean(dim=(-2, -1), keepdim=True)) / f.std(dim=(-2, -1), keepdim=True).clamp_min(1e-6)
+    return FEATURE_CLIP * torch.tanh(f / FEATURE_CLIP)
 
 
 def _logit(x: torch.Tensor, eps: float = 1e-3) -> torch.Tensor:
@@ -579,6 +595,13 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
             if config.held_implied_lobe:
                 a_imp, b_imp = shade_terms(specular.detach(), roughness.detach(), normal, points, settings)
             implied = ((photo - b_imp) / a_imp.clamp_min(1e-6)).clamp(1e-3, 1.0 - 1e-3)
+            if config.level_start:
+                trust = (1.0 - share) ** 2 * (1.0 - clipped)
+                level = ((trust * implied).sum(dim=(-2, -1), keepdim=True)
+                         / (trust * start).sum(dim=(-2, -1), keepdim=True).clamp_min(1e-8))
+                # a photo whose lobe dominates nearly everywhere gives no level to go by
+                level = torch.where(trust.mean() > 0.01, level, torch.ones_like(level))
+                start = (start * level).clamp(1e-3, 1.0 - 1e-3)
             implied = torch.where(clipped > 0, start, (1.0 - share) * implied + share * start)
             out["diffuse"] = torch.sigmoid(_logit(implied) + reach * params["diffuse"])
             out["render_terms"] = (a_term, b_term)
