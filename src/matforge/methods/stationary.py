@@ -69,11 +69,12 @@ from matforge.methods.heuristic import CLIP_LEVEL, HEIGHT_RELIEF, flat_terms, he
 from matforge.render.flash import (PAPER, RenderSettings, deshade, light_and_view, shade, shade_terms,
                                    surface_points)
 
-#: The features of the specular's and roughness's detail (:func:`_brdf_features`, z-scores) are soft-clipped to
-#: ±this (c · tanh(f / c)): a linear function of an unbounded feature sends a material's outlying pixels to the
-#: roughness's clamp at 0.05, where they get no gradient back (procedural seed 2's weathered pine at 800 steps:
-#: roughness 0.05–0.63 against the truth's 0.65–0.8; with the clip the suite's 800-step error 0.0463 → 0.0451, the
-#: 200-step 0.0444 → 0.0445; ``benchmarks/results/notes/capture_maps.md``, session 28).
+#: The roughness's detail takes its features (:func:`_brdf_features`, z-scores) soft-clipped to ±this
+#: (c · tanh(f / c)): a linear function of an unbounded feature sends a material's outlying pixels to the
+#: roughness's clamp at 0.05, where they get no gradient back (procedural seed 0's weathered pine at 800 steps:
+#: roughness 0.05–0.63 against the truth's 0.65–0.8). The specular has no clamp and keeps the features whole:
+#: clipped there too, black leather's specular drew an imprint of 0.20 (``benchmarks/results/notes/capture_maps.md``,
+#: session 28).
 FEATURE_CLIP = 2.0
 #: Where the starting height comes from (:class:`StationaryConfig`).
 RELIEF_PRIORS = ("learned", "heuristic", "both")
@@ -442,13 +443,12 @@ def learned_base(photo: torch.Tensor, settings: RenderSettings = PAPER, highpass
 
 def _brdf_features(z: torch.Tensor, diffuse: torch.Tensor) -> torch.Tensor:
     """``(1, 2, H, W)``: the height and the diffuse's log luminance, each less its mean over its
-    standard deviation, soft-clipped to ±:data:`FEATURE_CLIP`, detached. The specular and roughness of a
-    material follow what it is made of at each place (a groove rougher than the grain around it), which the
-    relief and the diffuse show everywhere while the highlight shows the lobe in one place only."""
+    standard deviation, detached. The specular and roughness of a material follow what it is made of at each
+    place (a groove rougher than the grain around it), which the relief and the diffuse show everywhere while
+    the highlight shows the lobe in one place only."""
     logl = torch.log(luminance(diffuse).clamp_min(1e-4))
     f = torch.cat([z, logl], dim=1).detach()
-    f = (f - f.mean(dim=(-2, -1), keepdim=True)) / f.std(dim=(-2, -1), keepdim=True).clamp_min(1e-6)
-    return FEATURE_CLIP * torch.tanh(f / FEATURE_CLIP)
+    return (f - f.mean(dim=(-2, -1), keepdim=True)) / f.std(dim=(-2, -1), keepdim=True).clamp_min(1e-6)
 
 
 def _logit(x: torch.Tensor, eps: float = 1e-3) -> torch.Tensor:
@@ -582,7 +582,8 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         if brdf_detail:
             f = _brdf_features(z, diffuse)
             spec = spec + (params["spec_w"].view(1, 2, 1, 1) * f).sum(1, keepdim=True)
-            rough = rough + (params["rough_w"].view(1, 2, 1, 1) * f).sum(1, keepdim=True)
+            rough = rough + (params["rough_w"].view(1, 2, 1, 1) * FEATURE_CLIP * torch.tanh(f / FEATURE_CLIP)).sum(
+                1, keepdim=True)
         specular = torch.sigmoid(spec).expand_as(z)
         roughness = torch.sigmoid(rough).clamp(0.05, 1.0).expand_as(z)
         out = dict(diffuse=diffuse, z=z, specular=specular, roughness=roughness, normal=normal)
