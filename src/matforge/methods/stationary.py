@@ -69,13 +69,6 @@ from matforge.methods.heuristic import CLIP_LEVEL, HEIGHT_RELIEF, flat_terms, he
 from matforge.render.flash import (PAPER, RenderSettings, deshade, light_and_view, shade, shade_terms,
                                    surface_points)
 
-#: The roughness's detail takes its features (:func:`_brdf_features`, z-scores) soft-clipped to ±this
-#: (c · tanh(f / c)): a linear function of an unbounded feature sends a material's outlying pixels to the
-#: roughness's clamp at 0.05, where they get no gradient back (procedural seed 0's weathered pine at 800 steps:
-#: roughness 0.05–0.63 against the truth's 0.65–0.8). The specular has no clamp and keeps the features whole:
-#: clipped there too, black leather's specular drew an imprint of 0.20 (``benchmarks/results/notes/capture_maps.md``,
-#: session 28).
-FEATURE_CLIP = 2.0
 #: Where the starting height comes from (:class:`StationaryConfig`).
 RELIEF_PRIORS = ("learned", "heuristic", "both")
 #: The parameter groups the fit can optimise (:attr:`StationaryConfig.fitted`): the per-pixel diffuse,
@@ -582,10 +575,13 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         if brdf_detail:
             f = _brdf_features(z, diffuse)
             spec = spec + (params["spec_w"].view(1, 2, 1, 1) * f).sum(1, keepdim=True)
-            rough = rough + (params["rough_w"].view(1, 2, 1, 1) * FEATURE_CLIP * torch.tanh(f / FEATURE_CLIP)).sum(
-                1, keepdim=True)
+            rough = rough + (params["rough_w"].view(1, 2, 1, 1) * f).sum(1, keepdim=True)
         specular = torch.sigmoid(spec).expand_as(z)
-        roughness = torch.sigmoid(rough).clamp(0.05, 1.0).expand_as(z)
+        # the floor passes the gradient through: a pixel the detail sends below it (an outlier of the features)
+        # would otherwise never come back, and the detail's weights grow on the others (seed 0's weathered pine
+        # went to roughness 0.05-0.63 by 800 steps, the truth's 0.65-0.8; notes/capture_maps.md, session 28)
+        roughness = torch.sigmoid(rough)
+        roughness = (roughness + (roughness.clamp(0.05, 1.0) - roughness).detach()).expand_as(z)
         out = dict(diffuse=diffuse, z=z, specular=specular, roughness=roughness, normal=normal)
         if config.from_photo and follows_relief:
             # the render is linear in the diffuse, A · ρd + B: the diffuse that renders the photo is
