@@ -437,8 +437,8 @@ def learned_base(photo: torch.Tensor, settings: RenderSettings = PAPER, highpass
 def _brdf_features(z: torch.Tensor, diffuse: torch.Tensor) -> torch.Tensor:
     """``(1, 2, H, W)``: the height and the diffuse's log luminance, each less its mean over its
     standard deviation, detached. The specular and roughness of a material follow what it is made of at each
-    place (a groove rougher than the grain around it), which the relief and the diffuse show everywhere while
-    the highlight shows the lobe in one place only."""
+    place (a groove rougher than the grain around it), which the relief and the diffuse show everywhere
+    while the highlight shows the lobe in one place only."""
     logl = torch.log(luminance(diffuse).clamp_min(1e-4))
     f = torch.cat([z, logl], dim=1).detach()
     return (f - f.mean(dim=(-2, -1), keepdim=True)) / f.std(dim=(-2, -1), keepdim=True).clamp_min(1e-6)
