@@ -85,7 +85,7 @@ BASELINES = ("raw", "classical", "constant", "suite-constant")
 #: the lamp).
 SCAN_METHODS = BASELINES + ("classical-backlit", "relief", "heuristic", "fast", "flatbed", "flatbed-ship",
                             "flatbed-backlit", "flatbed-lamp", "turns", "flatbed-turns", "flatbed-turns180",
-                            "flatbed-turns-registered", "flatbed-turns-backlit")
+                            "flatbed-turns-registered", "flatbed-turns-backlit", "flatbed-turns-backlit-registered")
 #: The methods that also take the case's turned scans (:mod:`matforge.methods.flatbed.turns`), with the quarter turns
 #: each takes, whether it registers them and whether it takes the back-lit scan too: ``turns`` (their mean as albedo
 #: and the photometric normals where the four readings are Lambertian, flat elsewhere; constants: the base of the
@@ -93,10 +93,12 @@ SCAN_METHODS = BASELINES + ("classical-backlit", "relief", "heuristic", "fast", 
 #: 180° turn only), ``flatbed-turns-registered`` (``flatbed-turns`` with the scans registered, as for scans placed by
 #: hand: the simulated ones are aligned, so what it loses is the registration's own error) and
 #: ``flatbed-turns-backlit`` (``flatbed-turns`` with the first placement's back-lit scan, through the model shipped
-#: for back-lit scans). Each is told the turns, as a user can say them (``--turns``).
+#: for back-lit scans; ``flatbed-turns-backlit-registered``: the same with the turns registered). Each is told the
+#: turns, as a user can say them (``--turns``).
 TURNED_METHODS = {"turns": ((1, 2, 3), False, False), "flatbed-turns": ((1, 2, 3), False, False),
                   "flatbed-turns180": ((2,), False, False), "flatbed-turns-registered": ((1, 2, 3), True, False),
-                  "flatbed-turns-backlit": ((1, 2, 3), False, True)}
+                  "flatbed-turns-backlit": ((1, 2, 3), False, True),
+                  "flatbed-turns-backlit-registered": ((1, 2, 3), True, True)}
 #: The methods that also run with the case scanner's calibration, named with :data:`CALIBRATED` after them
 #: (``raw+cal``, ``flatbed-lamp+cal``): the sharpening it measured undone on the scans, the albedo from the scan
 #: linearised by its curves (:mod:`matforge.methods.flatbed.calibration`).
