@@ -76,16 +76,6 @@ from matforge.methods.flatbed.scanners import (DIFFUSE_REFERENCE, SCANNERS, Scan
 
 SCAN_SUITES = ("scans-procedural", "scans-supertuxkart", "scans-lace")
 BASELINES = ("raw", "classical", "constant", "suite-constant")
-#: Methods ``matforge bench`` runs on scan suites: the baselines, the photo heuristic given the scanner's lamp
-#: (``heuristic``), the EGSR 2020 GAN's ``fast`` preset given the lamp (``fast``) and the flatbed estimator
-#: (``flatbed``: the model given with ``--model``, else the shipped one; ``flatbed-ship``: always the shipped one;
-#: ``flatbed-backlit``: the ``--model``, else the one shipped for back-lit scans, given the back-lit scan too;
-#: ``flatbed-lamp``: the ``--model``, else the one shipped for a told lamp, told the scanner's lamp side),
-#: the back-lit classical baseline and ``relief`` (the raw baseline with the photo capture's relief prior told
-#: the lamp).
-SCAN_METHODS = BASELINES + ("classical-backlit", "relief", "heuristic", "fast", "flatbed", "flatbed-ship",
-                            "flatbed-backlit", "flatbed-lamp", "turns", "flatbed-turns", "flatbed-turns180",
-                            "flatbed-turns-registered", "flatbed-turns-backlit", "flatbed-turns-backlit-registered")
 #: The methods that also take the case's turned scans (:mod:`matforge.methods.flatbed.turns`), with the quarter turns
 #: each takes, whether it registers them and whether it takes the back-lit scan too: ``turns`` (their mean as albedo
 #: and the photometric normals where the four readings are Lambertian, flat elsewhere; constants: the base of the
@@ -99,6 +89,15 @@ TURNED_METHODS = {"turns": ((1, 2, 3), False, False), "flatbed-turns": ((1, 2, 3
                   "flatbed-turns180": ((2,), False, False), "flatbed-turns-registered": ((1, 2, 3), True, False),
                   "flatbed-turns-backlit": ((1, 2, 3), False, True),
                   "flatbed-turns-backlit-registered": ((1, 2, 3), True, True)}
+#: Methods ``matforge bench`` runs on scan suites: the baselines, the photo heuristic given the scanner's lamp
+#: (``heuristic``), the EGSR 2020 GAN's ``fast`` preset given the lamp (``fast``) and the flatbed estimator
+#: (``flatbed``: the model given with ``--model``, else the shipped one; ``flatbed-ship``: always the shipped one;
+#: ``flatbed-backlit``: the ``--model``, else the one shipped for back-lit scans, given the back-lit scan too;
+#: ``flatbed-lamp``: the ``--model``, else the one shipped for a told lamp, told the scanner's lamp side),
+#: the back-lit classical baseline and ``relief`` (the raw baseline with the photo capture's relief prior told
+#: the lamp) and the methods that take turned scans too (:data:`TURNED_METHODS`).
+SCAN_METHODS = BASELINES + ("classical-backlit", "relief", "heuristic", "fast", "flatbed", "flatbed-ship",
+                            "flatbed-backlit", "flatbed-lamp", *TURNED_METHODS)
 #: The methods that also run with the case scanner's calibration, named with :data:`CALIBRATED` after them
 #: (``raw+cal``, ``flatbed-lamp+cal``): the sharpening it measured undone on the scans, the albedo from the scan
 #: linearised by its curves (:mod:`matforge.methods.flatbed.calibration`).

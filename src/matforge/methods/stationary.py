@@ -69,6 +69,8 @@ from matforge.methods.heuristic import CLIP_LEVEL, HEIGHT_RELIEF, flat_terms, he
 from matforge.render.flash import (PAPER, RenderSettings, deshade, light_and_view, shade, shade_terms,
                                    surface_points)
 
+#: The fitted roughness's lower bound (a mirror-like lobe narrower than one photo's pixels can show).
+ROUGHNESS_FLOOR = 0.05
 #: Where the starting height comes from (:class:`StationaryConfig`).
 RELIEF_PRIORS = ("learned", "heuristic", "both")
 #: The parameter groups the fit can optimise (:attr:`StationaryConfig.fitted`): the per-pixel diffuse,
@@ -444,6 +446,12 @@ def _brdf_features(z: torch.Tensor, diffuse: torch.Tensor) -> torch.Tensor:
     return (f - f.mean(dim=(-2, -1), keepdim=True)) / f.std(dim=(-2, -1), keepdim=True).clamp_min(1e-6)
 
 
+def floor_passing_gradient(x: torch.Tensor, floor: float) -> torch.Tensor:
+    """``x`` clamped from below at ``floor``, with the gradient of ``x`` itself (straight through): a value held at
+    the floor still learns which way to go."""
+    return x + (x.clamp_min(floor) - x).detach()
+
+
 def _logit(x: torch.Tensor, eps: float = 1e-3) -> torch.Tensor:
     return torch.logit(x.clamp(eps, 1.0 - eps))
 
@@ -480,7 +488,7 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
     fit = base.extra.get("fit")
     s_g, r_g = (float(fit[0, 1]), float(fit[0, 2])) if fit is not None else (0.04, 0.5)
     # a fit without any highlight gives s = 0; the logits below need an open interval
-    s_g, r_g = min(max(s_g, 0.005), 0.995), min(max(r_g, 0.05), 0.995)
+    s_g, r_g = min(max(s_g, 0.005), 0.995), min(max(r_g, ROUGHNESS_FLOOR), 0.995)
     dev, dt = photo.device, photo.dtype
     points = surface_points(h, w, pixel_centers=settings.pixel_centers, device=dev, dtype=dt)
     l_dir = light_and_view(points, settings)[0]
@@ -554,6 +562,12 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
     lobe0 = (math.log(s_g / (1 - s_g)), math.log(r_g / (1 - r_g)))   # the base's lobe, whatever state says
     brdf_detail = params["spec_w"].requires_grad or params["rough_w"].requires_grad
 
+    # where the level of the start is read (``level_start``): the same at every step; a photo whose lobe dominates
+    # nearly everywhere gives no level to go by
+    level_trust = (1.0 - share) ** 2 * (1.0 - clipped) if config.level_start else None
+    if level_trust is not None and float(level_trust.mean()) <= 0.01:
+        level_trust = None
+
     def current() -> dict[str, torch.Tensor]:
         z = params["log_gain"].exp() * z0 + params["dz"]
         if z_h is not None:
@@ -580,8 +594,7 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         # the floor passes the gradient through: a pixel the detail sends below it (an outlier of the features)
         # would otherwise never come back, and the detail's weights grow on the others (seed 0's weathered pine
         # went to roughness 0.05-0.63 by 800 steps, the truth's 0.65-0.8; notes/capture_maps.md, session 28)
-        roughness = torch.sigmoid(rough)
-        roughness = (roughness + (roughness.clamp(0.05, 1.0) - roughness).detach()).expand_as(z)
+        roughness = floor_passing_gradient(torch.sigmoid(rough), ROUGHNESS_FLOOR).expand_as(z)
         out = dict(diffuse=diffuse, z=z, specular=specular, roughness=roughness, normal=normal)
         if config.from_photo and follows_relief:
             # the render is linear in the diffuse, A · ρd + B: the diffuse that renders the photo is
@@ -592,12 +605,9 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
             if config.held_implied_lobe:
                 a_imp, b_imp = shade_terms(specular.detach(), roughness.detach(), normal, points, settings)
             implied = ((photo - b_imp) / a_imp.clamp_min(1e-6)).clamp(1e-3, 1.0 - 1e-3)
-            if config.level_start:
-                trust = (1.0 - share) ** 2 * (1.0 - clipped)
-                level = ((trust * implied).sum(dim=(-2, -1), keepdim=True)
-                         / (trust * start).sum(dim=(-2, -1), keepdim=True).clamp_min(1e-8))
-                # a photo whose lobe dominates nearly everywhere gives no level to go by
-                level = torch.where(trust.mean() > 0.01, level, torch.ones_like(level))
+            if level_trust is not None:
+                level = ((level_trust * implied).sum(dim=(-2, -1), keepdim=True)
+                         / (level_trust * start).sum(dim=(-2, -1), keepdim=True).clamp_min(1e-8))
                 start = (start * level).clamp(1e-3, 1.0 - 1e-3)
             implied = torch.where(clipped > 0, start, (1.0 - share) * implied + share * start)
             out["diffuse"] = torch.sigmoid(_logit(implied) + reach * params["diffuse"])
