@@ -443,3 +443,18 @@ def test_the_start_under_the_highlight_takes_the_level_the_photo_gives(leather):
     assert StationaryConfig().level_start
     assert disc(biased, True) == pytest.approx(disc(base, True), rel=0.02)   # 0.1294 and 0.1302
     assert disc(biased, False) > 2.0 * disc(base, False)                     # 0.3137 and 0.1301
+
+
+def test_the_roughness_floor_passes_its_gradient():
+    """The fitted roughness is held at ``ROUGHNESS_FLOOR`` but keeps the gradient of the value under it: a pixel the
+    roughness's detail sends below the floor can come back (a plain clamp gives it none)."""
+    from matforge.methods.stationary import ROUGHNESS_FLOOR, floor_passing_gradient
+
+    x = torch.tensor([0.01, 0.3], requires_grad=True)
+    y = floor_passing_gradient(x, ROUGHNESS_FLOOR)
+    assert y.tolist() == pytest.approx([ROUGHNESS_FLOOR, 0.3])
+    y.sum().backward()
+    assert x.grad.tolist() == [1.0, 1.0]
+    clamped = torch.tensor([0.01], requires_grad=True)
+    clamped.clamp_min(ROUGHNESS_FLOOR).sum().backward()
+    assert clamped.grad.tolist() == [0.0]
