@@ -458,3 +458,28 @@ def test_the_roughness_floor_passes_its_gradient():
     clamped = torch.tensor([0.01], requires_grad=True)
     clamped.clamp_min(ROUGHNESS_FLOOR).sum().backward()
     assert clamped.grad.tolist() == [0.0]
+
+
+def test_the_lobe_is_held_after_its_steps(leather):
+    """``lobe_steps``: the global lobe and its detail weights are fitted in the first steps only, the other maps go
+    on; with None the lobe keeps moving. Across the coarse and the fine stage the steps count as one budget."""
+    _, photo = leather
+    held = {3: None, 6: None}
+    stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=6, lobe_steps=3), snapshots=held)
+    assert torch.equal(held[3].extra["fit"], held[6].extra["fit"])
+    assert held[3].extra["brdf_detail"] == held[6].extra["brdf_detail"]
+    assert not torch.equal(held[3].diffuse, held[6].diffuse)
+    free = {3: None, 6: None}
+    stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=6, lobe_steps=None), snapshots=free)
+    assert torch.equal(free[3].extra["fit"], held[3].extra["fit"])   # the same run until the lobe is held
+    assert not torch.equal(free[3].extra["fit"], free[6].extra["fit"])
+    # coarse (4 steps on a 64 px copy) then fine: a lobe held after 3 steps does not move in the fine stage
+    state: dict = {}
+    stationary_maps(photo, settings=PAPER, state=state,
+                    config=StationaryConfig(iterations=8, lobe_steps=3, coarse_side=64, coarse_share=0.5))
+    small = {3: None, 4: None}
+    stationary_maps(torch.nn.functional.interpolate(photo, size=(64, 64), mode="area"), settings=PAPER,
+                    snapshots=small, config=StationaryConfig(iterations=4, lobe_steps=3, coarse_side=None))
+    assert float(state["spec"]) == pytest.approx(float(small[4].extra["fit"][0, 1].logit()), abs=1e-5)
+    with pytest.raises(UserError, match="lobe_steps"):
+        StationaryConfig(lobe_steps=-1)
