@@ -460,26 +460,28 @@ def test_the_roughness_floor_passes_its_gradient():
     assert clamped.grad.tolist() == [0.0]
 
 
-def test_the_lobe_is_held_after_its_steps(leather):
-    """``lobe_steps``: the global lobe and its detail weights are fitted in the first steps only, the other maps go
-    on; with None the lobe keeps moving. Across the coarse and the fine stage the steps count as one budget."""
+def test_the_lobe_detail_is_held_after_its_steps(leather):
+    """``detail_steps``: the specular's and roughness's detail weights are fitted in the first steps only, the global
+    lobe and the other maps go on; with None the weights keep moving. Across the coarse and the fine stage the steps
+    count as one budget."""
     _, photo = leather
     held = {3: None, 6: None}
-    stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=6, lobe_steps=3), snapshots=held)
-    assert torch.equal(held[3].extra["fit"], held[6].extra["fit"])
+    stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=6, detail_steps=3), snapshots=held)
     assert held[3].extra["brdf_detail"] == held[6].extra["brdf_detail"]
+    assert not torch.equal(held[3].extra["fit"], held[6].extra["fit"])   # the global lobe goes on
     assert not torch.equal(held[3].diffuse, held[6].diffuse)
     free = {3: None, 6: None}
-    stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=6, lobe_steps=None), snapshots=free)
-    assert torch.equal(free[3].extra["fit"], held[3].extra["fit"])   # the same run until the lobe is held
-    assert not torch.equal(free[3].extra["fit"], free[6].extra["fit"])
-    # coarse (4 steps on a 64 px copy) then fine: a lobe held after 3 steps does not move in the fine stage
+    stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=6, detail_steps=None), snapshots=free)
+    assert free[3].extra["brdf_detail"] == held[3].extra["brdf_detail"]   # the same run until the weights are held
+    assert free[3].extra["brdf_detail"] != free[6].extra["brdf_detail"]
+    # coarse (4 steps on a 64 px copy) then fine: weights held after 3 steps do not move in the fine stage
     state: dict = {}
     stationary_maps(photo, settings=PAPER, state=state,
-                    config=StationaryConfig(iterations=8, lobe_steps=3, coarse_side=64, coarse_share=0.5))
-    small = {3: None, 4: None}
+                    config=StationaryConfig(iterations=8, detail_steps=3, coarse_side=64, coarse_share=0.5))
+    small = {4: None}
     stationary_maps(torch.nn.functional.interpolate(photo, size=(64, 64), mode="area"), settings=PAPER,
-                    snapshots=small, config=StationaryConfig(iterations=4, lobe_steps=3, coarse_side=None))
-    assert float(state["spec"]) == pytest.approx(float(small[4].extra["fit"][0, 1].logit()), abs=1e-5)
-    with pytest.raises(UserError, match="lobe_steps"):
-        StationaryConfig(lobe_steps=-1)
+                    snapshots=small, config=StationaryConfig(iterations=4, detail_steps=3, coarse_side=None))
+    assert state["spec_w"].tolist() == pytest.approx(small[4].extra["brdf_detail"]["specular"], abs=1e-6)
+    assert state["rough_w"].tolist() == pytest.approx(small[4].extra["brdf_detail"]["roughness"], abs=1e-6)
+    with pytest.raises(UserError, match="detail_steps"):
+        StationaryConfig(detail_steps=-1)

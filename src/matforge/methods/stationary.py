@@ -39,9 +39,9 @@ diffuse, specular and roughness with the learned relief prior's height, see belo
 
 The specular and roughness maps are stationary by construction: each is a global value plus a global
 linear function (in logit space) of the relief's and the diffuse's values at each pixel
-(:func:`_brdf_features`), fitted by L_render where the highlight shows them, in the first ``lobe_steps`` steps
-only (then held: past them the lobe follows the relief's errors); what a material is made of at
-a place (a groove rougher and less specular than the grain around it) shows in its relief and diffuse
+(:func:`_brdf_features`), fitted by L_render where the highlight shows them (the linear function's weights in the
+first ``detail_steps`` steps only, then held: past them they follow the relief's errors); what a material is made
+of at a place (a groove rougher and less specular than the grain around it) shows in its relief and diffuse
 everywhere, while the highlight shows the lobe only in one place. Their maps join L_stationary, since the
 features are only as stationary as the maps they come from. The height is a gain on a starting height plus the
 per-pixel correction: the highlight constrains the relief, and L_stationary keeps its contrast the
@@ -93,10 +93,8 @@ DEFAULT_FITTED = ("diffuse", "relief_gain", "heuristic_gain", "relief_detail", "
 #: The default until session 15: the relief's gains frozen (with ``from_photo=False``).
 HELD_FITTED = tuple(g for g in DEFAULT_FITTED if g not in ("relief_gain", "heuristic_gain"))
 
-#: The steps in which the global lobe and its detail weights are fitted (:attr:`StationaryConfig.lobe_steps`).
-LOBE_STEPS = 200
-#: The parameters that make the specular and roughness maps (their global values and detail weights).
-LOBE_PARAMS = ("spec", "rough", "spec_w", "rough_w")
+#: The steps in which the specular's and roughness's detail weights are fitted (:attr:`StationaryConfig.detail_steps`).
+DETAIL_STEPS = 200
 
 #: Relief of the base (the heuristic's normals at half their strength, see ``benchmarks/README.md``).
 BASE_RELIEF = 0.5
@@ -214,14 +212,16 @@ class StationaryConfig:
             then pull the diffuse solved from the photo up to it; the material's level is one number the photo
             gives where it is well conditioned (chosen on procedural seed 2, 0.0461 → 0.0444 at 200 steps;
             ``benchmarks/results/notes/capture_maps.md``, session 28).
-        lobe_steps: the global lobe (specular, roughness) and its detail weights are fitted in the first
-            ``lobe_steps`` steps (coarse and fine stages counted as one budget) and then held while the per-pixel maps
-            go on; None: fitted to the end. What one photo says of the lobe it says within that budget; after it, the
-            lobe follows what the relief gets wrong (a narrower, brighter lobe makes a too shallow relief glint as the
-            true one does): procedural seed 0's black leather, its 800-step maps with the 200-step lobe put back,
-            0.1023 against 0.1231 (session 29). Chosen on procedural seed 2, 200 → 800 steps: held after 200 steps
-            0.0444 → 0.0443, never held 0.0444 → 0.0463, held after 100 steps 0.0446 → 0.0445
-            (``benchmarks/probe_fit_curve.py --set lobe_steps=...``, ``benchmarks/results/notes/capture_maps.md``).
+        detail_steps: the specular's and roughness's dependence on the relief and the diffuse (``spec_w``,
+            ``rough_w``) is fitted in the first ``detail_steps`` steps (coarse and fine stages counted as one budget),
+            then held while everything else goes on, the global lobe included; None: fitted to the end. Past that
+            budget the weights grow to make a too shallow relief glint as the true one does, through a specular that
+            follows the diffuse's brightness: procedural seed 0's black leather, 200 → 800 steps, the weight on the
+            log luminance 0.40 → 1.09 and the specular's std 0.027 → 0.102 (the truth's 0.003), its 800-step maps
+            with the 200-step lobe put back 0.1023 against 0.1231; held, 0.1039 → 0.1034, while glmark2's grass at
+            128 px, whose global lobe starts far from the truth's, still falls 0.0713 → 0.0626 (held with the global
+            lobe: 0.0712). Chosen on procedural seed 2 (``benchmarks/probe_fit_curve.py --set detail_steps=...``,
+            ``benchmarks/results/notes/capture_maps.md``, session 29).
         relief_model: the learned relief prior's weights (a ``matforge train-relief`` run's
             ``relief.safetensors``); None: ``$MATFORGE_RELIEF_MODEL``, else the shipped prior.
     """
@@ -248,7 +248,7 @@ class StationaryConfig:
     deshade: bool = True
     from_photo: bool = True
     level_start: bool = True
-    lobe_steps: int | None = LOBE_STEPS
+    detail_steps: int | None = DETAIL_STEPS
     heuristic_mix: float = 0.5
     coarse_side: int | None = 512
     coarse_share: float = 0.75
@@ -279,8 +279,8 @@ class StationaryConfig:
             raise UserError(f"correction_reach must be a roughness in [0.05, 1] or None, got {self.correction_reach}")
         if self.placebo is not None and not 0.05 <= self.placebo <= 0.5:
             raise UserError(f"placebo must be a fraction of the short side in [0.05, 0.5] or None, got {self.placebo}")
-        if self.lobe_steps is not None and self.lobe_steps < 0:
-            raise UserError(f"lobe_steps must be non-negative or None, got {self.lobe_steps}")
+        if self.detail_steps is not None and self.detail_steps < 0:
+            raise UserError(f"detail_steps must be non-negative or None, got {self.detail_steps}")
         if not 0.0 <= self.coarse_share < 1.0:
             raise UserError(f"coarse_share must be in [0, 1), got {self.coarse_share}")
 
@@ -694,11 +694,10 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
                                                 + (params["spec_w"] ** 2).sum() + (params["rough_w"] ** 2).sum())
         opt.zero_grad(set_to_none=True)
         loss.backward()
-        if config.lobe_steps is not None and step >= config.lobe_steps:
-            # the lobe is held from here on (:attr:`StationaryConfig.lobe_steps`); a parameter without a gradient
-            # is left alone by Adam, moments included
-            for k in LOBE_PARAMS:
-                params[k].grad = None
+        if config.detail_steps is not None and step >= config.detail_steps:
+            # the detail weights are held from here on (:attr:`StationaryConfig.detail_steps`); a parameter without a
+            # gradient is left alone by Adam, moments included
+            params["spec_w"].grad = params["rough_w"].grad = None
         opt.step()
         if history is not None and step % 10 == 0:
             history.append((step, {"render": float(l_render.detach()), "stationary": float(l_stat.detach()),
@@ -733,7 +732,8 @@ def _coarse_to_fine(photo, settings, config, centre, base, progress, history, st
                                               align_corners=False)
     carried["dz"] = grow * F.interpolate(carried["dz"], size=(h, w), mode="bilinear", align_corners=False)
     fine = dataclasses.replace(config, iterations=total - n_coarse, coarse_side=None,
-                               lobe_steps=None if config.lobe_steps is None else max(0, config.lobe_steps - n_coarse))
+                               detail_steps=None if config.detail_steps is None
+                               else max(0, config.detail_steps - n_coarse))
     out = stationary_maps(photo, settings=settings, config=fine, centre=centre, base=base,
                           progress=None if progress is None else (lambda i, n: progress(n_coarse + i, total)),
                           history=history, state=carried)
