@@ -4,6 +4,7 @@ from four turned scans against its maps from one."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import cv2
@@ -155,6 +156,38 @@ def test_the_registrations_bias_toward_the_lamps_is_taken_out():
              for t in turns]
     assert biased > 0.5
     assert max(math.hypot(*t.shift_px) for t in fixed) < 0.25 * biased
+
+
+def test_the_half_turn_is_registered_through_a_quarter_turn():
+    """A pattern whose lamp-dependent shading outweighs its albedo: each scan shows albedo + the relief's slope toward
+    its lamp, so the half turn (lit from the other side) barely matches the first scan while the quarter turns match
+    both. Registered directly the half turn locks on a wrong peak (4 px off); through the better quarter turn, placed on
+    the first scan by its own registration, it is found to within 0.3 px."""
+    from types import SimpleNamespace
+
+    from matforge.methods.flatbed.turns import _half_turn_through_a_quarter
+
+    g = torch.Generator().manual_seed(5)
+    albedo, relief = (cv2.GaussianBlur(torch.randn(160, 160, generator=g).numpy(), (0, 0), 1.5) for _ in range(2))
+    gy, gx = np.gradient(cv2.GaussianBlur(relief, (0, 0), 1.0))
+    albedo *= gy.std() / albedo.std()
+    lit = {0: gy, 1: gx, 2: -gy, 3: -gx}   # the slope toward each turn's lamp, in the first scan's frame
+    moves = {1: (0.7, -1.2), 2: (1.6, -2.2), 3: (-0.9, 0.4)}
+    image = lambda k: np.float32((0.5 + 0.08 * (albedo + lit[k]) / albedo.std()).clip(0.05, 0.95))
+    first = torch.from_numpy(image(0))[None, None]
+    own, turns = [], []
+    for k, (dx, dy) in moves.items():
+        placed = cv2.warpAffine(image(k), np.float32([[1, 0, dx], [0, 1, dy]]), (160, 160), flags=cv2.INTER_CUBIC,
+                                borderMode=cv2.BORDER_REFLECT)
+        turned = torch.rot90(torch.from_numpy(placed)[None, None], k, dims=(-2, -1))
+        response, sx, sy = turn_responses(first, turned)[k]
+        own.append(SimpleNamespace(diffuse=turned))
+        turns.append(dataclasses.replace(register_turn(first, turned, k, (sx, sy)), response=response))
+    assert math.hypot(turns[1].shift_px[0] - 1.6, turns[1].shift_px[1] + 2.2) > 2.0
+    chained = _half_turn_through_a_quarter(first, own, [1, 2, 3], turns, (160, 160))
+    assert chained[0] is turns[0] and chained[2] is turns[2]
+    # the quarter turn's own error (its shading is not the first scan's) carries over: a few tenths of a pixel
+    assert math.hypot(chained[1].shift_px[0] - 1.6, chained[1].shift_px[1] + 2.2) < 0.3
 
 
 def test_a_half_turn_averages_the_albedo_and_keeps_the_models_normals(bricks):

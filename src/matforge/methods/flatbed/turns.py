@@ -48,10 +48,13 @@ Registration: a turned scan is turned back by the quarter turn that matches the 
 (:func:`turn_responses`, :func:`assign_turns`: phase correlation of their high-passed log luminance, OpenCV's
 ``phaseCorrelate``), then aligned to it by a rotation and a translation (:func:`register_turn`: OpenCV's
 ``findTransformECC``, Evangelidis and Psarakis 2008), since a sample put back by hand is never exactly a quarter
-turn off; both on the models' albedos, and resampled bicubic. Under its own lamp a relief that follows the pattern
-moves each scan's pattern toward that lamp (dark low mortar, leather's creases), by the same δ in every turn; with
-four turns :func:`fit_lamp_shift` takes out the δ that leaves the aligned readings most Lambertian. Where a turned
-scan does not cover the first one, the others' maps are used.
+turn off; both on one model's albedos (the model for a told lamp's, the first scan's too when the back-lit model
+gives its maps), and resampled bicubic. With four turns the half turn is registered through a quarter turn where
+that matches it better (:func:`_half_turn_through_a_quarter`: lamps half a turn apart light a relief from opposite
+sides). Under its own lamp a relief that follows the pattern moves each scan's pattern toward that lamp (dark low
+mortar, leather's creases), by the same δ in every turn; with four turns :func:`fit_lamp_shift` takes out the δ that
+leaves the aligned readings most Lambertian (on the sample's pixels, by the back-lit opacity, where there is one).
+Where a turned scan does not cover the first one, the others' maps are used.
 """
 
 from __future__ import annotations
@@ -340,8 +343,15 @@ def lamp_axis_px(azimuth_deg: float) -> tuple[float, float]:
     return (math.cos(math.radians(azimuth_deg)), -math.sin(math.radians(azimuth_deg)))
 
 
+def lamp_bias_px(turn: Turn, delta: float, lamp_azimuth_deg: float) -> tuple[float, float]:
+    """The shift (dx, dy) px that takes a common bias ``delta`` toward each scan's lamp out of ``turn``'s
+    registration: −δ (a_k − a_0) (:func:`fit_lamp_shift`)."""
+    ak, a0 = lamp_axis_px(lamp_azimuth_deg - 90.0 * turn.quarter_turns), lamp_axis_px(lamp_azimuth_deg)
+    return (-delta * (ak[0] - a0[0]), -delta * (ak[1] - a0[1]))
+
+
 def fit_lamp_shift(first: torch.Tensor, turned: list[torch.Tensor], registrations: list[Turn], lamp_azimuth_deg: float,
-                   reach_px: float | None = None) -> float:
+                   reach_px: float | None = None, weight: torch.Tensor | None = None) -> float:
     """The registrations' common bias δ (pixels) toward each scan's lamp, from four readings (module docstring).
 
     Under its own lamp a relief that follows the pattern moves a scan's pattern by the same δ along that lamp's axis
@@ -353,11 +363,11 @@ def fit_lamp_shift(first: torch.Tensor, turned: list[torch.Tensor], registration
 
     Args:
         first: the first scan's reading ``(1, 1, H, W)``; turned: each turned scan's, in its own frame; registrations:
-            theirs (the turns 90°, 180° and 270° in some order).
+            theirs (the turns 90°, 180° and 270° in some order); weight: how much each of the first scan's pixels
+            counts ``(1, 1, H, W)`` (the back-lit opacity: a hole shows the lid, which does not turn with the sample).
     """
     h, w = first.shape[-2:]
     reach = max(4.0, min(h, w) / 64.0) if reach_px is None else reach_px
-    a0 = lamp_axis_px(lamp_azimuth_deg)
     margin = max(8, math.ceil(reach) + 2)
     # judged on a central window of at most FIT_WINDOW px a side, at full resolution, so that a large scan costs
     # what a small one does
@@ -365,15 +375,16 @@ def fit_lamp_shift(first: torch.Tensor, turned: list[torch.Tensor], registration
     top, left = (h - ch) // 2, (w - cw) // 2
     window = first[..., top:top + ch, left:left + cw]
     moved = [r.cropped(top, left) for r in registrations]
+    inner = None if weight is None else weight[..., top + margin:top + ch - margin, left + margin:left + cw - margin]
 
     def cost(delta: float) -> float:
         aligned = {0: window}
         for r, x in zip(moved, turned):
-            ak = lamp_axis_px(lamp_azimuth_deg - 90.0 * r.quarter_turns)
-            aligned[r.quarter_turns] = r.shifted(-delta * (ak[0] - a0[0]), -delta * (ak[1] - a0[1])).to_reference(
-                x, (ch, cw))
-        c = lambertian_consistency(torch.cat([aligned[k] for k in range(4)]))
-        return float(c[..., margin:-margin, margin:-margin].mean())
+            aligned[r.quarter_turns] = r.shifted(*lamp_bias_px(r, delta, lamp_azimuth_deg)).to_reference(x, (ch, cw))
+        c = lambertian_consistency(torch.cat([aligned[k] for k in range(4)]))[..., margin:-margin, margin:-margin]
+        if inner is None:
+            return float(c.mean())
+        return float((c * inner).sum() / inner.sum().clamp_min(1e-6))
 
     def best(grid: list[float]) -> tuple[int, list[float]]:
         costs = [cost(d) for d in grid]
@@ -397,6 +408,29 @@ def fit_lamp_shift(first: torch.Tensor, turned: list[torch.Tensor], registration
 # ---------------------------------------------------------------------------------------------
 NEEDS_LAMP = ("turned scans need the lamp's side (--lamp above or --lamp below): it says which way each turn's "
               "lamp lights the sample")
+
+
+def _half_turn_through_a_quarter(reference: torch.Tensor, own: list[MaterialMaps], ks: list[int],
+                                 registrations: list[Turn], shape: tuple[int, int]) -> list[Turn]:
+    """The half turn registered on a quarter turn's albedo (the better matching one, placed on the first scan by its
+    own registration) where that matches it better than the first scan's does. Lamps half a turn apart light a relief
+    from opposite sides, so where its shading outweighs the albedo in the pattern the half turn barely matches the
+    first scan (peaks of 0.02-0.08 on lace, against 0.4-0.8 for the quarter turns; ``benchmarks/results/notes/
+    flatbed.md``, session 30), and lamps a quarter turn apart share half of it. The placement keeps each scan's bias
+    toward its lamp (the quarter turn is placed by its registration before :func:`fit_lamp_shift`), so the half turn's
+    reads as if registered on the first scan."""
+    half = ks.index(2)
+    quarter = max((i for i, k in enumerate(ks) if k != 2), key=lambda i: registrations[i].response)
+    turn = registrations[quarter]
+    cover = turn.valid(tuple(own[quarter].diffuse.shape[-2:]), shape) > 0
+    placed = torch.where(cover, turn.to_reference(own[quarter].diffuse, shape).clamp(0.0, 1.0), reference)
+    response, dx, dy = turn_responses(placed, own[half].diffuse)[2]
+    if response <= registrations[half].response:
+        return registrations
+    out = list(registrations)
+    out[half] = dataclasses.replace(register_turn(placed, own[half].diffuse, 2, (dx, dy)),
+                                    response=registrations[half].response)
+    return out
 
 
 def estimate_turned(model, scan: torch.Tensor, turned: list[torch.Tensor], *, lamp: str | None,
@@ -458,7 +492,11 @@ def estimate_turned(model, scan: torch.Tensor, turned: list[torch.Tensor], *, la
     # Registered on the models' albedos rather than the scans: each scan's shading moves its pattern toward its lamp
     # wherever the relief follows the albedo (half a pixel to several on bricks, rock and leather), the albedos carry
     # less of it, and with four turns what remains is taken out by fit_lamp_shift.
-    responses = [turn_responses(first.diffuse, m.diffuse) for m in own]
+    # ... and on one model's albedos: the back-lit model's would be another model's view of the pattern, with its own
+    # lean toward the lamp, which no turn would share
+    reference = first if backlit is None else estimate(model, scan, lamp=lamp, calibration=calibration,
+                                                       **estimate_options)[0]
+    responses = [turn_responses(reference.diffuse, m.diffuse) for m in own]
     if turns is None:
         ks = [0] + assign_turns(responses)
     else:
@@ -466,14 +504,14 @@ def estimate_turned(model, scan: torch.Tensor, turned: list[torch.Tensor], *, la
             raise UserError(f"--turns must give each turned scan's turn, 180 for one, or 90, 180 and 270 in some order "
                             f"for three; got {', '.join(str(90 * k) for k in turns)} for {len(turned)} scans")
         ks = [0, *turns]
-    registrations = [dataclasses.replace(register_turn(first.diffuse, m.diffuse, k, r[k][1:]), response=r[k][0])
+    registrations = [dataclasses.replace(register_turn(reference.diffuse, m.diffuse, k, r[k][1:]), response=r[k][0])
                      if register else Turn(k, IDENTITY, r[k][0]) for m, k, r in zip(own, ks[1:], responses)]
     if register and len(ks) == 4:
-        delta = fit_lamp_shift(luminance(linear0), [luminance(x) for x in linears], registrations, lamp_azimuth)
-        a0 = lamp_axis_px(lamp_azimuth)
-        registrations = [dataclasses.replace(r.shifted(*(-delta * (ak - a) for ak, a in
-                                                         zip(lamp_axis_px(lamp_azimuth - 90.0 * r.quarter_turns), a0))),
-                                             lamp_shift_px=delta) for r in registrations]
+        registrations = _half_turn_through_a_quarter(reference.diffuse, own, ks[1:], registrations, shape)
+        delta = fit_lamp_shift(luminance(linear0), [luminance(x) for x in linears], registrations, lamp_azimuth,
+                               weight=None if backlit is None else first.opacity)
+        registrations = [dataclasses.replace(r.shifted(*lamp_bias_px(r, delta, lamp_azimuth)), lamp_shift_px=delta)
+                         for r in registrations]
     maps = [first] + [r.maps_to_reference(m, shape) for r, m in zip(registrations, own)]
     linear = [linear0] + [r.to_reference(x, shape).clamp(0.0, 1.0) for r, x in zip(registrations, linears)]
     valid = [torch.ones(1, 1, *shape)] + [r.valid(tuple(t.shape[-2:]), shape) for r, t in zip(registrations, turned)]
