@@ -142,7 +142,7 @@ def test_the_registrations_bias_toward_the_lamps_is_taken_out():
     """Aligned turned scans of a brick wall whose mortar is both dark and low: registered on their pattern, each one
     comes out moved toward its own lamp (the shading moves the pattern), by more than half a pixel for the half turn;
     the common shift that makes the four readings most Lambertian takes that out (:func:`fit_lamp_shift`)."""
-    from matforge.methods.flatbed.turns import fit_lamp_shift, lamp_axis_px
+    from matforge.methods.flatbed.turns import fit_lamp_shift, lamp_bias_px
 
     maps = generate_material("bricks", 128, HELD_OUT_SEED)
     scanner = SCANNERS["ccd_archive"].replace(azimuth_deg=90.0)
@@ -151,9 +151,9 @@ def test_the_registrations_bias_toward_the_lamps_is_taken_out():
     biased = max(math.hypot(*t.shift_px) for t in turns)
     lum = [luminance(s.clamp(0, 1) ** scanner.gamma) for s in scans]
     delta = fit_lamp_shift(lum[0], lum[1:], turns, 90.0)
-    a0 = lamp_axis_px(90.0)
-    fixed = [t.shifted(*(-delta * (a - b) for a, b in zip(lamp_axis_px(90.0 - 90.0 * t.quarter_turns), a0)))
-             for t in turns]
+    fixed = [t.shifted(*lamp_bias_px(t, delta, 90.0)) for t in turns]
+    # the half turn's lamp is opposite the first's: twice δ along their axis (y, down in the image)
+    assert lamp_bias_px(turns[1], 1.5, 90.0) == pytest.approx((0.0, -3.0))
     assert biased > 0.5
     assert max(math.hypot(*t.shift_px) for t in fixed) < 0.25 * biased
 
