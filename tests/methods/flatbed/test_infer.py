@@ -19,7 +19,8 @@ from matforge.materials.maps import height_to_normal
 from matforge.methods.flatbed import config as config_mod
 from matforge.methods.flatbed.config import SHIP
 from matforge.methods.flatbed.data import ScanDataset
-from matforge.methods.flatbed.estimator import albedo_from_delit, build_estimator
+from matforge.methods.flatbed.calibration import ScannerCalibration
+from matforge.methods.flatbed.estimator import albedo_from_delit, albedo_over_opacity, build_estimator
 from matforge.methods.flatbed.families import generate_material
 from matforge.methods.flatbed.generators import ImageGenerator
 from matforge.methods.flatbed import model_io
@@ -27,7 +28,8 @@ from matforge.methods.flatbed.infer import (DIHEDRAL, blend_weights, estimate, i
                                             tile_windows, transform_image, transform_normals)
 from matforge.methods.flatbed.model_io import (MODEL_NAME, SHIPPED_BACKLIT_MODEL, SHIPPED_LAMP_MODEL, SHIPPED_MODEL,
                                                FlatbedModel, load_model)
-from matforge.methods.flatbed.scanners import directional_scan, lamp_deshaded, random_scanner, told_scanner
+from matforge.methods.flatbed.scanners import (directional_scan, lamp_deshaded, random_scanner, specular_reading,
+                                               told_scanner)
 from matforge.methods.flatbed.train import train_command
 
 from .helpers import tiny_config, tiny_network
@@ -317,8 +319,9 @@ def test_a_lamp_above_model_is_told_the_lamp_and_turns_scans_lit_from_below(monk
 def test_the_albedo_is_the_scans_or_the_delit_scans_and_deshaded_by_a_told_lamp():
     """``albedo="delit"`` is M_D's output over the opacity, ``"scan"`` the scan's own; by default a model of both
     lamp sides gives the scan's and a lamp-above model the scan's with the told lamp's shading of its normals
-    divided out (turned with the scan when the lamp is below). ``deshaded`` without the lamp's side, or an unknown
-    source, is a one-line error."""
+    divided out (turned with the scan when the lamp is below); with a scanner calibration (the scan in albedo units)
+    its estimated specular reflection is taken out first, and ``albedo_with_specular`` keeps what it was.
+    ``deshaded`` without the lamp's side, or an unknown source, is a one-line error."""
     scan = torch.rand(1, 3, 32, 32)
     both_sides = random_model(tiny_network())
     maps, extra = estimate(both_sides, scan, tile=0, albedo="delit")
@@ -343,6 +346,14 @@ def test_the_albedo_is_the_scans_or_the_delit_scans_and_deshaded_by_a_told_lamp(
     below = estimate(lamp_model, scan, tile=0, lamp="below")[0]
     turned = estimate(lamp_model, transform_image(scan, 2, False), tile=0, lamp="above")[0]
     assert torch.allclose(below.diffuse, inverse_image(turned.diffuse, 2, False))
+    cal = ScannerCalibration(encoded=((0.1, 0.3, 0.5, 0.9),) * 3, reflectance=(0.01, 0.1, 0.3, 0.9))
+    glossy, extra = estimate(lamp_model, scan, tile=0, lamp="above", calibration=cal, albedo_with_specular=True)
+    told = told_scanner("above")
+    linear = albedo_over_opacity(cal.linearise(scan), glossy.opacity)
+    reflected = specular_reading(glossy.specular, glossy.roughness, glossy.normal, told)
+    assert float(reflected.min()) > 0.0
+    assert torch.allclose(glossy.diffuse, lamp_deshaded((linear - reflected).clamp(0, 1), glossy.normal, told))
+    assert torch.allclose(extra["albedo_with_specular"], lamp_deshaded(linear, glossy.normal, told))
 
 
 def test_train_scan_lamp_above_makes_a_model_that_must_be_told_the_lamp(tiny_data, tmp_path, monkeypatch):

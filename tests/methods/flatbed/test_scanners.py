@@ -12,7 +12,8 @@ from matforge.materials.maps import MaterialMaps, normalize
 from matforge.methods.flatbed.scanners import (DIFFUSE_REFERENCE, LID_ALBEDO, SCANNERS, Scanner, backlit_scan,
                                                blackbody_tint, diffuse_scan, directional_scan, estimate_sharpening,
                                                finish, front_light, hemisphere_directions, lamp_deshaded,
-                                               random_scanner, simulate_scans, told_scanner, unsharpen)
+                                               random_scanner, simulate_scans, specular_reading, told_scanner,
+                                               unsharpen)
 
 
 def _flat(albedo: float = 0.5, specular: float = 0.0, roughness: float = 0.5, opacity: float = 1.0,
@@ -242,6 +243,28 @@ def test_scanner_round_trips_through_a_dict():
         Scanner("bad", lid="grey")
     with pytest.raises(UserError):
         Scanner("bad", jpeg_quality=120)
+
+
+@pytest.mark.parametrize("scanner", [told_scanner("above"), told_scanner("below")], ids=lambda s: s.name)
+def test_a_glossy_sheets_albedo_is_its_scan_less_the_specular_reading(scanner):
+    """A glossy sheet on tilted facets under a single lamp: its render over a flat white sheet's, less
+    :func:`specular_reading` of its own specular, roughness and normals, then divided by the lamp's cosine
+    (:func:`lamp_deshaded`), is its albedo (the closed form of the thin layer's front reflection); without the
+    subtraction the specular stays in it."""
+    from matforge.render.thin_layer import thin_layer_reflection
+
+    tilt = torch.linspace(-0.3, 0.3, 32).view(1, 1, 1, 32).expand(1, 1, 32, 32)
+    normal = normalize(torch.cat([tilt, 0.5 * tilt.transpose(-1, -2), torch.ones_like(tilt)], dim=1))
+    albedo = torch.tensor([0.5, 0.3, 0.2]).view(1, 3, 1, 1).expand(1, 3, 32, 32)
+    ones = torch.ones(1, 1, 32, 32)
+    sheet = MaterialMaps(diffuse=albedo, specular=0.05 * ones, roughness=0.35 * ones, normal=normal)
+    white = MaterialMaps(diffuse=torch.ones_like(albedo), specular=0 * ones, roughness=0.35 * ones,
+                         normal=torch.cat([0 * normal[:, :2], ones], dim=1))
+    reading = thin_layer_reflection(sheet, scanner.settings()) / thin_layer_reflection(white, scanner.settings())
+    reflected = specular_reading(sheet.specular, sheet.roughness, normal, scanner)
+    assert float(reflected.min()) > 0.002
+    assert torch.allclose(lamp_deshaded(reading - reflected, normal, scanner), albedo, atol=1e-4)
+    assert float((lamp_deshaded(reading, normal, scanner) - albedo).abs().max()) > 0.005
 
 
 @pytest.mark.parametrize("scanner", [SCANNERS["cis_office"], told_scanner("above"), told_scanner("below")],

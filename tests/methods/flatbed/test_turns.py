@@ -22,6 +22,7 @@ from matforge.methods.flatbed.scanners import SCANNERS, Scanner
 from matforge.methods.flatbed.turns import (
     Turn,
     assign_turns,
+    combine_turns,
     estimate_turned,
     lambertian_consistency,
     photometric_normals,
@@ -63,6 +64,25 @@ def test_photometric_normals_are_exact_on_a_lambertian_layer(bricks):
     r = readings(maps, IDEAL)
     n = photometric_normals(r, [90.0 - 90.0 * k for k in range(4)], IDEAL.elevation_deg)
     assert float(angle_deg(n, maps.normal).max()) < 0.05
+
+
+def test_four_turns_of_a_glossy_sheet_give_its_albedo_without_its_specular():
+    """A flat glossy sheet under four turns of a directional lamp: each linear reading is the albedo plus the same
+    specular reflection; the combined albedo leaves that reflection out (:func:`~.scanners.specular_reading` of the
+    maps' own specular and roughness) and is the sheet's albedo."""
+    from matforge.methods.flatbed.scanners import specular_reading
+
+    ones = torch.ones(1, 1, 24, 24)
+    albedo = torch.tensor([0.45, 0.3, 0.15]).view(1, 3, 1, 1) * torch.ones(1, 3, 24, 24)
+    sheet = MaterialMaps(diffuse=albedo, specular=0.05 * ones, roughness=0.3 * ones,
+                         normal=torch.cat([0 * ones, 0 * ones, ones], dim=1), opacity=ones, transmittance=0 * ones)
+    scale = math.sin(math.radians(IDEAL.elevation_deg))
+    linear = [inverse_image(turned_scan(sheet, IDEAL, k), k, False) / scale for k in range(4)]
+    combined, _ = combine_turns([sheet] * 4, linear, [0, 1, 2, 3], [ones] * 4, IDEAL.azimuth_deg, IDEAL.elevation_deg)
+    reflected = specular_reading(sheet.specular, sheet.roughness, sheet.normal, IDEAL)
+    assert float(reflected.min()) > 0.005
+    assert float((linear[0] - albedo).abs().min()) > 0.005
+    assert float((combined.diffuse - albedo).abs().max()) < 1e-3
 
 
 def test_consistency_is_zero_for_lambertian_pixels_and_flags_specular_ones(bricks):
@@ -163,8 +183,6 @@ def test_the_half_turn_is_registered_through_a_quarter_turn():
     its lamp, so the half turn (lit from the other side) barely matches the first scan while the quarter turns match
     both. Registered directly the half turn locks on a wrong peak (4 px off); through the better quarter turn, placed on
     the first scan by its own registration, it is found to within 0.3 px."""
-    from types import SimpleNamespace
-
     from matforge.methods.flatbed.turns import _half_turn_through_a_quarter
 
     g = torch.Generator().manual_seed(5)
@@ -181,7 +199,7 @@ def test_the_half_turn_is_registered_through_a_quarter_turn():
                                 borderMode=cv2.BORDER_REFLECT)
         turned = torch.rot90(torch.from_numpy(placed)[None, None], k, dims=(-2, -1))
         response, sx, sy = turn_responses(first, turned)[k]
-        own.append(SimpleNamespace(diffuse=turned))
+        own.append(turned)
         turns.append(dataclasses.replace(register_turn(first, turned, k, (sx, sy)), response=response))
     assert math.hypot(turns[1].shift_px[0] - 1.6, turns[1].shift_px[1] + 2.2) > 2.0
     chained = _half_turn_through_a_quarter(first, own, [1, 2, 3], turns, (160, 160))

@@ -16,8 +16,9 @@ model is given. Inference:
    further from the true albedo than the scan itself on every opaque material of the scan suites
    (``benchmarks/results/notes/flatbed.md``, "Session 24"). So by default (``"auto"``) the albedo is the scan's own,
    A = I^γ / Ô (``"scan"``), and for a model that reads the shading's sign (one trained on lamps from above, told
-   the lamp) that albedo with the lamp's shading of the estimated relief divided out (``"deshaded"``: the albedo
-   which, with the estimated normals, scans as the scan does flat; the told lamp at
+   the lamp) that albedo with the lamp's shading of the estimated relief divided out, and with a calibration less
+   the estimated specular reflection (:func:`~.scanners.specular_reading`) too (``"deshaded"``: the albedo which,
+   with the estimated maps, scans as the scan does flat; the told lamp at
    :data:`~.scanners.TOLD_LAMP_ELEVATION_DEG`, since one scan does not tell the elevation). With a scanner
    calibration (:mod:`~.calibration`, ``matforge calibrate-scanner``) the scan is linearised by the scanner's
    own tone curves and white balance instead of the reference γ.
@@ -60,7 +61,7 @@ from matforge.methods.flatbed.augment import half_turn
 from matforge.methods.flatbed.calibration import ScannerCalibration
 from matforge.methods.flatbed.estimator import NO_BACKLIT, albedo_from_delit, albedo_over_opacity, estimator_input
 from matforge.methods.flatbed.model_io import FlatbedModel
-from matforge.methods.flatbed.scanners import LAMP_SIDES, lamp_deshaded, told_scanner
+from matforge.methods.flatbed.scanners import LAMP_SIDES, lamp_deshaded, specular_reading, told_scanner
 
 #: The 8 symmetries of the square as (quarter turns counter-clockwise, mirror left-right first).
 DIHEDRAL = tuple((k, flip) for flip in (False, True) for k in range(4))
@@ -232,8 +233,8 @@ def _tta_estimate(model: FlatbedModel, inp: torch.Tensor, tta: bool) -> dict[str
 def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile: int = DEFAULT_TILE,
              overlap: int | None = None, precision: str = "auto", progress=None,
              backlit: torch.Tensor | None = None, lamp: str | None = None,
-             albedo: str = "auto", calibration: ScannerCalibration | None = None
-             ) -> tuple[MaterialMaps, dict[str, torch.Tensor]]:
+             albedo: str = "auto", calibration: ScannerCalibration | None = None,
+             albedo_with_specular: bool = False) -> tuple[MaterialMaps, dict[str, torch.Tensor]]:
     """Maps and per-pixel uncertainties from a scan ``(1, 3, H, W)`` in [0, 1] (module docstring).
 
     Args:
@@ -254,6 +255,8 @@ def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile:
             decoded with the reference γ; with ``backlit`` and the empty bed's back-lit level in it, the opacity is at
             least :meth:`~.calibration.ScannerCalibration.opacity_floor`. ``scan`` must already have the
             calibration's sharpening undone (:func:`~.scanners.unsharpen`); the networks see it as given.
+        albedo_with_specular: ``extra`` also holds ``albedo_with_specular``, the albedo before the specular
+            reflection was taken out (what turned scans register on); the albedo where none was.
 
     Returns ``(maps, extra)`` on the CPU; ``extra`` holds ``delit`` (the delighting output) and
     ``uncertainty_<map>`` for normal, specular, roughness, opacity and transmittance, each ``(1, 1, H, W)``.
@@ -271,7 +274,7 @@ def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile:
         inputs = half_turn({"scan": scan} if backlit is None else {"scan": scan, "backlit": backlit})
         maps, extra = estimate(model, inputs["scan"], tta, tile=tile, overlap=overlap, precision=precision,
                                progress=progress, lamp="above", backlit=inputs.get("backlit"), albedo=albedo,
-                               calibration=calibration)
+                               calibration=calibration, albedo_with_specular=albedo_with_specular)
         return MaterialMaps(**half_turn({f: getattr(maps, f) for f in MAP_FIELDS})), half_turn(extra)
     device = next(model.estimator.parameters()).device
     dtype = autocast_dtype(precision, device)
@@ -330,7 +333,17 @@ def estimate(model: FlatbedModel, scan: torch.Tensor, tta: bool = True, *, tile:
     else:
         diffuse = albedo_from_delit(scan, mean["opacity"], model.gamma)
     if albedo == "deshaded":
-        diffuse = lamp_deshaded(diffuse, normal, told_scanner(lamp))
+        told = told_scanner(lamp)
+        if calibration is not None:
+            # in a calibrated scan's albedo units the sample's own specular reflection under the told lamp is known,
+            # and it is not albedo (without a calibration the scan's level is not, and taking it out cost 2-3%;
+            # notes/flatbed.md, session 30)
+            if albedo_with_specular:
+                extra["albedo_with_specular"] = lamp_deshaded(diffuse, normal, told)
+            diffuse = (diffuse - specular_reading(mean["specular"], mean["roughness"], normal, told)).clamp(0.0, 1.0)
+        diffuse = lamp_deshaded(diffuse, normal, told)
+    if albedo_with_specular and "albedo_with_specular" not in extra:
+        extra["albedo_with_specular"] = diffuse
     maps = MaterialMaps(diffuse=diffuse, specular=mean["specular"], roughness=mean["roughness"], normal=normal,
                         opacity=mean["opacity"], transmittance=mean["transmittance"])
     return maps, extra

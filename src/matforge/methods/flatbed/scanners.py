@@ -236,6 +236,22 @@ def lamp_deshaded(albedo: torch.Tensor, normal: torch.Tensor, scanner: Scanner) 
     return deshade(albedo, normal, l_dir, 0.05).clamp(0.0, 1.0)
 
 
+def specular_reading(specular: torch.Tensor, roughness: torch.Tensor, normal: torch.Tensor,
+                     scanner: Scanner) -> torch.Tensor:
+    """The sample's specular reflection under the scanner's lamp (its central direction) over a flat white
+    Lambertian sample's, ``(B, 3, H, W)``: what a linear scan in albedo units (a flat white reads 1) shows beyond
+    the diffuse reflection of the albedo, for :func:`lamp_deshaded` to leave out."""
+    from matforge.render.flash import shade, surface_points
+
+    h, w = normal.shape[-2:]
+    settings = scanner.settings()
+    points = surface_points(h, w, pixel_centers=settings.pixel_centers, device=normal.device, dtype=normal.dtype)
+    flat = torch.zeros_like(normal)
+    flat[:, 2] = 1.0
+    white = shade(torch.ones_like(normal), torch.zeros_like(specular), roughness, flat, points, settings)
+    return shade(torch.zeros_like(normal), specular, roughness, normal, points, settings) / white.clamp_min(1e-8)
+
+
 #: Named scanner models spanning the variations of the text (lamp 45°-65° ahead of or behind the sensor),
 #: with the lamps, glass, lids and processing of common office, photo and portable scanners.
 SCANNERS: dict[str, Scanner] = {

@@ -18,8 +18,10 @@ What the turns give (:func:`combine_turns`):
 - **Albedo.** Under lamps of azimuths φ and φ + 180° a Lambertian pixel reads ρ (n_z l_z ± n_h l_h), n_h the
   normal's component along the lamps' axis: the mean of opposite scans cancels the first-order shading, which is
   most of what is left in a scan's albedo once the scanner is calibrated. The albedo is the turns' mean reading
-  over the estimated opacity (:func:`~.estimator.albedo_over_opacity`), not deshaded by an estimated relief: what
-  the turns cancel needs no relief, and an estimated one would bring its own errors back.
+  (with a calibration less the specular reflection the maps' specular and roughness give under the turns' lamps,
+  :func:`~.scanners.specular_reading`) over the estimated opacity (:func:`~.estimator.albedo_over_opacity`), not
+  deshaded by an estimated relief: what the turns cancel needs no relief, and an estimated one would bring its own
+  errors back.
 - **The other maps.** Each turned scan goes through the model as a scan of its own (its lamp on the side the model
   is told); its maps are turned back and averaged.
 - **Normals.** With the four turns, the least-squares Lambertian normal of the four readings
@@ -71,7 +73,7 @@ from matforge.materials.maps import MaterialMaps, luminance, normalize, smoothst
 from matforge.methods.flatbed.augment import rotate_normals
 from matforge.methods.flatbed.estimator import albedo_over_opacity
 from matforge.methods.flatbed.infer import inverse_image, inverse_normals, transform_image, transform_normals
-from matforge.methods.flatbed.scanners import TOLD_LAMP_ELEVATION_DEG, Scanner, directional_scan
+from matforge.methods.flatbed.scanners import TOLD_LAMP_ELEVATION_DEG, Scanner, directional_scan, specular_reading
 
 #: σ of the Lambertian consistency c in the normals' weight exp(−(c / σ)²). Set a priori from the scanners'
 #: noise, not fitted: c sums four readings whose relative noise is about 0.01-0.03 each after 8-bit
@@ -139,7 +141,8 @@ def lambertian_consistency(readings: torch.Tensor) -> torch.Tensor:
 
 def combine_turns(maps: list[MaterialMaps], linear: list[torch.Tensor], turns: list[int], valid: list[torch.Tensor],
                   lamp_azimuth_deg: float, elevation_deg: float = TOLD_LAMP_ELEVATION_DEG,
-                  sigma: float = CONSISTENCY_SIGMA) -> tuple[MaterialMaps, dict[str, torch.Tensor]]:
+                  sigma: float = CONSISTENCY_SIGMA, calibrated: bool = True
+                  ) -> tuple[MaterialMaps, dict[str, torch.Tensor]]:
     """The maps of a sample from its turned scans (module docstring), all in the reference frame.
 
     Args:
@@ -148,6 +151,8 @@ def combine_turns(maps: list[MaterialMaps], linear: list[torch.Tensor], turns: l
         turns: each scan's quarter turn (the first 0), one of :data:`TURN_SETS` in some order.
         valid: where each aligned scan covers the first, ``(1, 1, H, W)`` in {0, 1}.
         lamp_azimuth_deg: the lamp's azimuth in the first scan (90: from above, 270: from below).
+        calibrated: whether ``linear`` is a calibrated scan's (albedo units): only then is the estimated specular
+            reflection taken out of the albedo (as :func:`~.infer.estimate` does).
 
     Returns ``(maps, extra)``; ``extra`` holds ``turn_weight``, the photometric normals' weight.
     """
@@ -178,10 +183,17 @@ def combine_turns(maps: list[MaterialMaps], linear: list[torch.Tensor], turns: l
         # two opposite readings leave nothing over to check a photometric slope with: the models' normals stand
         weight = torch.zeros_like(trust)
         normal = model_normal
+    # the sample's own specular reflection is not albedo: the mean of its readings under the turns' lamps
+    # (:func:`~.scanners.specular_reading` on the models' mean specular and roughness and the combined normals)
+    specular, roughness = mean["specular"].clamp(0.0, 1.0), mean["roughness"].clamp(0.0, 1.0)
+    if calibrated:
+        mean_linear = (mean_linear - sum(
+            specular_reading(specular, roughness, normal, Scanner("turn", elevation_deg=elevation_deg,
+                                                                  azimuth_deg=lamp_azimuth_deg - 90.0 * k))
+            for k in turns) / len(turns)).clamp_min(0.0)
     out = MaterialMaps(diffuse=albedo_over_opacity(mean_linear, mean["opacity"]),
-                       specular=mean["specular"].clamp(0.0, 1.0), roughness=mean["roughness"].clamp(0.0, 1.0),
-                       normal=normal, opacity=mean["opacity"].clamp(0.0, 1.0),
-                       transmittance=mean["transmittance"].clamp(0.0, 1.0))
+                       specular=specular, roughness=roughness, normal=normal,
+                       opacity=mean["opacity"].clamp(0.0, 1.0), transmittance=mean["transmittance"].clamp(0.0, 1.0))
     return out, {"turn_weight": weight}
 
 
@@ -410,10 +422,11 @@ NEEDS_LAMP = ("turned scans need the lamp's side (--lamp above or --lamp below):
               "lamp lights the sample")
 
 
-def _half_turn_through_a_quarter(reference: torch.Tensor, own: list[MaterialMaps], ks: list[int],
+def _half_turn_through_a_quarter(reference: torch.Tensor, own: list[torch.Tensor], ks: list[int],
                                  registrations: list[Turn], shape: tuple[int, int]) -> list[Turn]:
     """The half turn registered on a quarter turn's albedo (the better matching one, placed on the first scan by its
-    own registration) where that matches it better than the first scan's does. Lamps half a turn apart light a relief
+    own registration) where that matches it better than the first scan's does; ``own``: each turned scan's albedo in
+    its own frame, ``reference`` the first's. Lamps half a turn apart light a relief
     from opposite sides, so where its shading outweighs the albedo in the pattern the half turn barely matches the
     first scan (peaks of 0.02-0.08 on lace, against 0.4-0.8 for the quarter turns; ``benchmarks/results/notes/
     flatbed.md``, session 30), and lamps a quarter turn apart share half of it. The placement keeps each scan's bias
@@ -422,13 +435,13 @@ def _half_turn_through_a_quarter(reference: torch.Tensor, own: list[MaterialMaps
     half = ks.index(2)
     quarter = max((i for i, k in enumerate(ks) if k != 2), key=lambda i: registrations[i].response)
     turn = registrations[quarter]
-    cover = turn.valid(tuple(own[quarter].diffuse.shape[-2:]), shape) > 0
-    placed = torch.where(cover, turn.to_reference(own[quarter].diffuse, shape).clamp(0.0, 1.0), reference)
-    response, dx, dy = turn_responses(placed, own[half].diffuse)[2]
+    cover = turn.valid(tuple(own[quarter].shape[-2:]), shape) > 0
+    placed = torch.where(cover, turn.to_reference(own[quarter], shape).clamp(0.0, 1.0), reference)
+    response, dx, dy = turn_responses(placed, own[half])[2]
     if response <= registrations[half].response:
         return registrations
     out = list(registrations)
-    out[half] = dataclasses.replace(register_turn(placed, own[half].diffuse, 2, (dx, dy)),
+    out[half] = dataclasses.replace(register_turn(placed, own[half], 2, (dx, dy)),
                                     response=registrations[half].response)
     return out
 
@@ -483,20 +496,27 @@ def estimate_turned(model, scan: torch.Tensor, turned: list[torch.Tensor], *, la
             if peak < MIN_RESPONSE:
                 raise UserError(_no_match(i, peak))
     if backlit is None:
-        first, extra = estimate(model, scan, lamp=lamp, calibration=calibration, **estimate_options)
+        first, extra = estimate(model, scan, lamp=lamp, calibration=calibration, albedo_with_specular=True,
+                                **estimate_options)
     else:
         first, extra = estimate(backlit_model, scan, backlit=backlit, lamp=lamp, calibration=calibration,
                                 **estimate_options)
-    own = [estimate(model, t, lamp=lamp, calibration=calibration, **estimate_options)[0] for t in turned]
+    estimates = [estimate(model, t, lamp=lamp, calibration=calibration, albedo_with_specular=True, **estimate_options)
+                 for t in turned]
+    own = [m for m, _ in estimates]
     linear0, linears = linearise(scan), [linearise(t) for t in turned]
     # Registered on the models' albedos rather than the scans: each scan's shading moves its pattern toward its lamp
     # wherever the relief follows the albedo (half a pixel to several on bricks, rock and leather), the albedos carry
     # less of it, and with four turns what remains is taken out by fit_lamp_shift.
     # ... and on one model's albedos: the back-lit model's would be another model's view of the pattern, with its own
     # lean toward the lamp, which no turn would share
-    reference = first if backlit is None else estimate(model, scan, lamp=lamp, calibration=calibration,
-                                                       **estimate_options)[0]
-    responses = [turn_responses(reference.diffuse, m.diffuse) for m in own]
+    # ... with the specular reflection left in where the albedo has it taken out: the estimated reflection follows
+    # the estimated normals, whose errors lean toward each scan's lamp (SuperTuxKart's registered turns 3.14° against
+    # 3.25° registered without it; notes/flatbed.md, session 30)
+    reference = (first, extra) if backlit is None else estimate(model, scan, lamp=lamp, calibration=calibration,
+                                                                albedo_with_specular=True, **estimate_options)
+    albedo0, *albedos = [e.pop("albedo_with_specular") for _, e in [reference, *estimates]]
+    responses = [turn_responses(albedo0, a) for a in albedos]
     if turns is None:
         ks = [0] + assign_turns(responses)
     else:
@@ -504,10 +524,10 @@ def estimate_turned(model, scan: torch.Tensor, turned: list[torch.Tensor], *, la
             raise UserError(f"--turns must give each turned scan's turn, 180 for one, or 90, 180 and 270 in some order "
                             f"for three; got {', '.join(str(90 * k) for k in turns)} for {len(turned)} scans")
         ks = [0, *turns]
-    registrations = [dataclasses.replace(register_turn(reference.diffuse, m.diffuse, k, r[k][1:]), response=r[k][0])
-                     if register else Turn(k, IDENTITY, r[k][0]) for m, k, r in zip(own, ks[1:], responses)]
+    registrations = [dataclasses.replace(register_turn(albedo0, a, k, r[k][1:]), response=r[k][0])
+                     if register else Turn(k, IDENTITY, r[k][0]) for a, k, r in zip(albedos, ks[1:], responses)]
     if register and len(ks) == 4:
-        registrations = _half_turn_through_a_quarter(reference.diffuse, own, ks[1:], registrations, shape)
+        registrations = _half_turn_through_a_quarter(albedo0, albedos, ks[1:], registrations, shape)
         delta = fit_lamp_shift(luminance(linear0), [luminance(x) for x in linears], registrations, lamp_azimuth,
                                weight=None if backlit is None else first.opacity)
         registrations = [dataclasses.replace(r.shifted(*lamp_bias_px(r, delta, lamp_azimuth)), lamp_shift_px=delta)
@@ -518,5 +538,6 @@ def estimate_turned(model, scan: torch.Tensor, turned: list[torch.Tensor], *, la
     if backlit is not None:
         # only the back-lit scan sees through the sample
         maps = [dataclasses.replace(m, opacity=first.opacity, transmittance=first.transmittance) for m in maps]
-    combined, more = combine_turns(maps, linear, ks, valid, lamp_azimuth, elevation_deg)
+    combined, more = combine_turns(maps, linear, ks, valid, lamp_azimuth, elevation_deg,
+                                   calibrated=calibration is not None)
     return combined, {**extra, **more}, registrations
