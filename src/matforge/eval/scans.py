@@ -290,7 +290,8 @@ def turns_maps(case: ScanCase, ks: tuple[int, ...] = (1, 2, 3)) -> MaterialMaps:
     linear += [inverse_image(raw_albedo(case.turned(k), case.calibrated), k, False) for k in ks]
     valid = [torch.ones_like(linear[0][:, :1]) for _ in linear]
     azimuth = 90.0 if case.scanner.lamp_side == "above" else 270.0
-    return combine_turns([_constants(x, x) for x in linear], linear, [0, *ks], valid, azimuth)[0]
+    # the base assumes no specular: its constant maps' reflection is left in the albedo
+    return combine_turns([_constants(x, x) for x in linear], linear, [0, *ks], valid, azimuth, remove_specular=False)[0]
 
 
 CONSTANT_MAPS = ("specular", "roughness", "opacity", "transmittance")

@@ -141,7 +141,7 @@ def lambertian_consistency(readings: torch.Tensor) -> torch.Tensor:
 
 def combine_turns(maps: list[MaterialMaps], linear: list[torch.Tensor], turns: list[int], valid: list[torch.Tensor],
                   lamp_azimuth_deg: float, elevation_deg: float = TOLD_LAMP_ELEVATION_DEG,
-                  sigma: float = CONSISTENCY_SIGMA, calibrated: bool = True
+                  sigma: float = CONSISTENCY_SIGMA, remove_specular: bool = True
                   ) -> tuple[MaterialMaps, dict[str, torch.Tensor]]:
     """The maps of a sample from its turned scans (module docstring), all in the reference frame.
 
@@ -151,8 +151,8 @@ def combine_turns(maps: list[MaterialMaps], linear: list[torch.Tensor], turns: l
         turns: each scan's quarter turn (the first 0), one of :data:`TURN_SETS` in some order.
         valid: where each aligned scan covers the first, ``(1, 1, H, W)`` in {0, 1}.
         lamp_azimuth_deg: the lamp's azimuth in the first scan (90: from above, 270: from below).
-        calibrated: whether ``linear`` is a calibrated scan's (albedo units): only then is the estimated specular
-            reflection taken out of the albedo (as :func:`~.infer.estimate` does).
+        remove_specular: take the specular reflection of the maps' specular and roughness out of the albedo; for
+            ``linear`` from a calibrated scan (albedo units), as :func:`~.infer.estimate` does.
 
     Returns ``(maps, extra)``; ``extra`` holds ``turn_weight``, the photometric normals' weight.
     """
@@ -186,7 +186,7 @@ def combine_turns(maps: list[MaterialMaps], linear: list[torch.Tensor], turns: l
     # the sample's own specular reflection is not albedo: the mean of its readings under the turns' lamps
     # (:func:`~.scanners.specular_reading` on the models' mean specular and roughness and the combined normals)
     specular, roughness = mean["specular"].clamp(0.0, 1.0), mean["roughness"].clamp(0.0, 1.0)
-    if calibrated:
+    if remove_specular:
         mean_linear = (mean_linear - sum(
             specular_reading(specular, roughness, normal, Scanner("turn", elevation_deg=elevation_deg,
                                                                   azimuth_deg=lamp_azimuth_deg - 90.0 * k))
@@ -539,5 +539,5 @@ def estimate_turned(model, scan: torch.Tensor, turned: list[torch.Tensor], *, la
         # only the back-lit scan sees through the sample
         maps = [dataclasses.replace(m, opacity=first.opacity, transmittance=first.transmittance) for m in maps]
     combined, more = combine_turns(maps, linear, ks, valid, lamp_azimuth, elevation_deg,
-                                   calibrated=calibration is not None)
+                                   remove_specular=calibration is not None)
     return combined, {**extra, **more}, registrations
