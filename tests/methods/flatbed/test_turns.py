@@ -208,6 +208,26 @@ def test_the_half_turn_is_registered_through_a_quarter_turn():
     assert math.hypot(chained[1].shift_px[0] - 1.6, chained[1].shift_px[1] + 2.2) < 0.3
 
 
+def test_the_lamp_shift_is_judged_where_its_weight_is():
+    """Half of the first scan replaced by another sample's (as a lid seen through holes is another surface): judged
+    everywhere the lamp shift moves; weighted off there it is the clean scans' to within 0.005 px."""
+    from matforge.methods.flatbed.turns import fit_lamp_shift
+
+    maps = generate_material("bricks", 128, HELD_OUT_SEED)
+    scanner = SCANNERS["ccd_archive"].replace(azimuth_deg=90.0)
+    scans = [turned_scan(maps, scanner, k, torch.Generator().manual_seed(k)) for k in range(4)]
+    turns = [register_turn(scans[0], s, k, turn_responses(scans[0], s)[k][1:]) for k, s in zip((1, 2, 3), scans[1:])]
+    lum = [luminance(s.clamp(0, 1) ** scanner.gamma) for s in scans]
+    clean = fit_lamp_shift(lum[0], lum[1:], turns, 90.0)
+    other = turned_scan(generate_material("stone", 128, HELD_OUT_SEED + 4), scanner, 0)
+    mixed = lum[0].clone()
+    mixed[..., :64] = luminance(other.clamp(0, 1) ** scanner.gamma)[..., :64]
+    weight = torch.ones_like(mixed)
+    weight[..., :72] = 0.0
+    assert abs(fit_lamp_shift(mixed, lum[1:], turns, 90.0) - clean) > 0.01
+    assert abs(fit_lamp_shift(mixed, lum[1:], turns, 90.0, weight=weight) - clean) < 0.005
+
+
 def test_a_half_turn_averages_the_albedo_and_keeps_the_models_normals(bricks):
     """With the 180° turn alone: the albedo is the two readings' mean (the first-order shading of a Lambertian relief
     cancels: closer to the truth than either), the normals the models' (no photometric weight)."""
@@ -234,6 +254,34 @@ def test_a_turn_cropped_to_a_window_resamples_that_window():
     whole = turn.to_reference(x, (96, 80))
     window = turn.cropped(20, 10).to_reference(x, (40, 50))
     assert torch.allclose(window, whole[..., 20:60, 10:60], atol=1e-5)
+
+
+def test_with_a_backlit_scan_the_turns_register_on_the_lamp_models_albedos(monkeypatch):
+    """With a back-lit scan the first scan's maps come from the back-lit model, but the turns are registered on the
+    lamp model's estimate of it too (one model's view of the pattern; session 30 in the notes), with the specular
+    reflection left in."""
+    from matforge.methods.flatbed import infer
+    from matforge.methods.flatbed.model_io import load_model
+    from matforge.methods.flatbed.scanners import backlit_scan
+
+    maps = generate_material("bricks", 64, HELD_OUT_SEED + 3)
+    scanner = SCANNERS["cis_office"]
+    scans = [turned_scan(maps, scanner, k, torch.Generator().manual_seed(k)) for k in range(4)]
+    back = backlit_scan(maps, scanner, torch.Generator().manual_seed(7))
+    lamp_model, backlit_model = load_model(None, lamp=True), load_model(None, backlit=True)
+    calls = []
+    real = infer.estimate
+
+    def recording(model, scan, *args, **kwargs):
+        calls.append((model is lamp_model, scan is scans[0], kwargs.get("albedo_with_specular", False)))
+        return real(model, scan, *args, **kwargs)
+
+    monkeypatch.setattr(infer, "estimate", recording)
+    options = {"lamp": scanner.lamp_side, "turns": [1, 2, 3], "tta": False, "tile": 0, "backlit": back,
+               "backlit_model": backlit_model}
+    _, extra, _ = estimate_turned(lamp_model, scans[0], scans[1:], register=True, **options)
+    assert (False, True, False) in calls and (True, True, True) in calls and len(calls) == 5
+    assert "albedo_with_specular" not in extra
 
 
 def test_a_backlit_scan_gives_the_turns_their_opacity_over_a_white_lid():
