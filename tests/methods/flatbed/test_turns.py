@@ -259,7 +259,7 @@ def test_a_turn_cropped_to_a_window_resamples_that_window():
 def test_with_a_backlit_scan_the_turns_register_on_the_lamp_models_albedos(monkeypatch):
     """With a back-lit scan the first scan's maps come from the back-lit model, but the turns are registered on the
     lamp model's estimate of it too (one model's view of the pattern; session 30 in the notes), with the specular
-    reflection left in."""
+    reflection left in; aligned and told the turns, that extra model pass is skipped."""
     from matforge.methods.flatbed import infer
     from matforge.methods.flatbed.model_io import load_model
     from matforge.methods.flatbed.scanners import backlit_scan
@@ -282,6 +282,9 @@ def test_with_a_backlit_scan_the_turns_register_on_the_lamp_models_albedos(monke
     _, extra, _ = estimate_turned(lamp_model, scans[0], scans[1:], register=True, **options)
     assert (False, True, False) in calls and (True, True, True) in calls and len(calls) == 5
     assert "albedo_with_specular" not in extra
+    calls.clear()
+    estimate_turned(lamp_model, scans[0], scans[1:], register=False, **options)
+    assert (True, True, True) not in calls and len(calls) == 4
 
 
 def test_a_backlit_scan_gives_the_turns_their_opacity_over_a_white_lid():

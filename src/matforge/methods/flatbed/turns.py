@@ -513,8 +513,14 @@ def estimate_turned(model, scan: torch.Tensor, turned: list[torch.Tensor], *, la
     # ... with the specular reflection left in where the albedo has it taken out: the estimated reflection follows
     # the estimated normals, whose errors lean toward each scan's lamp (SuperTuxKart's registered turns 3.14° against
     # 3.25° registered without it; notes/flatbed.md, session 30)
-    reference = (first, extra) if backlit is None else estimate(model, scan, lamp=lamp, calibration=calibration,
-                                                                albedo_with_specular=True, **estimate_options)
+    if backlit is None:
+        reference = (first, extra)
+    elif register or turns is None:
+        reference = estimate(model, scan, lamp=lamp, calibration=calibration, albedo_with_specular=True,
+                             **estimate_options)
+    else:
+        # aligned and told the turns: the albedos only give the turns' peaks, not worth another model pass
+        reference = (first, {"albedo_with_specular": first.diffuse})
     albedo0, *albedos = [e.pop("albedo_with_specular") for _, e in [reference, *estimates]]
     responses = [turn_responses(albedo0, a) for a in albedos]
     if turns is None:
