@@ -68,8 +68,13 @@ def write_record(out, script: str, args: argparse.Namespace, **payload) -> None:
 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    command = f"benchmarks/{script} " + " ".join(f"--{k} {x}" for k, v in vars(args).items() if v is not None
-                                                 for x in (v if isinstance(v, list) else [v]))
+    def option(k: str, v) -> list[str]:
+        flag = "--" + k.replace("_", "-")
+        if isinstance(v, bool):
+            return [flag] if v else []
+        return [f"{flag} {x}" for x in (v if isinstance(v, list) else [v])]
+
+    command = f"benchmarks/{script} " + " ".join(o for k, v in vars(args).items() if v is not None for o in option(k, v))
     out.write_text(json.dumps({"command": command, "machine": machine_info(), **payload}, indent=1))
     print(f"wrote {out}")
 

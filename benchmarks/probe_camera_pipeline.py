@@ -1,0 +1,117 @@
+"""Probe: does a phone's processing of the photo bring the flash back into the default capture's maps?
+
+The suites' photos are encoded as the README asks of a photo (sRGB, 8 bits, no processing). A phone's camera app
+does more: a tone curve that lifts the mid-tones and rolls the highlight off (a shoulder; here
+t(x) = (1 + k) x / (1 + k x), which keeps black and white and compresses the highlight by 1 + k), then JPEG. The
+fit decodes such a photo as sRGB, so the highlight it sees is flatter and wider than the flash made it. For every
+case of a suite this captures the suite's own photo and the same render through such a pipeline (``--pipelines``,
+``kK_qQ``: shoulder k, JPEG quality Q; q0: no JPEG), with the default capture, and prints each map's flash
+imprint (mean / local contrast, ``eval.metrics.flash_imprint``), the worst over the maps, and the worst
+difference from the true maps' own (``eval.metrics.imprint_vs_truth``). Writes
+``benchmarks/results/probe_camera_pipeline_{suite}.json``. With ``--lobes-only`` it runs the heuristic's highlight fit
+alone (the default capture's starting lobe; seconds) and prints its global specular / roughness for each photo
+beside the truth's means (``probe_camera_pipeline_lobes_{suite}.json``).
+
+    .venv/bin/python benchmarks/probe_camera_pipeline.py --suite procedural --seed 2      # ~10 min, 1 thread
+    .venv/bin/python benchmarks/probe_camera_pipeline.py --suite supertuxkart
+    .venv/bin/python benchmarks/probe_camera_pipeline.py --suite supertuxkart --lobes-only --pipelines k1_q90,k1_q0,k3_q85
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from matforge.eval.metrics import imprint_scores, imprint_vs_truth
+from matforge.materials.maps import encode_photo
+from matforge.methods.heuristic import fit_highlight
+from matforge.methods.stationary import stationary_maps
+from matforge.simulation.photo import flash_photo, to_linear
+
+from _suite_args import suite_cases, suite_parser, suite_stem, write_record  # noqa: E402  (beside this script)
+
+HERE = Path(__file__).resolve().parent
+MAPS = ("diffuse", "specular", "roughness", "height")
+NOISE_STD = 0.01
+
+
+def parse_pipeline(name: str) -> tuple[float, int]:
+    """``kK_qQ`` as (shoulder k, JPEG quality; 0: none)."""
+    try:
+        k, q = name.split("_")
+        assert k[0] == "k" and q[0] == "q"
+        return float(k[1:]), int(q[1:])
+    except (ValueError, AssertionError, IndexError):
+        raise SystemExit(f"--pipelines: {name!r} is not kK_qQ (e.g. k1_q90)") from None
+
+
+def phone_photo(case, shoulder: float, quality: int, seed: int) -> torch.Tensor:
+    """The case's exposed render through a phone-like pipeline, decoded as sRGB (what the capture is given)."""
+    _, clean = flash_photo(case.maps, case.settings, noise_std=0.0, auto_expose=False)
+    noisy = (clean + NOISE_STD * torch.randn(clean.shape, generator=torch.Generator().manual_seed(seed))).clamp(0, 1)
+    toned = (1.0 + shoulder) * noisy / (1.0 + shoulder * noisy)
+    rgb = np.round(encode_photo(toned, "srgb").clamp(0, 1)[0].permute(1, 2, 0).numpy() * 255).astype(np.uint8)
+    if quality:
+        ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(rgb[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, quality])
+        rgb = np.ascontiguousarray(cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1])
+    return to_linear(rgb, "srgb")
+
+
+def main() -> None:
+    ap = suite_parser(__doc__)
+    ap.add_argument("--pipelines", default="k1_q90,k3_q85", help="comma-separated kK_qQ (module docstring)")
+    ap.add_argument("--lobes-only", action="store_true", help="the heuristic's highlight fit alone (module docstring)")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    pipelines = {p: parse_pipeline(p) for p in args.pipelines.split(",")}
+    if args.lobes_only:
+        lobes(args, pipelines)
+        return
+    rows = []
+    for i, case in enumerate(suite_cases(args)):
+        truth = imprint_scores(case.maps)
+        row = {"case": case.name, "truth": truth, "photos": {}}
+        photos = {"suite": case.photo, **{p: phone_photo(case, k, q, seed=i) for p, (k, q) in pipelines.items()}}
+        for name, photo in photos.items():
+            s = imprint_scores(stationary_maps(photo, settings=case.settings))
+            row["photos"][name] = {"scores": s, "vs_truth": imprint_vs_truth(s, truth)}
+        rows.append(row)
+        print(f"{case.name:18s} truth {truth['imprint/max']:.2f} | " + " | ".join(
+            f"{n} {r['scores']['imprint/max']:.2f} ({r['vs_truth']:.2f}) "
+            + " ".join(f"{m[:2]} {r['scores'][f'imprint/{m}/mean']:+.2f}/{r['scores'][f'imprint/{m}/contrast']:+.2f}"
+                       for m in MAPS)
+            for n, r in row["photos"].items()), flush=True)
+    summary = {}
+    for name in ["suite", *pipelines]:
+        summary[name] = {"imprint_within_0.15": sum(r["photos"][name]["scores"]["imprint/max"] <= 0.15 for r in rows),
+                         "vs_truth_within_0.15": sum(r["photos"][name]["vs_truth"] <= 0.15 for r in rows),
+                         "worst": max(r["photos"][name]["scores"]["imprint/max"] for r in rows)}
+        print(f"  {name}: imprint within ±0.15 on {summary[name]['imprint_within_0.15']}/{len(rows)}, within ±0.15 of "
+              f"the truth's on {summary[name]['vs_truth_within_0.15']}/{len(rows)}, worst {summary[name]['worst']:.2f}")
+    print(f"  the true maps' own within ±0.15 on {sum(r['truth']['imprint/max'] <= 0.15 for r in rows)}/{len(rows)}")
+    write_record(HERE / "results" / f"probe_camera_pipeline_{suite_stem(args)}.json", "probe_camera_pipeline.py",
+                 args, summary=summary, cases=rows)
+
+
+def lobes(args, pipelines: dict[str, tuple[float, int]]) -> None:
+    """``--lobes-only``: the highlight fit's global (specular, roughness) of every photo beside the truth's means."""
+    rows = []
+    for i, case in enumerate(suite_cases(args)):
+        photos = {"suite": case.photo, **{p: phone_photo(case, k, q, seed=i) for p, (k, q) in pipelines.items()}}
+        row = {"case": case.name, "truth": [float(case.maps.specular.mean()), float(case.maps.roughness.mean())],
+               "fit": {n: list(fit_highlight(ph, case.settings)[1:]) for n, ph in photos.items()}}
+        rows.append(row)
+        print(f"{case.name:26s} truth {row['truth'][0]:.3f} / {row['truth'][1]:.2f} | "
+              + " | ".join(f"{n} {s:.3f} / {r:.2f}" for n, (s, r) in row["fit"].items()), flush=True)
+    floor = {n: sum(r["fit"][n][0] <= 0.0101 and r["fit"][n][1] <= 0.101 for r in rows) for n in rows[0]["fit"]}
+    print("  at the fit's floor (specular 0.01, roughness 0.1): " + ", ".join(f"{n} {v}/{len(rows)}"
+                                                                           for n, v in floor.items()))
+    write_record(HERE / "results" / f"probe_camera_pipeline_lobes_{suite_stem(args)}.json",
+                 "probe_camera_pipeline.py", args, floor=floor, cases=rows)
+
+
+if __name__ == "__main__":
+    main()
