@@ -55,7 +55,7 @@ def phone_photo(case, shoulder: float, quality: int, seed: int) -> torch.Tensor:
     toned = (1.0 + shoulder) * noisy / (1.0 + shoulder * noisy)
     rgb = np.round(encode_photo(toned, "srgb").clamp(0, 1)[0].permute(1, 2, 0).numpy() * 255).astype(np.uint8)
     if quality:
-        ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(rgb[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, quality])
+        _, buf = cv2.imencode(".jpg", np.ascontiguousarray(rgb[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, quality])
         rgb = np.ascontiguousarray(cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1])
     return to_linear(rgb, "srgb")
 
