@@ -5,8 +5,8 @@ from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps
 from matforge.simulation.photo import auto_exposure, flash_photo, render_novel, to_linear
 from matforge.materials.procedural import preset
-from matforge.methods.heuristic import (ROUGH_RANGE, SPEC_RANGE, fit_highlight, flat_baseline,
-                                        heuristic_maps)
+from matforge.methods.heuristic import (ROUGH_RANGE, ROUGHNESS_GRID, SPEC_RANGE, fit_highlight,
+                                        flat_baseline, heuristic_maps)
 from matforge.render.flash import PAPER, PHYSICAL, render
 
 
@@ -97,6 +97,20 @@ def test_lambertian_material_gets_no_highlight_and_its_albedo():
     maps = heuristic_maps(photo, settings=settings)
     assert float(maps.specular.max()) < 0.03
     assert torch.allclose(maps.diffuse.mean(dim=(2, 3)), torch.tensor([[0.4, 0.3, 0.2]]), rtol=0.05)
+
+
+def test_a_photo_without_a_highlight_gets_a_broad_lobe_not_a_mirror():
+    """Where no lobe improves the fit (a matte material, or the broad lobe of a rough one whose highlight a camera's
+    tone curve rolled off: the photo is then flatter than the flash's falloff) every roughness gives specular 0,
+    and the fit takes the roughest: a narrow lobe at the specular floor would still show a sharp highlight the photo
+    does not have."""
+    for gt in (_uniform(), _uniform(specular=0.04, roughness=0.8)):
+        photo, _, settings = _photo(gt)
+        rolled_off = 2.0 * photo / (1.0 + photo)
+        _, s, r = fit_highlight(rolled_off, settings)
+        assert s == 0.0 and r == pytest.approx(float(ROUGHNESS_GRID[-1]))
+    _, s, r = fit_highlight(_photo(_uniform())[0], settings)
+    assert s < 1e-3 and r == pytest.approx(float(ROUGHNESS_GRID[-1]))
 
 
 def test_flat_baseline_is_the_least_squares_albedo():

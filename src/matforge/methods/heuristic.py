@@ -163,7 +163,10 @@ def fit_highlight(photo: torch.Tensor, settings: RenderSettings = PAPER) -> tupl
     a_lambert = (weight * irr * lum).sum() / (weight * irr * irr).sum().clamp_min(1e-20)
     gain = cost(a_lambert.view(1), torch.zeros(1, dtype=photo.dtype)) - cost(a, s)
     near = gain >= (1.0 - FIT_TOLERANCE) * gain.max()
-    best = int(torch.where(near, s, torch.full_like(s, math.inf)).argmin())
+    score = torch.where(near, s, torch.full_like(s, math.inf))
+    # ties, above all no lobe at any roughness (s = 0 everywhere: a photo whose highlight a tone curve rolled off
+    # looks so), go to the roughest: at the specular floor a narrow lobe would still show as a sharp highlight
+    best = int(torch.nonzero(score <= score.min()).max())
     return float(a[best]), float(s[best]), float(ROUGHNESS_GRID[best])
 
 
