@@ -6,8 +6,11 @@ t(x) = (1 + k) x / (1 + k x), which keeps black and white and compresses the hig
 fit decodes such a photo as sRGB, so the highlight it sees is flatter and wider than the flash made it. For every
 case of a suite this captures the suite's own photo and the same render through such a pipeline (``--pipelines``,
 ``kK_qQ``: shoulder k, JPEG quality Q; q0: no JPEG), with the default capture, and prints each map's flash
-imprint (mean / local contrast, ``eval.metrics.flash_imprint``), the worst over the maps, and the worst
-difference from the true maps' own (``eval.metrics.imprint_vs_truth``). Writes
+imprint (mean / local contrast, ``eval.metrics.flash_imprint``), the worst over the maps, the worst
+difference from the true maps' own (``eval.metrics.imprint_vs_truth``), and the novel-light render RMSE (sRGB, the
+bench's conditions) after one least-squares gain on the result's renders: a phone's photo is brighter than the
+suite's, and a gain is what a user's exposure leaves open anyway), beside the heuristic's on the same photo (the
+instant preview; the capture's margin over it is what the learned stage adds). Writes
 ``benchmarks/results/probe_camera_pipeline_{suite}.json``. With ``--lobes-only`` it runs the heuristic's highlight fit
 alone (the default capture's starting lobe; seconds) and prints its global specular / roughness for each photo
 beside the truth's means (``probe_camera_pipeline_lobes_{suite}.json``).
@@ -25,11 +28,11 @@ import cv2
 import numpy as np
 import torch
 
-from matforge.eval.metrics import imprint_scores, imprint_vs_truth
-from matforge.materials.maps import encode_photo
-from matforge.methods.heuristic import fit_highlight
+from matforge.eval.metrics import imprint_scores, imprint_vs_truth, rmse
+from matforge.materials.maps import encode_photo, linear_to_srgb
+from matforge.methods.heuristic import fit_highlight, heuristic_maps
 from matforge.methods.stationary import stationary_maps
-from matforge.simulation.photo import flash_photo, to_linear
+from matforge.simulation.photo import flash_photo, render_novel, to_linear
 
 from _suite_args import suite_cases, suite_parser, suite_stem, write_record  # noqa: E402  (beside this script)
 
@@ -60,6 +63,18 @@ def phone_photo(case, shoulder: float, quality: int, seed: int) -> torch.Tensor:
     return to_linear(rgb, "srgb")
 
 
+def gain_aligned_rmse(maps, case) -> float:
+    """Mean novel-light render RMSE (sRGB) of ``maps`` against the truth's after one least-squares gain (linear)
+    on all of ``maps``' renders."""
+    with torch.no_grad():
+        pred, true = render_novel(maps, case.settings), render_novel(case.maps, case.settings)
+    p = torch.cat([pred[k].flatten() for k in pred])
+    t = torch.cat([true[k].flatten() for k in pred])
+    gain = float((p * t).sum() / (p * p).sum().clamp_min(1e-12))
+    return sum(float(rmse(linear_to_srgb((gain * pred[k]).clamp(0, 1)), linear_to_srgb(true[k].clamp(0, 1))).mean())
+               for k in pred) / len(pred)
+
+
 def main() -> None:
     ap = suite_parser(__doc__)
     ap.add_argument("--pipelines", default="k1_q90,k3_q85", help="comma-separated kK_qQ (module docstring)")
@@ -76,11 +91,15 @@ def main() -> None:
         row = {"case": case.name, "truth": truth, "photos": {}}
         photos = {"suite": case.photo, **{p: phone_photo(case, k, q, seed=i) for p, (k, q) in pipelines.items()}}
         for name, photo in photos.items():
-            s = imprint_scores(stationary_maps(photo, settings=case.settings))
-            row["photos"][name] = {"scores": s, "vs_truth": imprint_vs_truth(s, truth)}
+            maps = stationary_maps(photo, settings=case.settings)
+            s = imprint_scores(maps)
+            row["photos"][name] = {"scores": s, "vs_truth": imprint_vs_truth(s, truth),
+                                   "rmse_gain_aligned": gain_aligned_rmse(maps, case),
+                                   "heuristic_rmse_gain_aligned": gain_aligned_rmse(
+                                       heuristic_maps(photo, settings=case.settings), case)}
         rows.append(row)
         print(f"{case.name:18s} truth {truth['imprint/max']:.2f} | " + " | ".join(
-            f"{n} {r['scores']['imprint/max']:.2f} ({r['vs_truth']:.2f}) "
+            f"{n} {r['scores']['imprint/max']:.2f} ({r['vs_truth']:.2f}) rmse {r['rmse_gain_aligned']:.4f} / heur {r['heuristic_rmse_gain_aligned']:.4f} "
             + " ".join(f"{m[:2]} {r['scores'][f'imprint/{m}/mean']:+.2f}/{r['scores'][f'imprint/{m}/contrast']:+.2f}"
                        for m in MAPS)
             for n, r in row["photos"].items()), flush=True)
@@ -88,9 +107,13 @@ def main() -> None:
     for name in ["suite", *pipelines]:
         summary[name] = {"imprint_within_0.15": sum(r["photos"][name]["scores"]["imprint/max"] <= 0.15 for r in rows),
                          "vs_truth_within_0.15": sum(r["photos"][name]["vs_truth"] <= 0.15 for r in rows),
-                         "worst": max(r["photos"][name]["scores"]["imprint/max"] for r in rows)}
+                         "worst": max(r["photos"][name]["scores"]["imprint/max"] for r in rows),
+                         **{k: sum(r["photos"][name][k] for r in rows) / len(rows)
+                            for k in ("rmse_gain_aligned", "heuristic_rmse_gain_aligned")}}
         print(f"  {name}: imprint within ±0.15 on {summary[name]['imprint_within_0.15']}/{len(rows)}, within ±0.15 of "
-              f"the truth's on {summary[name]['vs_truth_within_0.15']}/{len(rows)}, worst {summary[name]['worst']:.2f}")
+              f"the truth's on {summary[name]['vs_truth_within_0.15']}/{len(rows)}, worst {summary[name]['worst']:.2f}, "
+              f"novel-light RMSE after a gain {summary[name]['rmse_gain_aligned']:.4f} (heuristic "
+              f"{summary[name]['heuristic_rmse_gain_aligned']:.4f})")
     print(f"  the true maps' own within ±0.15 on {sum(r['truth']['imprint/max'] <= 0.15 for r in rows)}/{len(rows)}")
     write_record(HERE / "results" / f"probe_camera_pipeline_{suite_stem(args)}.json", "probe_camera_pipeline.py",
                  args, summary=summary, cases=rows)
