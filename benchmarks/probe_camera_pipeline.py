@@ -5,19 +5,22 @@ does more: a tone curve that lifts the mid-tones and rolls the highlight off (a 
 t(x) = (1 + k) x / (1 + k x), which keeps black and white and compresses the highlight by 1 + k), then JPEG. The
 fit decodes such a photo as sRGB, so the highlight it sees is flatter and wider than the flash made it. For every
 case of a suite this captures the suite's own photo and the same render through such a pipeline (``--pipelines``,
-``kK_qQ``: shoulder k, JPEG quality Q; q0: no JPEG), with the default capture, and prints each map's flash
+``kK_qQ[_eE]``: shoulder k, JPEG quality Q (q0: no JPEG), exposure E times the suite's (a darker photo: E < 1)),
+with the default capture, and prints each map's flash
 imprint (mean / local contrast, ``eval.metrics.flash_imprint``), the worst over the maps, the worst
 difference from the true maps' own (``eval.metrics.imprint_vs_truth``), and the novel-light render RMSE (sRGB, the
 bench's conditions) after one least-squares gain on the result's renders: a phone's photo is brighter than the
 suite's, and a gain is what a user's exposure leaves open anyway), beside the heuristic's on the same photo (the
 instant preview; the capture's margin over it is what the learned stage adds). Writes
-``benchmarks/results/probe_camera_pipeline_{suite}.json``. With ``--lobes-only`` it runs the heuristic's highlight fit
+``benchmarks/results/probe_camera_pipeline_{suite}.json`` (with other ``--pipelines`` than the default, their names
+after the suite's). With ``--lobes-only`` it runs the heuristic's highlight fit
 alone (the default capture's starting lobe; seconds) and prints its global specular / roughness for each photo
 beside the truth's means (``probe_camera_pipeline_lobes_{suite}.json``).
 
     .venv/bin/python benchmarks/probe_camera_pipeline.py --suite procedural --seed 2      # ~10 min, 1 thread
     .venv/bin/python benchmarks/probe_camera_pipeline.py --suite supertuxkart
-    .venv/bin/python benchmarks/probe_camera_pipeline.py --suite supertuxkart --lobes-only --pipelines k1_q90,k1_q0,k3_q85
+    .venv/bin/python benchmarks/probe_camera_pipeline.py --suite supertuxkart --lobes-only \
+        --pipelines k1_q90,k1_q0,k3_q85
 """
 
 from __future__ import annotations
@@ -39,21 +42,24 @@ from _suite_args import suite_cases, suite_parser, suite_stem, write_record  # n
 HERE = Path(__file__).resolve().parent
 MAPS = ("diffuse", "specular", "roughness", "height")
 NOISE_STD = 0.01
+DEFAULT_PIPELINES = "k1_q90,k3_q85"
 
 
-def parse_pipeline(name: str) -> tuple[float, int]:
-    """``kK_qQ`` as (shoulder k, JPEG quality; 0: none)."""
+def parse_pipeline(name: str) -> tuple[float, int, float]:
+    """``kK_qQ[_eE]`` as (shoulder k, JPEG quality (0: none), exposure factor E on the suite's exposure, default 1)."""
     try:
-        k, q = name.split("_")
-        assert k[0] == "k" and q[0] == "q"
-        return float(k[1:]), int(q[1:])
+        k, q, *e = name.split("_")
+        assert k[0] == "k" and q[0] == "q" and len(e) <= 1 and all(x[0] == "e" for x in e)
+        return float(k[1:]), int(q[1:]), float(e[0][1:]) if e else 1.0
     except (ValueError, AssertionError, IndexError):
-        raise SystemExit(f"--pipelines: {name!r} is not kK_qQ (e.g. k1_q90)") from None
+        raise SystemExit(f"--pipelines: {name!r} is not kK_qQ[_eE] (e.g. k1_q90, k0_q0_e0.4)") from None
 
 
-def phone_photo(case, shoulder: float, quality: int, seed: int) -> torch.Tensor:
-    """The case's exposed render through a phone-like pipeline, decoded as sRGB (what the capture is given)."""
+def phone_photo(case, shoulder: float, quality: int, seed: int, exposure: float = 1.0) -> torch.Tensor:
+    """The case's exposed render (times ``exposure``) through a phone-like pipeline, decoded as sRGB (what the capture
+    is given)."""
     _, clean = flash_photo(case.maps, case.settings, noise_std=0.0, auto_expose=False)
+    clean = exposure * clean
     noisy = (clean + NOISE_STD * torch.randn(clean.shape, generator=torch.Generator().manual_seed(seed))).clamp(0, 1)
     toned = (1.0 + shoulder) * noisy / (1.0 + shoulder * noisy)
     rgb = np.round(encode_photo(toned, "srgb").clamp(0, 1)[0].permute(1, 2, 0).numpy() * 255).astype(np.uint8)
@@ -77,7 +83,7 @@ def gain_aligned_rmse(maps, case) -> float:
 
 def main() -> None:
     ap = suite_parser(__doc__)
-    ap.add_argument("--pipelines", default="k1_q90,k3_q85", help="comma-separated kK_qQ (module docstring)")
+    ap.add_argument("--pipelines", default=DEFAULT_PIPELINES, help="comma-separated kK_qQ[_eE] (module docstring)")
     ap.add_argument("--lobes-only", action="store_true", help="the heuristic's highlight fit alone (module docstring)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -89,7 +95,8 @@ def main() -> None:
     for i, case in enumerate(suite_cases(args)):
         truth = imprint_scores(case.maps)
         row = {"case": case.name, "truth": truth, "photos": {}}
-        photos = {"suite": case.photo, **{p: phone_photo(case, k, q, seed=i) for p, (k, q) in pipelines.items()}}
+        photos = {"suite": case.photo, **{p: phone_photo(case, k, q, seed=i, exposure=e)
+                                          for p, (k, q, e) in pipelines.items()}}
         for name, photo in photos.items():
             maps = stationary_maps(photo, settings=case.settings)
             s = imprint_scores(maps)
@@ -99,7 +106,8 @@ def main() -> None:
                                        heuristic_maps(photo, settings=case.settings), case)}
         rows.append(row)
         print(f"{case.name:18s} truth {truth['imprint/max']:.2f} | " + " | ".join(
-            f"{n} {r['scores']['imprint/max']:.2f} ({r['vs_truth']:.2f}) rmse {r['rmse_gain_aligned']:.4f} / heur {r['heuristic_rmse_gain_aligned']:.4f} "
+            f"{n} {r['scores']['imprint/max']:.2f} ({r['vs_truth']:.2f}) rmse {r['rmse_gain_aligned']:.4f} / heur "
+            f"{r['heuristic_rmse_gain_aligned']:.4f} "
             + " ".join(f"{m[:2]} {r['scores'][f'imprint/{m}/mean']:+.2f}/{r['scores'][f'imprint/{m}/contrast']:+.2f}"
                        for m in MAPS)
             for n, r in row["photos"].items()), flush=True)
@@ -110,20 +118,23 @@ def main() -> None:
                          "worst": max(r["photos"][name]["scores"]["imprint/max"] for r in rows),
                          **{k: sum(r["photos"][name][k] for r in rows) / len(rows)
                             for k in ("rmse_gain_aligned", "heuristic_rmse_gain_aligned")}}
-        print(f"  {name}: imprint within ±0.15 on {summary[name]['imprint_within_0.15']}/{len(rows)}, within ±0.15 of "
-              f"the truth's on {summary[name]['vs_truth_within_0.15']}/{len(rows)}, worst {summary[name]['worst']:.2f}, "
-              f"novel-light RMSE after a gain {summary[name]['rmse_gain_aligned']:.4f} (heuristic "
-              f"{summary[name]['heuristic_rmse_gain_aligned']:.4f})")
+        print(f"  {name}: imprint within ±0.15 on {summary[name]['imprint_within_0.15']}/{len(rows)}, within ±0.15 "
+              f"of the truth's on {summary[name]['vs_truth_within_0.15']}/{len(rows)}, "
+              f"worst {summary[name]['worst']:.2f}, novel-light RMSE after a gain "
+              f"{summary[name]['rmse_gain_aligned']:.4f} "
+              f"(heuristic {summary[name]['heuristic_rmse_gain_aligned']:.4f})")
     print(f"  the true maps' own within ±0.15 on {sum(r['truth']['imprint/max'] <= 0.15 for r in rows)}/{len(rows)}")
-    write_record(HERE / "results" / f"probe_camera_pipeline_{suite_stem(args)}.json", "probe_camera_pipeline.py",
+    tag = "" if args.pipelines == DEFAULT_PIPELINES else "_" + args.pipelines.replace(",", "+")
+    write_record(HERE / "results" / f"probe_camera_pipeline_{suite_stem(args)}{tag}.json", "probe_camera_pipeline.py",
                  args, summary=summary, cases=rows)
 
 
-def lobes(args, pipelines: dict[str, tuple[float, int]]) -> None:
+def lobes(args, pipelines: dict[str, tuple[float, int, float]]) -> None:
     """``--lobes-only``: the highlight fit's global (specular, roughness) of every photo beside the truth's means."""
     rows = []
     for i, case in enumerate(suite_cases(args)):
-        photos = {"suite": case.photo, **{p: phone_photo(case, k, q, seed=i) for p, (k, q) in pipelines.items()}}
+        photos = {"suite": case.photo, **{p: phone_photo(case, k, q, seed=i, exposure=e)
+                                          for p, (k, q, e) in pipelines.items()}}
         row = {"case": case.name, "truth": [float(case.maps.specular.mean()), float(case.maps.roughness.mean())],
                "fit": {n: list(fit_highlight(ph, case.settings)[1:]) for n, ph in photos.items()}}
         rows.append(row)
@@ -132,7 +143,8 @@ def lobes(args, pipelines: dict[str, tuple[float, int]]) -> None:
     floor = {n: sum(r["fit"][n][0] <= 0.0101 and r["fit"][n][1] <= 0.101 for r in rows) for n in rows[0]["fit"]}
     print("  at the fit's floor (specular 0.01, roughness 0.1): " + ", ".join(f"{n} {v}/{len(rows)}"
                                                                            for n, v in floor.items()))
-    write_record(HERE / "results" / f"probe_camera_pipeline_lobes_{suite_stem(args)}.json",
+    tag = "" if args.pipelines == "k1_q90,k1_q0,k3_q85" else "_" + args.pipelines.replace(",", "+")
+    write_record(HERE / "results" / f"probe_camera_pipeline_lobes_{suite_stem(args)}{tag}.json",
                  "probe_camera_pipeline.py", args, floor=floor, cases=rows)
 
 
