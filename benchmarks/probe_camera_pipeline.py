@@ -5,7 +5,8 @@ does more: a tone curve that lifts the mid-tones and rolls the highlight off (a 
 t(x) = (1 + k) x / (1 + k x), which keeps black and white and compresses the highlight by 1 + k), then JPEG. The
 fit decodes such a photo as sRGB, so the highlight it sees is flatter and wider than the flash made it. For every
 case of a suite this captures the suite's own photo and the same render through such a pipeline (``--pipelines``,
-``kK_qQ[_eE]``: shoulder k, JPEG quality Q (q0: no JPEG), exposure E times the suite's (a darker photo: E < 1)),
+``kK_qQ[s444][_eE]``: shoulder k, JPEG quality Q (q0: no JPEG; 4:2:0 chroma as phones save it, ``s444``: full),
+exposure E times the suite's (a darker photo: E < 1)),
 with the default capture, and prints each map's flash
 imprint (mean / local contrast, ``eval.metrics.flash_imprint``), the worst over the maps, the worst
 difference from the true maps' own (``eval.metrics.imprint_vs_truth``), and the novel-light render RMSE (sRGB, the
@@ -45,17 +46,22 @@ NOISE_STD = 0.01
 DEFAULT_PIPELINES = "k1_q90,k3_q85"
 
 
-def parse_pipeline(name: str) -> tuple[float, int, float]:
-    """``kK_qQ[_eE]`` as (shoulder k, JPEG quality (0: none), exposure factor E on the suite's exposure, default 1)."""
+def parse_pipeline(name: str) -> tuple[float, int, float, bool]:
+    """``kK_qQ[s444][_eE]`` as (shoulder k, JPEG quality (0: none), exposure factor E on the suite's exposure (default
+    1), whether the JPEG keeps full-resolution chroma (``s444``; else 4:2:0, what phones save))."""
     try:
         k, q, *e = name.split("_")
+        full_chroma = q.endswith("s444")
+        q = q.removesuffix("s444")
         assert k[0] == "k" and q[0] == "q" and len(e) <= 1 and all(x[0] == "e" for x in e)
-        return float(k[1:]), int(q[1:]), float(e[0][1:]) if e else 1.0
+        return float(k[1:]), int(q[1:]), float(e[0][1:]) if e else 1.0, full_chroma
     except (ValueError, AssertionError, IndexError):
-        raise SystemExit(f"--pipelines: {name!r} is not kK_qQ[_eE] (e.g. k1_q90, k0_q0_e0.4)") from None
+        raise SystemExit(f"--pipelines: {name!r} is not kK_qQ[s444][_eE] (e.g. k1_q90, k0_q90s444, "
+                         "k0_q0_e0.4)") from None
 
 
-def phone_photo(case, shoulder: float, quality: int, seed: int, exposure: float = 1.0) -> torch.Tensor:
+def phone_photo(case, shoulder: float, quality: int, seed: int, exposure: float = 1.0,
+                full_chroma: bool = False) -> torch.Tensor:
     """The case's exposed render (times ``exposure``) through a phone-like pipeline, decoded as sRGB (what the capture
     is given)."""
     _, clean = flash_photo(case.maps, case.settings, noise_std=0.0, auto_expose=False)
@@ -64,7 +70,9 @@ def phone_photo(case, shoulder: float, quality: int, seed: int, exposure: float 
     toned = (1.0 + shoulder) * noisy / (1.0 + shoulder * noisy)
     rgb = np.round(encode_photo(toned, "srgb").clamp(0, 1)[0].permute(1, 2, 0).numpy() * 255).astype(np.uint8)
     if quality:
-        _, buf = cv2.imencode(".jpg", np.ascontiguousarray(rgb[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, quality])
+        sampling = cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444 if full_chroma else cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420
+        options = [cv2.IMWRITE_JPEG_QUALITY, quality, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, sampling]
+        _, buf = cv2.imencode(".jpg", np.ascontiguousarray(rgb[..., ::-1]), options)
         rgb = np.ascontiguousarray(cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1])
     return to_linear(rgb, "srgb")
 
@@ -95,8 +103,8 @@ def main() -> None:
     for i, case in enumerate(suite_cases(args)):
         truth = imprint_scores(case.maps)
         row = {"case": case.name, "truth": truth, "photos": {}}
-        photos = {"suite": case.photo, **{p: phone_photo(case, k, q, seed=i, exposure=e)
-                                          for p, (k, q, e) in pipelines.items()}}
+        photos = {"suite": case.photo, **{p: phone_photo(case, k, q, seed=i, exposure=e, full_chroma=c)
+                                          for p, (k, q, e, c) in pipelines.items()}}
         for name, photo in photos.items():
             maps = stationary_maps(photo, settings=case.settings)
             s = imprint_scores(maps)
@@ -129,12 +137,12 @@ def main() -> None:
                  args, summary=summary, cases=rows)
 
 
-def lobes(args, pipelines: dict[str, tuple[float, int, float]]) -> None:
+def lobes(args, pipelines: dict[str, tuple[float, int, float, bool]]) -> None:
     """``--lobes-only``: the highlight fit's global (specular, roughness) of every photo beside the truth's means."""
     rows = []
     for i, case in enumerate(suite_cases(args)):
-        photos = {"suite": case.photo, **{p: phone_photo(case, k, q, seed=i, exposure=e)
-                                          for p, (k, q, e) in pipelines.items()}}
+        photos = {"suite": case.photo, **{p: phone_photo(case, k, q, seed=i, exposure=e, full_chroma=c)
+                                          for p, (k, q, e, c) in pipelines.items()}}
         row = {"case": case.name, "truth": [float(case.maps.specular.mean()), float(case.maps.roughness.mean())],
                "fit": {n: list(fit_highlight(ph, case.settings)[1:]) for n, ph in photos.items()}}
         rows.append(row)
