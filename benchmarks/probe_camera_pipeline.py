@@ -33,10 +33,11 @@ import numpy as np
 import torch
 
 from matforge.eval.metrics import imprint_scores, imprint_vs_truth, rmse
+from matforge.eval.scans import least_squares_gain
 from matforge.materials.maps import encode_photo, linear_to_srgb
 from matforge.methods.heuristic import fit_highlight, heuristic_maps
 from matforge.methods.stationary import stationary_maps
-from matforge.simulation.photo import flash_photo, render_novel, to_linear
+from matforge.simulation.photo import flash_photo, quantise, render_novel, to_linear
 
 from _suite_args import suite_cases, suite_parser, suite_stem, write_record  # noqa: E402  (beside this script)
 
@@ -44,6 +45,8 @@ HERE = Path(__file__).resolve().parent
 MAPS = ("diffuse", "specular", "roughness", "height")
 NOISE_STD = 0.01
 DEFAULT_PIPELINES = "k1_q90,k3_q85"
+#: The pipelines of the ``--lobes-only`` records named without them.
+LOBE_PIPELINES = "k1_q90,k1_q0,k3_q85"
 
 
 def parse_pipeline(name: str) -> tuple[float, int, float, bool]:
@@ -68,7 +71,7 @@ def phone_photo(case, shoulder: float, quality: int, seed: int, exposure: float 
     clean = exposure * clean
     noisy = (clean + NOISE_STD * torch.randn(clean.shape, generator=torch.Generator().manual_seed(seed))).clamp(0, 1)
     toned = (1.0 + shoulder) * noisy / (1.0 + shoulder * noisy)
-    rgb = np.round(encode_photo(toned, "srgb").clamp(0, 1)[0].permute(1, 2, 0).numpy() * 255).astype(np.uint8)
+    rgb = quantise(encode_photo(toned, "srgb"), 8)
     if quality:
         sampling = cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444 if full_chroma else cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420
         options = [cv2.IMWRITE_JPEG_QUALITY, quality, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, sampling]
@@ -82,11 +85,22 @@ def gain_aligned_rmse(maps, case) -> float:
     on all of ``maps``' renders."""
     with torch.no_grad():
         pred, true = render_novel(maps, case.settings), render_novel(case.maps, case.settings)
-    p = torch.cat([pred[k].flatten() for k in pred])
-    t = torch.cat([true[k].flatten() for k in pred])
-    gain = float((p * t).sum() / (p * p).sum().clamp_min(1e-12))
+    p, t = torch.cat([pred[k].flatten() for k in pred]), torch.cat([true[k].flatten() for k in pred])
+    gain = least_squares_gain(p, t, torch.ones_like(t, dtype=torch.bool))
     return sum(float(rmse(linear_to_srgb((gain * pred[k]).clamp(0, 1)), linear_to_srgb(true[k].clamp(0, 1))).mean())
                for k in pred) / len(pred)
+
+
+def photos_of(case, i: int, pipelines: dict[str, tuple[float, int, float, bool]]) -> dict[str, torch.Tensor]:
+    """The case's own photo and its render through each pipeline (noise seed ``i``, the case's index)."""
+    return {"suite": case.photo, **{p: phone_photo(case, k, q, seed=i, exposure=e, full_chroma=c)
+                                    for p, (k, q, e, c) in pipelines.items()}}
+
+
+def record_path(args, kind: str, default_pipelines: str) -> Path:
+    """Where a record goes: named by the suite, and by ``--pipelines`` where they are not ``default_pipelines``."""
+    tag = "" if args.pipelines == default_pipelines else "_" + args.pipelines.replace(",", "+")
+    return HERE / "results" / f"probe_camera_pipeline{kind}_{suite_stem(args)}{tag}.json"
 
 
 def main() -> None:
@@ -103,9 +117,7 @@ def main() -> None:
     for i, case in enumerate(suite_cases(args)):
         truth = imprint_scores(case.maps)
         row = {"case": case.name, "truth": truth, "photos": {}}
-        photos = {"suite": case.photo, **{p: phone_photo(case, k, q, seed=i, exposure=e, full_chroma=c)
-                                          for p, (k, q, e, c) in pipelines.items()}}
-        for name, photo in photos.items():
+        for name, photo in photos_of(case, i, pipelines).items():
             maps = stationary_maps(photo, settings=case.settings)
             s = imprint_scores(maps)
             row["photos"][name] = {"scores": s, "vs_truth": imprint_vs_truth(s, truth),
@@ -132,17 +144,15 @@ def main() -> None:
               f"{summary[name]['rmse_gain_aligned']:.4f} "
               f"(heuristic {summary[name]['heuristic_rmse_gain_aligned']:.4f})")
     print(f"  the true maps' own within ±0.15 on {sum(r['truth']['imprint/max'] <= 0.15 for r in rows)}/{len(rows)}")
-    tag = "" if args.pipelines == DEFAULT_PIPELINES else "_" + args.pipelines.replace(",", "+")
-    write_record(HERE / "results" / f"probe_camera_pipeline_{suite_stem(args)}{tag}.json", "probe_camera_pipeline.py",
-                 args, summary=summary, cases=rows)
+    write_record(record_path(args, "", DEFAULT_PIPELINES), "probe_camera_pipeline.py", args, summary=summary,
+                 cases=rows)
 
 
 def lobes(args, pipelines: dict[str, tuple[float, int, float, bool]]) -> None:
     """``--lobes-only``: the highlight fit's global (specular, roughness) of every photo beside the truth's means."""
     rows = []
     for i, case in enumerate(suite_cases(args)):
-        photos = {"suite": case.photo, **{p: phone_photo(case, k, q, seed=i, exposure=e, full_chroma=c)
-                                          for p, (k, q, e, c) in pipelines.items()}}
+        photos = photos_of(case, i, pipelines)
         row = {"case": case.name, "truth": [float(case.maps.specular.mean()), float(case.maps.roughness.mean())],
                "fit": {n: list(fit_highlight(ph, case.settings)[1:]) for n, ph in photos.items()}}
         rows.append(row)
@@ -151,9 +161,8 @@ def lobes(args, pipelines: dict[str, tuple[float, int, float, bool]]) -> None:
     floor = {n: sum(r["fit"][n][0] <= 0.0101 and r["fit"][n][1] <= 0.101 for r in rows) for n in rows[0]["fit"]}
     print("  at the fit's floor (specular 0.01, roughness 0.1): " + ", ".join(f"{n} {v}/{len(rows)}"
                                                                            for n, v in floor.items()))
-    tag = "" if args.pipelines == "k1_q90,k1_q0,k3_q85" else "_" + args.pipelines.replace(",", "+")
-    write_record(HERE / "results" / f"probe_camera_pipeline_lobes_{suite_stem(args)}{tag}.json",
-                 "probe_camera_pipeline.py", args, floor=floor, cases=rows)
+    write_record(record_path(args, "_lobes", LOBE_PIPELINES), "probe_camera_pipeline.py", args, floor=floor,
+                 cases=rows)
 
 
 if __name__ == "__main__":
