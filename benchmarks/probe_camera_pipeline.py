@@ -33,6 +33,8 @@ import numpy as np
 import torch
 
 from matforge.eval.metrics import imprint_scores, imprint_vs_truth, rmse
+from matforge.io.camera import CameraResponse, fit_response
+from matforge.io.grey_scale import GREY_SCALE_DENSITIES, step_reflectances
 from matforge.eval.scans import least_squares_gain
 from matforge.materials.maps import encode_photo, linear_to_srgb
 from matforge.methods.heuristic import fit_highlight, heuristic_maps
@@ -45,6 +47,8 @@ HERE = Path(__file__).resolve().parent
 MAPS = ("diffuse", "specular", "roughness", "height")
 NOISE_STD = 0.01
 DEFAULT_PIPELINES = "k1_q90,k3_q85"
+#: The simulated grey scale of ``--calibrated``: its height and each step's width, pixels, and its noise seed.
+GREY_SCALE_HEIGHT, GREY_SCALE_STEP_PX, CALIBRATION_SEED = 48, 32, 10_000
 #: The pipelines of the ``--lobes-only`` records named without them.
 LOBE_PIPELINES = "k1_q90,k1_q0,k3_q85"
 
@@ -63,13 +67,11 @@ def parse_pipeline(name: str) -> tuple[float, int, float, bool]:
                          "k0_q0_e0.4)") from None
 
 
-def phone_photo(case, shoulder: float, quality: int, seed: int, exposure: float = 1.0,
-                full_chroma: bool = False) -> torch.Tensor:
-    """The case's exposed render (times ``exposure``) through a phone-like pipeline, decoded as sRGB (what the capture
-    is given)."""
-    _, clean = flash_photo(case.maps, case.settings, noise_std=0.0, auto_expose=False)
-    clean = exposure * clean
-    noisy = (clean + NOISE_STD * torch.randn(clean.shape, generator=torch.Generator().manual_seed(seed))).clamp(0, 1)
+def phone_pipeline(linear: torch.Tensor, shoulder: float, quality: int, seed: int,
+                   full_chroma: bool = False) -> np.ndarray:
+    """An exposed linear image ``(1, 3, H, W)`` through a phone-like pipeline (noise, tone curve, sRGB, 8 bits,
+    JPEG): the file's values, ``(H, W, 3)`` uint8."""
+    noisy = (linear + NOISE_STD * torch.randn(linear.shape, generator=torch.Generator().manual_seed(seed))).clamp(0, 1)
     toned = (1.0 + shoulder) * noisy / (1.0 + shoulder * noisy)
     rgb = quantise(encode_photo(toned, "srgb"), 8)
     if quality:
@@ -77,7 +79,29 @@ def phone_photo(case, shoulder: float, quality: int, seed: int, exposure: float 
         options = [cv2.IMWRITE_JPEG_QUALITY, quality, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, sampling]
         _, buf = cv2.imencode(".jpg", np.ascontiguousarray(rgb[..., ::-1]), options)
         rgb = np.ascontiguousarray(cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1])
-    return to_linear(rgb, "srgb")
+    return rgb
+
+
+def phone_photo(case, shoulder: float, quality: int, seed: int, exposure: float = 1.0,
+                full_chroma: bool = False) -> np.ndarray:
+    """The case's exposed render (times ``exposure``) through :func:`phone_pipeline`: the file's values."""
+    _, clean = flash_photo(case.maps, case.settings, noise_std=0.0, auto_expose=False)
+    return phone_pipeline(exposure * clean, shoulder, quality, seed, full_chroma)
+
+
+def camera_response(shoulder: float, quality: int, full_chroma: bool) -> CameraResponse:
+    """``matforge calibrate-camera``'s response from a Kodak Q-13 grey scale photographed in even light through the
+    same pipeline, its white step at 0.9 of the sensor's white (bright but not white, as the README asks)."""
+    rho = step_reflectances(GREY_SCALE_DENSITIES).float()
+    steps = (0.9 * rho / rho.max()).repeat_interleave(GREY_SCALE_STEP_PX).view(1, 1, 1, -1)
+    rgb = phone_pipeline(steps.expand(1, 3, GREY_SCALE_HEIGHT, -1), shoulder, quality, seed=CALIBRATION_SEED,
+                         full_chroma=full_chroma)
+    return fit_response(_encoded(rgb))
+
+
+def _encoded(rgb: np.ndarray) -> torch.Tensor:
+    """A file's 8-bit values as ``(1, 3, H, W)`` in [0, 1]."""
+    return torch.from_numpy(rgb.astype(np.float32) / 255.0).permute(2, 0, 1).unsqueeze(0)
 
 
 def gain_aligned_rmse(maps, case) -> float:
@@ -91,15 +115,24 @@ def gain_aligned_rmse(maps, case) -> float:
                for k in pred) / len(pred)
 
 
-def photos_of(case, i: int, pipelines: dict[str, tuple[float, int, float, bool]]) -> dict[str, torch.Tensor]:
-    """The case's own photo and its render through each pipeline (noise seed ``i``, the case's index)."""
-    return {"suite": case.photo, **{p: phone_photo(case, k, q, seed=i, exposure=e, full_chroma=c)
-                                    for p, (k, q, e, c) in pipelines.items()}}
+def photos_of(case, i: int, pipelines: dict[str, tuple[float, int, float, bool]],
+              responses: dict[str, CameraResponse] | None = None) -> dict[str, torch.Tensor]:
+    """The case's own photo and its render through each pipeline (noise seed ``i``, the case's index), decoded as
+    sRGB; with ``responses``, each pipeline's photo also linearised through its camera response (``NAME+cam``)."""
+    out = {"suite": case.photo}
+    for p, (k, q, e, c) in pipelines.items():
+        rgb = phone_photo(case, k, q, seed=i, exposure=e, full_chroma=c)
+        out[p] = to_linear(rgb, "srgb")
+        if responses is not None:
+            out[p + "+cam"] = responses[p].linearise(_encoded(rgb))
+    return out
 
 
 def record_path(args, kind: str, default_pipelines: str) -> Path:
-    """Where a record goes: named by the suite, and by ``--pipelines`` where they are not ``default_pipelines``."""
+    """Where a record goes: named by the suite, and by ``--pipelines`` where they are not ``default_pipelines``
+    (and ``_calibrated`` with ``--calibrated``)."""
     tag = "" if args.pipelines == default_pipelines else "_" + args.pipelines.replace(",", "+")
+    tag += "_calibrated" if getattr(args, "calibrated", False) else ""
     return HERE / "results" / f"probe_camera_pipeline{kind}_{suite_stem(args)}{tag}.json"
 
 
@@ -107,17 +140,22 @@ def main() -> None:
     ap = suite_parser(__doc__)
     ap.add_argument("--pipelines", default=DEFAULT_PIPELINES, help="comma-separated kK_qQ[_eE] (module docstring)")
     ap.add_argument("--lobes-only", action="store_true", help="the heuristic's highlight fit alone (module docstring)")
+    ap.add_argument("--calibrated", action="store_true",
+                    help="also each pipeline's photo linearised by its calibrate-camera response (module docstring)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     pipelines = {p: parse_pipeline(p) for p in args.pipelines.split(",")}
+    # the grey scale's exposure is its own: a fixed curve of the sensor's value reads the same at any exposure
+    responses = ({p: camera_response(k, q, c) for p, (k, q, _, c) in pipelines.items()} if args.calibrated
+                 else None)
     if args.lobes_only:
-        lobes(args, pipelines)
+        lobes(args, pipelines, responses)
         return
     rows = []
     for i, case in enumerate(suite_cases(args)):
         truth = imprint_scores(case.maps)
         row = {"case": case.name, "truth": truth, "photos": {}}
-        for name, photo in photos_of(case, i, pipelines).items():
+        for name, photo in photos_of(case, i, pipelines, responses).items():
             maps = stationary_maps(photo, settings=case.settings)
             s = imprint_scores(maps)
             row["photos"][name] = {"scores": s, "vs_truth": imprint_vs_truth(s, truth),
@@ -132,7 +170,7 @@ def main() -> None:
                        for m in MAPS)
             for n, r in row["photos"].items()), flush=True)
     summary = {}
-    for name in ["suite", *pipelines]:
+    for name in rows[0]["photos"]:
         summary[name] = {"imprint_within_0.15": sum(r["photos"][name]["scores"]["imprint/max"] <= 0.15 for r in rows),
                          "vs_truth_within_0.15": sum(r["photos"][name]["vs_truth"] <= 0.15 for r in rows),
                          "worst": max(r["photos"][name]["scores"]["imprint/max"] for r in rows),
@@ -148,11 +186,12 @@ def main() -> None:
                  cases=rows)
 
 
-def lobes(args, pipelines: dict[str, tuple[float, int, float, bool]]) -> None:
+def lobes(args, pipelines: dict[str, tuple[float, int, float, bool]],
+          responses: dict[str, CameraResponse] | None = None) -> None:
     """``--lobes-only``: the highlight fit's global (specular, roughness) of every photo beside the truth's means."""
     rows = []
     for i, case in enumerate(suite_cases(args)):
-        photos = photos_of(case, i, pipelines)
+        photos = photos_of(case, i, pipelines, responses)
         row = {"case": case.name, "truth": [float(case.maps.specular.mean()), float(case.maps.roughness.mean())],
                "fit": {n: list(fit_highlight(ph, case.settings)[1:]) for n, ph in photos.items()}}
         rows.append(row)

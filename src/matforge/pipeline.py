@@ -68,6 +68,7 @@ class CaptureOptions:
     working_size: int | None = None
     discard_border: float | None = None
     curve: str = "auto"
+    camera: Path | None = None
     normal_convention: str = "opengl"
     bits: int = 16
     formats: tuple[str, ...] = field(default_factory=lambda: default_formats())
@@ -144,6 +145,13 @@ class CaptureOptions:
 
             # Read now, so that a wrong file stops the run before anything starts.
             load_relief(self.relief_model)
+        if self.camera is not None:
+            if self.curve != "auto":
+                raise UserError(f"--curve {self.curve} and --camera both say how to linearise the photo: give one "
+                                "of them")
+            from matforge.io.camera import load_response
+
+            load_response(self.camera)  # a wrong file stops the run before anything starts
         if self.relief is not None:
             if not (math.isfinite(self.relief) and 0.0 <= self.relief <= 4.0):
                 raise UserError(f"--relief must be between 0 (flat normals) and 4, got {self.relief}")
@@ -197,10 +205,14 @@ def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
     t0 = time.perf_counter()
     outdir.check_target(out, opts.force)
     config = gan_config(opts) if opts.method == "gan" else None
-    curve = opts.curve
-    if curve == "auto" and config is not None:
+    curve, response = opts.curve, None
+    if opts.camera is not None:
+        from matforge.io.camera import load_response
+
+        response = load_response(opts.camera)
+    elif curve == "auto" and config is not None:
         curve = config.photo_curve  # as the preset says (paper: x^2.2, fast: the exact sRGB curve)
-    linear, info = read_photo_tensor(photo, curve=curve, min_side=64)
+    linear, info = read_photo_tensor(photo, curve=curve, min_side=64, response=response)
     discard_border, working_size = opts.photo_preparation()
     prepared, prep_record = prepare_photo(linear, discard_border=discard_border, working_size=working_size,
                                          allow_upscale=False, edge_highlight="centre", fov_deg=opts.fov_deg)
@@ -648,6 +660,30 @@ def calibrate_scanner_command(scan_path: str | os.PathLike, out_dir: str | os.Pa
     stage = outdir.begin(out, force)
     save_calibration(calibration, stage / CALIBRATION_FILE)
     curves_plot(calibration, stage / "curves.png")
+    return outdir.commit(stage, out)
+
+
+def calibrate_camera_command(photo_path: str | os.PathLike, out_dir: str | os.PathLike, *,
+                             densities: tuple[float, ...] | None = None, force: bool = False) -> Path:
+    """``matforge calibrate-camera``: a camera mode's tone curve from its photo of a grey scale in even light
+    (:mod:`matforge.io.camera`), written to ``out_dir`` as ``camera.json`` (for ``matforge capture --camera``) and
+    ``curve.png``. ``densities``: the steps' optical densities (default: a Kodak Q-13 / Q-14's nominal ones).
+    Returns ``out_dir``."""
+    from matforge.io.camera import RESPONSE_FILE, fit_response, response_plot, save_response
+    from matforge.io.grey_scale import GREY_SCALE_DENSITIES
+    from matforge.io.images import read_image
+
+    out = Path(out_dir)
+    outdir.check_target(out, force)
+    image, info = read_image(photo_path, min_side=4)
+    if info["color_space"] != "srgb":
+        raise UserError(f"{photo_path} holds floating-point (linear) values: it has no tone curve to measure; "
+                        "capture such photos with --curve linear")
+    encoded = torch.from_numpy(image).permute(2, 0, 1).unsqueeze(0).contiguous()
+    response = fit_response(encoded, GREY_SCALE_DENSITIES if densities is None else tuple(densities))
+    stage = outdir.begin(out, force)
+    save_response(response, stage / RESPONSE_FILE)
+    response_plot(response, stage / "curve.png")
     return outdir.commit(stage, out)
 
 

@@ -129,6 +129,9 @@ def capture(
     discard_border: Optional[float] = typer.Option(None, help="Fraction of the photo's border to drop first "
                                                               "(default 0; the GAN's paper preset 0.37, as the paper)."),
     curve: str = typer.Option("auto", help="Photo encoding: auto, srgb, gamma2.2 (paper) or linear."),
+    camera: Optional[Path] = typer.Option(None, help="Your camera mode's tone curve from `matforge calibrate-camera` "
+                                                     "(its folder or camera.json), instead of --curve: a phone's "
+                                                     "curve lifts the mid-tones and flattens the highlight."),
     normal: str = typer.Option("opengl", help="Normal map convention: opengl (+Y up: glTF, Blender, Unity) or "
                                               "directx (+Y down: Unreal, Substance)."),
     bits: int = typer.Option(16, help="Bit depth of the PNG maps: 16 or 8."),
@@ -166,8 +169,8 @@ def capture(
 
     opts = CaptureOptions(method=method, preset=preset, scale=scale, enlarge=enlarge, output_size=output_size,
                           tileable=tileable, fov_deg=fov, working_size=size,
-                          discard_border=discard_border, curve=curve, normal_convention=normal, bits=bits,
-                          formats=_capture_formats(formats), name=name, presets=_formats(preset_export or ""),
+                          discard_border=discard_border, curve=curve, camera=camera, normal_convention=normal,
+                          bits=bits, formats=_capture_formats(formats), name=name, presets=_formats(preset_export or ""),
                           displacement=displacement, iterations=iterations, seed=seed, relief=relief,
                           relief_prior=relief_prior, relief_model=relief_model, device=device, threads=threads,
                           resume=resume, force=force)
@@ -510,13 +513,8 @@ def calibrate_scanner(
     from matforge.methods.flatbed.calibration import load_calibration
     from matforge.pipeline import CALIBRATION_FILE, calibrate_scanner_command
 
-    steps = None
-    if densities is not None:
-        try:
-            steps = tuple(float(v) for v in densities.split(","))
-        except ValueError:
-            _fail(f"--densities must be numbers separated by commas, got {densities!r}")
-    calibrate_scanner_command(scan_path, out, densities=steps, backlit_empty=backlit_empty, force=force)
+    calibrate_scanner_command(scan_path, out, densities=_densities(densities), backlit_empty=backlit_empty,
+                              force=force)
     cal = load_calibration(out / CALIBRATION_FILE)
     s = cal.summary()
     typer.echo(f"tone curve γ R {s['gamma_r']:.2f} G {s['gamma_g']:.2f} B {s['gamma_b']:.2f}; white-balance correction at "
@@ -525,6 +523,42 @@ def calibrate_scanner(
                f"{len(cal.reflectance)} steps used"
                + ("" if cal.backlit_white is None else f"; the empty bed's back light reads {cal.backlit_white:.3f}"))
     typer.echo(f"wrote {out}/{CALIBRATION_FILE} and {out}/curves.png")
+
+
+@_command("calibrate-camera")
+def calibrate_camera(
+    photo_path: Path = typer.Argument(..., help="Your camera's photo of a grey scale in even light (no flash, no "
+                                                "shadow across it; the mode of your flash photos, HDR off), "
+                                                "cropped to its steps, the steps side by side along the width."),
+    out: OutDir = ...,
+    densities: Optional[str] = typer.Option(None, help="The steps' optical densities, comma-separated (your "
+                                                       "target's measured ones); default: a Kodak Q-13 / Q-14's "
+                                                       "nominal 0.05, 0.15, ..., 1.95."),
+    force: Force = False,
+) -> None:
+    """A camera mode's tone curve from its photo of a grey scale, for `matforge capture --camera` (photograph the
+    grey scale with its white step bright but not white)."""
+    from matforge.io.camera import RESPONSE_FILE, SHORT_RANGE, load_response
+    from matforge.pipeline import calibrate_camera_command
+
+    calibrate_camera_command(photo_path, out, densities=_densities(densities), force=force)
+    s = load_response(out / RESPONSE_FILE).summary()
+    typer.echo(f"tone curve γ {s['gamma_mid']:.2f} in the mid-tones, {s['gamma_top']:.2f} at the top "
+               f"(a plain sRGB file: about 2.2 at both); measured up to {s['top_encoded']:.2f} of white")
+    if s["top_encoded"] < SHORT_RANGE:
+        typer.echo(f"note: the lightest step reads {s['top_encoded']:.2f} of white; brighter pixels follow the "
+                   "curve's end slope. Photograph the grey scale brighter (its white step just below white).")
+    typer.echo(f"wrote {out}/{RESPONSE_FILE} and {out}/curve.png")
+
+
+def _densities(densities: str | None) -> tuple[float, ...] | None:
+    """``--densities``: comma-separated numbers, or None."""
+    if densities is None:
+        return None
+    try:
+        return tuple(float(v) for v in densities.split(","))
+    except ValueError:
+        _fail(f"--densities must be numbers separated by commas, got {densities!r}")
 
 
 def _texture_set_folder(texture_set: str | None) -> Path | None:

@@ -24,7 +24,7 @@ import contextlib
 import os
 import warnings
 from pathlib import Path
-from typing import Iterator
+from typing import TYPE_CHECKING, Iterator
 
 import cv2
 import numpy as np
@@ -36,6 +36,9 @@ from PIL import Image, ImageFile
 from matforge.errors import UserError
 from matforge.io.atomic import atomic_path, atomic_write_bytes
 from matforge.materials.maps import decode_photo
+
+if TYPE_CHECKING:
+    from matforge.io.camera import CameraResponse
 
 #: Formats read, by file extension.
 EXTENSIONS: dict[str, str] = {".jpg": "jpeg", ".jpeg": "jpeg", ".png": "png", ".tif": "tiff", ".tiff": "tiff",
@@ -288,23 +291,35 @@ def read_image(path: str | os.PathLike, *, min_side: int = 1, max_side: int = MA
 PHOTO_CURVES = ("srgb", "gamma2.2", "linear", "auto")
 
 
-def read_photo_tensor(path: str | os.PathLike, curve: str = "auto", *, min_side: int = 1) -> tuple[torch.Tensor, dict]:
+def read_photo_tensor(path: str | os.PathLike, curve: str = "auto", *, min_side: int = 1,
+                      response: CameraResponse | None = None) -> tuple[torch.Tensor, dict]:
     """Read a photo as a linear ``(1, 3, H, W)`` float32 tensor.
 
     Args:
         curve: how the stored values are linearised: ``"srgb"`` (exact sRGB curve), ``"gamma2.2"``
             (the paper's code), ``"linear"`` (as stored) or ``"auto"`` (``"srgb"`` for integer files,
             ``"linear"`` for float files).
+        response: instead of a colour curve, the camera's measured tone curve (``matforge calibrate-camera``,
+            :mod:`matforge.io.camera`), for integer files; ``curve`` must then be ``"auto"``.
 
     Returns:
-        ``(photo, info)``; ``info`` is :func:`read_image`'s plus ``curve``, the curve applied.
+        ``(photo, info)``; ``info`` is :func:`read_image`'s plus ``curve``, the curve applied (``"camera"`` for a
+        ``response``).
     """
     if curve not in PHOTO_CURVES:
         raise UserError(f"unknown colour curve {curve!r}; use one of {', '.join(PHOTO_CURVES)}")
+    if response is not None and curve != "auto":
+        raise UserError(f"--curve {curve} and --camera both say how to linearise the photo: give one of them")
     image, info = read_image(path, min_side=min_side)
+    encoded = torch.from_numpy(image).permute(2, 0, 1).unsqueeze(0).contiguous()
+    if response is not None:
+        if info["color_space"] != "srgb":
+            raise UserError(f"{path} holds floating-point (linear) values: a camera response is for the 8- or "
+                            "16-bit files a camera encodes; drop --camera")
+        info["curve"], info["camera_response"] = "camera", response.to_dict()
+        return response.linearise(encoded), info
     if curve == "auto":
         curve = "srgb" if info["color_space"] == "srgb" else "linear"
-    encoded = torch.from_numpy(image).permute(2, 0, 1).unsqueeze(0).contiguous()
     info["curve"] = curve
     return decode_photo(encoded, curve), info
 

@@ -46,17 +46,11 @@ import torch
 import torch.nn.functional as F
 
 from matforge.errors import UserError
+from matforge.io.grey_scale import (CLIP_HIGH, CLIP_LOW, GREY_SCALE_DENSITIES, MIN_ENCODED, MIN_STEPS, interp_extended,
+                                    log_log_curve, read_steps, step_edges, step_means, step_reflectances)
 from matforge.materials.maps import MaterialMaps, luminance
 from matforge.methods.flatbed.scanners import DIFFUSE_REFERENCE, UNSHARPEN_PAD, unsharpen
 
-#: Optical densities of the Kodak Q-13 / Q-14 grey scale's 20 steps, nominal: 0.05 to 1.95 in steps of 0.10.
-GREY_SCALE_DENSITIES = tuple(round(0.05 + 0.10 * k, 2) for k in range(20))
-#: The part of each step's width, centred, whose pixels give its mean (the rest is the edges' blur and overshoot).
-STEP_CORE = 0.5
-#: Encoded values below which a step is taken as clipped to black, and above which to white.
-CLIP_LOW, CLIP_HIGH = 1.5 / 255.0, 253.5 / 255.0
-#: Fewest unclipped steps a curve is fitted through.
-MIN_STEPS = 4
 #: The optical blurs (Gaussian σ, pixels) the sharpening fit tries.
 BLUR_GRID = tuple(round(0.02 * k, 2) for k in range(81))
 #: The unsharp mask's radius (Gaussian σ in pixels) of ``scanners.finish`` and ``scanners.unsharpen``.
@@ -67,24 +61,6 @@ DETAIL_SIGMA = 4.0
 #: The least luminance (through the curves) a back-lit scan of the empty bed may read: below it the back light is
 #: off, or the scan is of something on the glass.
 MIN_BACKLIT_WHITE = 0.1
-#: Encoded values are floored here before their logarithm.
-MIN_ENCODED = 0.5 / 255.0
-
-
-def step_reflectances(densities: tuple[float, ...] | list[float]) -> torch.Tensor:
-    """Reflectance 10^−D of each step, ``(K,)`` float64."""
-    d = torch.as_tensor(list(densities), dtype=torch.float64)
-    if d.dim() != 1 or len(d) < MIN_STEPS or not bool(torch.isfinite(d).all()) or bool((d < 0).any()):
-        raise UserError(f"a grey scale needs at least {MIN_STEPS} non-negative step densities (--densities), got "
-                        f"{list(densities)}")
-    return 10.0 ** (-d)
-
-
-def step_edges(width: int, steps: int) -> torch.Tensor:
-    """The nominal boundaries of ``steps`` equal steps across ``width`` pixels, ``(steps + 1,)`` in pixels."""
-    return torch.linspace(0.0, float(width), steps + 1, dtype=torch.float64)
-
-
 def grey_scale_maps(height: int, width: int, densities: tuple[float, ...] = GREY_SCALE_DENSITIES) -> MaterialMaps:
     """The grey scale as flat, opaque, matte thin-layer maps ``(1, ·, height, width)``: the steps side by side,
     lightest on the left, each pixel the area-weighted reflectance of the steps it covers."""
@@ -107,20 +83,6 @@ def _blur_1d(x: torch.Tensor, sigma: float) -> torch.Tensor:
     k = torch.exp(-0.5 * (t / sigma) ** 2)
     k = (k / k.sum()).view(1, 1, -1)
     return F.conv1d(F.pad(x.unsqueeze(1), (r, r), mode="reflect"), k).squeeze(1)
-
-
-def _interp(x: torch.Tensor, xs: torch.Tensor, ys: torch.Tensor, lo: float, hi: float) -> torch.Tensor:
-    """Piecewise-linear ``ys(xs)`` at ``x`` (``xs`` ascending), extended with slope ``lo`` below and ``hi`` above."""
-    i = torch.searchsorted(xs, x.contiguous()).clamp(1, len(xs) - 1)
-    x0, x1, y0, y1 = xs[i - 1], xs[i], ys[i - 1], ys[i]
-    inner = y0 + (x - x0) * (y1 - y0) / (x1 - x0)
-    return torch.where(x < xs[0], ys[0] + lo * (x - xs[0]), torch.where(x > xs[-1], ys[-1] + hi * (x - xs[-1]), inner))
-
-
-def _end_slope(xs: torch.Tensor, ys: torch.Tensor) -> float:
-    """The least-squares slope of three points."""
-    xc, yc = xs - xs.mean(), ys - ys.mean()
-    return float((xc * yc).sum() / (xc * xc).sum().clamp_min(1e-12))
 
 
 @dataclass(frozen=True)
@@ -164,12 +126,7 @@ class ScannerCalibration:
 
     def _log_curves(self, dtype: torch.dtype = torch.float64) -> list[tuple[torch.Tensor, torch.Tensor, float, float]]:
         """Per channel: log encoded values, log reflectances and the end slopes below and above them."""
-        y = torch.tensor(self.reflectance, dtype=torch.float64).log()
-        out = []
-        for c in self.encoded:
-            x = torch.tensor(c, dtype=torch.float64).log()
-            out.append((x.to(dtype), y.to(dtype), _end_slope(x[:3], y[:3]), _end_slope(x[-3:], y[-3:])))
-        return out
+        return [log_log_curve(c, self.reflectance, dtype) for c in self.encoded]
 
     def linearise(self, scan: torch.Tensor) -> torch.Tensor:
         """Reflectance of a scan ``(B, 3, H, W)`` (encoded, its sharpening already undone), clamped to [0, 1]."""
@@ -178,7 +135,7 @@ class ScannerCalibration:
         # in the scan's own precision: a large scan in float64 would take twice the memory for nothing
         dtype = scan.dtype if scan.is_floating_point() else torch.float32
         log_v = scan.detach().to(dtype).clamp_min(MIN_ENCODED).log()
-        out = [_interp(log_v[:, i], x, y, lo, hi).exp() for i, (x, y, lo, hi) in enumerate(self._log_curves(dtype))]
+        out = [interp_extended(log_v[:, i], x, y, lo, hi).exp() for i, (x, y, lo, hi) in enumerate(self._log_curves(dtype))]
         return torch.stack(out, dim=1).clamp(0.0, 1.0).to(scan.dtype)
 
     def opacity_floor(self, backlit: torch.Tensor) -> torch.Tensor | None:
@@ -195,7 +152,7 @@ class ScannerCalibration:
         log_r = reflectance.double().clamp_min(1e-6).log()
         out = []
         for i, (x, y, lo, hi) in enumerate(self._log_curves()):
-            out.append(_interp(log_r[:, i], y, x, 1.0 / lo, 1.0 / hi).exp())
+            out.append(interp_extended(log_r[:, i], y, x, 1.0 / lo, 1.0 / hi).exp())
         return torch.stack(out, dim=1).clamp(0.0, 1.0).to(reflectance.dtype)
 
     def summary(self) -> dict[str, float]:
@@ -253,19 +210,6 @@ def load_calibration(path: str | os.PathLike) -> ScannerCalibration:
     return ScannerCalibration.from_dict(d)
 
 
-def _step_means(profile: torch.Tensor, edges: torch.Tensor) -> torch.Tensor:
-    """Each step's mean over the central :data:`STEP_CORE` of its width, ``(K, C)`` from a profile ``(C, W)``."""
-    out = []
-    for a, b in zip(edges[:-1].tolist(), edges[1:].tolist()):
-        pad = 0.5 * (1.0 - STEP_CORE) * (b - a)
-        lo, hi = math.ceil(a + pad), math.floor(b - pad)
-        if hi <= lo:
-            raise UserError("the grey scale's steps are too narrow in this scan (fewer than 4 pixels each): scan it "
-                            "at a higher resolution")
-        out.append(profile[:, lo:hi].mean(1))
-    return torch.stack(out)
-
-
 def _located_edges(lin_profile: torch.Tensor, edges: torch.Tensor, levels: torch.Tensor) -> torch.Tensor:
     """The steps' inner boundaries in the linear profile ``(W,)`` of steps at ``levels`` ``(K,)``, near the nominal
     ``edges``: between the middles of two steps, the number of pixels' worth of the first step's level the
@@ -299,35 +243,10 @@ def calibrate(scan: torch.Tensor, densities: tuple[float, ...] | list[float] = G
     """A :class:`ScannerCalibration` from a scan ``(1, 3, H, W)`` (encoded, in [0, 1]) of a grey scale of
     ``densities`` (in any order), cropped to its steps, the steps side by side along the width, either end first
     (module docstring). One-line errors for a scan whose steps do not darken one after another."""
-    if scan.dim() != 4 or scan.shape[0] != 1 or scan.shape[1] != 3:
-        raise UserError(f"a grey-scale scan must be one RGB image, got {tuple(scan.shape)}")
-    # lightest first, whichever order they were listed in: the strip's own order is read from the scan
-    rho = step_reflectances(sorted(densities))
-    n = len(rho)
-    _, _, h, w = scan.shape
-    if w < 4 * n:
-        raise UserError(f"the grey-scale scan is {w} px wide for {n} steps: crop it to the steps, side by side along "
-                        "the width, and scan at a higher resolution if they are narrower than 4 px")
-    # rows: the middle 80%, away from the strip's cut edges
-    rows = scan.detach().double()[0, :, int(0.1 * h):max(int(0.1 * h) + 1, int(0.9 * h))]
-    profile = rows.mean(1)                                  # (3, W)
-    edges = step_edges(w, n)
-    means = _step_means(profile, edges)                     # (K, 3)
-    lum = means.mean(1)
-    if float(lum[0]) < float(lum[-1]):                      # darkest step first: turn the strip round
-        profile, means, lum = profile.flip(-1), means.flip(0), lum.flip(0)
-    keep = [i for i in range(n) if CLIP_LOW < float(means[i].min()) and float(means[i].max()) < CLIP_HIGH]
-    kept = [keep[0]] if keep else []
-    for i in keep[1:]:
-        if bool((means[i] < means[kept[-1]]).all()):
-            kept.append(i)
-    if len(kept) < MIN_STEPS or len(kept) < 0.6 * len(keep):
-        raise UserError(f"the scan's {n} steps do not get darker one after another in every channel: crop the scan "
-                        "to the grey scale's steps, side by side along the width, and give their densities "
-                        "(--densities) if they are not a Kodak Q-13 / Q-14's")
-    order = list(reversed(kept))                            # ascending encoded values
-    calibration = ScannerCalibration(encoded=tuple(tuple(float(means[i, c]) for i in order) for c in range(3)),
-                                     reflectance=tuple(float(rho[i]) for i in order))
+    steps = read_steps(scan, densities, "scan")
+    encoded, reflectance = steps.ascending()
+    calibration = ScannerCalibration(encoded=encoded, reflectance=reflectance)
+    profile, edges = steps.profile, steps.edges
     sharpen, blur = _fit_sharpening(calibration, profile, edges)
     return ScannerCalibration(calibration.encoded, calibration.reflectance, sharpen=sharpen, blur_sigma=blur)
 
@@ -376,7 +295,7 @@ def _fit_sharpening(calibration: ScannerCalibration, profile: torch.Tensor, edge
     for _ in range(SHARPENING_ROUNDS):
         plain = _unsharpened_profile(profile.float(), best[1]).double() if best[1] > 0 else profile
         lin = calibration.linearise(plain.view(1, 3, 1, w).float()).double().view(3, w)
-        levels = _step_means(lin, edges)                    # (K, 3): what the scanner saw of each step
+        levels = step_means(lin, edges)                    # (K, 3): what the scanner saw of each step
         located = _located_edges(lin.mean(0), edges, levels.mean(1))
         scene = torch.stack([_box_steps(levels[:, c], located, w) for c in range(3)])
         best = (math.inf, 0.0, 0.0)
