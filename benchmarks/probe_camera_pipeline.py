@@ -34,12 +34,11 @@ import torch
 
 from matforge.eval.metrics import imprint_scores, imprint_vs_truth, rmse
 from matforge.io.camera import CameraResponse, fit_response
-from matforge.io.grey_scale import GREY_SCALE_DENSITIES, step_reflectances
 from matforge.eval.scans import least_squares_gain
 from matforge.materials.maps import encode_photo, linear_to_srgb
 from matforge.methods.heuristic import fit_highlight, heuristic_maps
 from matforge.methods.stationary import stationary_maps
-from matforge.simulation.photo import flash_photo, quantise, render_novel, to_linear
+from matforge.simulation.photo import flash_photo, grey_scale_light, quantise, render_novel, shoulder_curve, to_linear
 
 from _suite_args import suite_cases, suite_parser, suite_stem, write_record  # noqa: E402  (beside this script)
 
@@ -47,8 +46,8 @@ HERE = Path(__file__).resolve().parent
 MAPS = ("diffuse", "specular", "roughness", "height")
 NOISE_STD = 0.01
 DEFAULT_PIPELINES = "k1_q90,k3_q85"
-#: The simulated grey scale of ``--calibrated``: its height and each step's width, pixels, and its noise seed.
-GREY_SCALE_HEIGHT, GREY_SCALE_STEP_PX, CALIBRATION_SEED = 48, 32, 10_000
+#: The noise seed of ``--calibrated``'s grey scale.
+CALIBRATION_SEED = 10_000
 #: The pipelines of the ``--lobes-only`` records named without them.
 LOBE_PIPELINES = "k1_q90,k1_q0,k3_q85"
 
@@ -63,7 +62,7 @@ def parse_pipeline(name: str) -> tuple[float, int, float, bool]:
         assert k[0] == "k" and q[0] == "q" and len(e) <= 1 and all(x[0] == "e" for x in e)
         return float(k[1:]), int(q[1:]), float(e[0][1:]) if e else 1.0, full_chroma
     except (ValueError, AssertionError, IndexError):
-        raise SystemExit(f"--pipelines: {name!r} is not kK_qQ[s444][_eE] (e.g. k1_q90, k0_q90s444, "
+        raise ValueError(f"--pipelines: {name!r} is not kK_qQ[s444][_eE] (e.g. k1_q90, k0_q90s444, "
                          "k0_q0_e0.4)") from None
 
 
@@ -72,8 +71,7 @@ def phone_pipeline(linear: torch.Tensor, shoulder: float, quality: int, seed: in
     """An exposed linear image ``(1, 3, H, W)`` through a phone-like pipeline (noise, tone curve, sRGB, 8 bits,
     JPEG): the file's values, ``(H, W, 3)`` uint8."""
     noisy = (linear + NOISE_STD * torch.randn(linear.shape, generator=torch.Generator().manual_seed(seed))).clamp(0, 1)
-    toned = (1.0 + shoulder) * noisy / (1.0 + shoulder * noisy)
-    rgb = quantise(encode_photo(toned, "srgb"), 8)
+    rgb = quantise(encode_photo(shoulder_curve(noisy, shoulder), "srgb"), 8)
     if quality:
         sampling = cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444 if full_chroma else cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420
         options = [cv2.IMWRITE_JPEG_QUALITY, quality, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, sampling]
@@ -92,9 +90,7 @@ def phone_photo(case, shoulder: float, quality: int, seed: int, exposure: float 
 def camera_response(shoulder: float, quality: int, full_chroma: bool) -> CameraResponse:
     """``matforge calibrate-camera``'s response from a Kodak Q-13 grey scale photographed in even light through the
     same pipeline, its white step at 0.9 of the sensor's white (bright but not white, as the README asks)."""
-    rho = step_reflectances(GREY_SCALE_DENSITIES).float()
-    steps = (0.9 * rho / rho.max()).repeat_interleave(GREY_SCALE_STEP_PX).view(1, 1, 1, -1)
-    rgb = phone_pipeline(steps.expand(1, 3, GREY_SCALE_HEIGHT, -1), shoulder, quality, seed=CALIBRATION_SEED,
+    rgb = phone_pipeline(grey_scale_light(white=0.9), shoulder, quality, seed=CALIBRATION_SEED,
                          full_chroma=full_chroma)
     return fit_response(_encoded(rgb))
 
@@ -144,7 +140,10 @@ def main() -> None:
                     help="also each pipeline's photo linearised by its calibrate-camera response (module docstring)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    pipelines = {p: parse_pipeline(p) for p in args.pipelines.split(",")}
+    try:
+        pipelines = {p: parse_pipeline(p) for p in args.pipelines.split(",")}
+    except ValueError as e:
+        ap.error(str(e))  # exit 2, as for any other wrong option
     # the grey scale's exposure is its own: a fixed curve of the sensor's value reads the same at any exposure
     responses = ({p: camera_response(k, q, c) for p, (k, q, _, c) in pipelines.items()} if args.calibrated
                  else None)

@@ -54,7 +54,7 @@ def test_version():
 
 
 @pytest.mark.parametrize("command", ["capture", "expand", "render", "export", "example", "view", "bench", "scan",
-                                     "train-scan"])
+                                     "train-scan", "calibrate-camera"])
 def test_help_everywhere(command):
     """Every command has --help."""
     r = invoke(command, "--help")
@@ -159,6 +159,32 @@ def test_wrong_arguments(args, fragment, example, tmp_path):
     """Wrong option values are refused with one line that names the option."""
     r = invoke("capture", example / "photo.png", "-o", tmp_path / "o", *args)
     assert_one_line_error(r, fragment)
+
+
+def test_calibrate_camera_then_capture_through_it(example, tmp_path):
+    """``example --shoulder`` writes a phone-like photo and the same camera's grey scale; ``calibrate-camera`` writes
+    the response and its plot and says its γ (steeper at the top: the shoulder); ``capture --camera`` linearises
+    through it (the manifest says so); with --curve as well, a missing response or a photo of no grey scale: one
+    line."""
+    phone = tmp_path / "phone"
+    assert invoke("example", "-o", phone, "--size", "128", "--shoulder", "1").exit_code == 0
+    r = invoke("calibrate-camera", phone / "grey_scale.png", "-o", tmp_path / "cam")
+    assert r.exit_code == 0, r.output
+    assert "in the mid-tones" in r.output
+    assert (tmp_path / "cam" / "camera.json").is_file() and (tmp_path / "cam" / "curve.png").is_file()
+    out = tmp_path / "out"
+    r = invoke("capture", phone / "photo.png", "-o", out, "--method", "heuristic", "--scale", "1", "--formats",
+               "png", "--camera", tmp_path / "cam")
+    assert r.exit_code == 0, r.output
+    photo = json.loads((out / "manifest.json").read_text())["config"]["photo"]
+    assert photo["curve"] == "camera" and photo["camera_response"]["summary"]["gamma_top"] > 3.0
+    r = invoke("capture", example / "photo.png", "-o", tmp_path / "o2", "--camera", tmp_path / "cam", "--curve",
+               "srgb")
+    assert_one_line_error(r, "give one")
+    r = invoke("capture", example / "photo.png", "-o", tmp_path / "o3", "--camera", tmp_path / "nothing")
+    assert_one_line_error(r, "calibrate-camera")
+    r = invoke("calibrate-camera", example / "photo.png", "-o", tmp_path / "cam2")
+    assert_one_line_error(r, "do not get darker")
 
 
 def test_batch_with_a_corrupt_photo(example, tmp_path):

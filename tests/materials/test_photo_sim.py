@@ -6,8 +6,8 @@ import torch
 
 from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps, linear_to_srgb, normalize
-from matforge.simulation.photo import (EXPOSURE_TARGET, Condition, auto_exposure, flash_photo, novel_lights,
-                                          render_condition, render_novel, to_linear)
+from matforge.simulation.photo import (EXPOSURE_TARGET, Condition, auto_exposure, flash_photo, grey_scale_light,
+                                       novel_lights, render_condition, render_novel, shoulder_curve, to_linear)
 from matforge.materials.procedural import generate
 from matforge.render.brdf import cook_torrance
 from matforge.render.flash import PAPER, PHYSICAL, render, surface_points
@@ -132,3 +132,23 @@ def test_to_linear_rejects_non_rgb_arrays():
         to_linear(np.zeros((4, 4), np.uint8))
     with pytest.raises(UserError):
         to_linear(np.zeros((4, 4, 3), np.float32))
+
+
+def test_a_phones_shoulder_keeps_black_and_white_and_lifts_the_mid_tones():
+    """t(x) = (1 + k) x / (1 + k x): 0 and 1 stay, k = 1 takes 0.25 to 0.4, the highlight's slope at white falls to
+    1 / (1 + k); k = 0 is the identity, a negative k one line."""
+    x = torch.tensor([0.0, 0.25, 1.0])
+    assert torch.allclose(shoulder_curve(x, 1.0), torch.tensor([0.0, 0.4, 1.0]))
+    assert torch.equal(shoulder_curve(x, 0.0), x)
+    top = torch.tensor([0.999, 1.0])
+    assert float((shoulder_curve(top, 3.0)[1] - shoulder_curve(top, 3.0)[0]) / 0.001) == pytest.approx(0.25, rel=0.01)
+    with pytest.raises(UserError, match="shoulder"):
+        shoulder_curve(x, -0.5)
+
+
+def test_the_grey_scale_in_even_light_has_its_steps_reflectances():
+    """Each step reads its reflectance 10^−D over the lightest step's, times the white asked for."""
+    light = grey_scale_light(white=0.8, step_px=8)
+    assert light.shape == (1, 3, 48, 160)
+    steps = light[0, 1, 0, ::8]
+    assert torch.allclose(steps, 0.8 * 10.0 ** -(0.1 * torch.arange(20.0)), rtol=1e-5)

@@ -392,13 +392,17 @@ def example(
     family: str = typer.Option("leather", help="bricks, leather, wood, fabric or stone."),
     size: int = typer.Option(1024, help="Side of the photo in pixels."),
     seed: int = typer.Option(0, help="Random seed."),
+    shoulder: float = typer.Option(0.0, help="Take both photos through a phone-like tone curve "
+                                             "(1 + k) x / (1 + k x) of this k (0: none; 1 to 3 are phone-like), "
+                                             "to try `matforge calibrate-camera` on."),
     force: Force = False,
 ) -> None:
-    """Write a procedural flash photo (photo.png) and its ground-truth maps (truth/)."""
+    """Write a procedural flash photo (photo.png), the same camera's photo of a grey scale (grey_scale.png, for
+    `matforge calibrate-camera`) and the material's ground-truth maps (truth/)."""
     from matforge.pipeline import example_command
 
-    example_command(out, family=family, size=size, seed=seed, force=force)
-    typer.echo(f"wrote {out}/photo.png and its ground truth in {out}/truth")
+    example_command(out, family=family, size=size, seed=seed, shoulder=shoulder, force=force)
+    typer.echo(f"wrote {out}/photo.png, {out}/grey_scale.png and the ground truth in {out}/truth")
 
 
 @_command("example-scan")

@@ -20,6 +20,7 @@ import numpy as np
 import torch
 
 from matforge.errors import UserError
+from matforge.io.grey_scale import GREY_SCALE_DENSITIES, step_reflectances
 from matforge.io.images import check_bits
 from matforge.materials.maps import MaterialMaps, decode_photo, encode_photo
 from matforge.render.flash import PAPER, RenderSettings, render, surface_points
@@ -115,8 +116,17 @@ def to_linear(encoded: np.ndarray, curve: str = "srgb") -> torch.Tensor:
     return decode_photo(x, curve)
 
 
+def shoulder_curve(x: torch.Tensor, shoulder: float) -> torch.Tensor:
+    """A phone camera's tone curve, t(x) = (1 + k) x / (1 + k x) with k = ``shoulder`` ≥ 0 (0: none), before the
+    colour curve: it keeps black and white, lifts the mid-tones and rolls the highlight off, compressing it by
+    1 + k (``matforge calibrate-camera`` measures such a curve, ``benchmarks/probe_camera_pipeline.py`` its cost)."""
+    if not (math.isfinite(shoulder) and shoulder >= 0.0):
+        raise UserError(f"a tone curve's shoulder must be >= 0, got {shoulder!r}")
+    return (1.0 + shoulder) * x / (1.0 + shoulder * x)
+
+
 def flash_photo(maps: MaterialMaps, settings: RenderSettings = PAPER, *, noise_std: float = 0.01,
-                seed: int = 0, bits: int = 8, curve: str = "srgb",
+                seed: int = 0, bits: int = 8, curve: str = "srgb", shoulder: float = 0.0,
                 auto_expose: bool = True) -> tuple[np.ndarray, torch.Tensor]:
     """A simulated photo of ``maps`` (batch 1) under ``settings``.
 
@@ -125,6 +135,7 @@ def flash_photo(maps: MaterialMaps, settings: RenderSettings = PAPER, *, noise_s
         seed: seeds the noise; the same arguments give the same photo.
         bits: 8 or 16 (the encoded photo's dtype is uint8 or uint16).
         curve: colour curve of the encoding, ``"srgb"``, ``"gamma2.2"`` or ``"linear"``.
+        shoulder: a phone's tone curve before it (:func:`shoulder_curve`; 0: none).
         auto_expose: expose with :func:`auto_exposure` (True) or use ``settings`` as given (False,
             e.g. to simulate a blown-out highlight).
 
@@ -143,7 +154,17 @@ def flash_photo(maps: MaterialMaps, settings: RenderSettings = PAPER, *, noise_s
     clean = clean.detach().float()
     gen = torch.Generator().manual_seed(int(seed))
     noisy = clean + noise_std * torch.randn(clean.shape, generator=gen)
-    return quantise(encode_photo(noisy.clamp(0.0, 1.0), curve), bits), clean
+    return quantise(encode_photo(shoulder_curve(noisy.clamp(0.0, 1.0), shoulder), curve), bits), clean
+
+
+def grey_scale_light(white: float = 0.9, height: int = 48, step_px: int = 32,
+                     densities: tuple[float, ...] = GREY_SCALE_DENSITIES) -> torch.Tensor:
+    """A grey scale photographed in even light, as the sensor sees it: ``(1, 3, height, K · step_px)`` linear, the
+    steps side by side, lightest on the left, the lightest at ``white`` of the sensor's white (bright but not white,
+    as ``matforge calibrate-camera`` asks)."""
+    rho = step_reflectances(densities).float()
+    row = (white * rho / rho.max()).repeat_interleave(step_px)
+    return row.view(1, 1, 1, -1).expand(1, 3, height, -1).contiguous()
 
 
 def render_condition(maps: MaterialMaps, condition: Condition, settings: RenderSettings = PAPER) -> torch.Tensor:
@@ -174,10 +195,23 @@ def render_novel(maps: MaterialMaps, settings: RenderSettings = PAPER,
     return {c.name: render_condition(maps, c, settings) for c in conditions}
 
 
-def save_flash_photo(maps: MaterialMaps, path, *, seed: int = 0):
-    """Write an 8-bit sRGB flash photo of ``maps`` (the EGSR 2020 flash, auto-exposed, sensor noise) to ``path``."""
+def save_flash_photo(maps: MaterialMaps, path, *, seed: int = 0, shoulder: float = 0.0):
+    """Write an 8-bit sRGB flash photo of ``maps`` (the EGSR 2020 flash, auto-exposed, sensor noise, through a
+    phone's ``shoulder``: :func:`shoulder_curve`) to ``path``."""
     from matforge.io.images import write_png
     from matforge.render.flash import PAPER
 
-    encoded, _ = flash_photo(maps, PAPER, seed=seed)
+    encoded, _ = flash_photo(maps, PAPER, seed=seed, shoulder=shoulder)
+    return write_png(path, encoded.astype("float32") / 255.0, bits=8)
+
+
+def save_grey_scale_photo(path, *, seed: int = 0, shoulder: float = 0.0, noise_std: float = 0.01):
+    """Write the same camera's 8-bit photo of a Kodak Q-13 grey scale in even light (:func:`grey_scale_light`), for
+    ``matforge calibrate-camera``, to ``path``."""
+    from matforge.io.images import write_png
+
+    light = grey_scale_light()
+    gen = torch.Generator().manual_seed(int(seed) + 1)
+    noisy = (light + noise_std * torch.randn(light.shape, generator=gen)).clamp(0.0, 1.0)
+    encoded = quantise(encode_photo(shoulder_curve(noisy, shoulder), "srgb"), 8)
     return write_png(path, encoded.astype("float32") / 255.0, bits=8)

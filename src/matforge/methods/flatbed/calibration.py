@@ -11,7 +11,8 @@ density (the Kodak Q-13 / Q-14 layout by default: :data:`GREY_SCALE_DENSITIES`):
 - **Tone curve and white balance.** The mean of each step's central half, per channel, against the step's
   reflectance 10^−D gives each channel's curve from encoded value to reflectance at the steps; between them it
   is interpolated linearly in log-log coordinates (a power law, exact for a γ curve, between each pair of
-  steps) and extended beyond the end steps with the slope of the end three. The grey steps are neutral, so a
+  steps) and extended beyond the end steps with the slope of the end three (the grey-scale reading is
+  :mod:`matforge.io.grey_scale`, shared with the camera's calibration). The grey steps are neutral, so a
   channel's curve undoes its cast too, and the reflectance comes out absolute (the target's, not up to a gain).
 - **Sharpening.** Along the steps' row-averaged profile, the scanner's unsharp mask (radius 1 px, as
   ``matforge scan --unsharpen`` undoes it) adds a · (q − G₁ q) to the encoded profile q of the blurred steps.
