@@ -7,14 +7,16 @@ fit decodes such a photo as sRGB, so the highlight it sees is flatter and wider 
 case of a suite this captures the suite's own photo and the same render through such a pipeline (``--pipelines``,
 ``kK_qQ[s444][_eE]``: shoulder k, JPEG quality Q (q0: no JPEG; 4:2:0 chroma as phones save it, ``s444``: full),
 exposure E times the suite's (a darker photo: E < 1)),
-with the default capture, and prints each map's flash
-imprint (mean / local contrast, ``eval.metrics.flash_imprint``), the worst over the maps, the worst
-difference from the true maps' own (``eval.metrics.imprint_vs_truth``), and the novel-light render RMSE (sRGB, the
-bench's conditions) after one least-squares gain on the result's renders: a phone's photo is brighter than the
-suite's, and a gain is what a user's exposure leaves open anyway), beside the heuristic's on the same photo (the
-instant preview; the capture's margin over it is what the learned stage adds). Writes
+with the default capture, and prints each map's flash imprint (mean / local contrast,
+``eval.metrics.flash_imprint``), the worst over the maps, the worst difference from the true maps' own
+(``eval.metrics.imprint_vs_truth``), and the novel-light render RMSE (sRGB, the bench's conditions) after one
+least-squares gain on the result's renders (a phone's photo is brighter than the suite's, and a gain is what a
+user's exposure leaves open anyway), beside the capture's base alone (iteration 0, as the bench's
+``stationary-base``) and the heuristic's on the same photo (the instant preview). Writes
 ``benchmarks/results/probe_camera_pipeline_{suite}.json`` (with other ``--pipelines`` than the default, their names
-after the suite's). With ``--lobes-only`` it runs the heuristic's highlight fit
+after the suite's). With ``--calibrated`` each pipeline's photo is also linearised through the camera response that
+``matforge calibrate-camera`` fits to the same pipeline's photo of a grey scale in even light (``NAME+cam``;
+records ``..._calibrated.json``). With ``--lobes-only`` it runs the heuristic's highlight fit
 alone (the default capture's starting lobe; seconds) and prints its global specular / roughness for each photo
 beside the truth's means (``probe_camera_pipeline_lobes_{suite}.json``).
 
@@ -22,6 +24,7 @@ beside the truth's means (``probe_camera_pipeline_lobes_{suite}.json``).
     .venv/bin/python benchmarks/probe_camera_pipeline.py --suite supertuxkart
     .venv/bin/python benchmarks/probe_camera_pipeline.py --suite supertuxkart --lobes-only \
         --pipelines k1_q90,k1_q0,k3_q85
+    .venv/bin/python benchmarks/probe_camera_pipeline.py --suite supertuxkart --calibrated   # ~18 min
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ from matforge.io.camera import CameraResponse, fit_response
 from matforge.eval.scans import least_squares_gain
 from matforge.materials.maps import encode_photo, linear_to_srgb
 from matforge.methods.heuristic import fit_highlight, heuristic_maps
-from matforge.methods.stationary import stationary_maps
+from matforge.methods.stationary import StationaryConfig, stationary_maps
 from matforge.simulation.photo import flash_photo, grey_scale_light, quantise, render_novel, shoulder_curve, to_linear
 
 from _suite_args import suite_cases, suite_parser, suite_stem, write_record  # noqa: E402  (beside this script)
@@ -159,12 +162,14 @@ def main() -> None:
             s = imprint_scores(maps)
             row["photos"][name] = {"scores": s, "vs_truth": imprint_vs_truth(s, truth),
                                    "rmse_gain_aligned": gain_aligned_rmse(maps, case),
+                                   "base_rmse_gain_aligned": gain_aligned_rmse(stationary_maps(
+                                       photo, settings=case.settings, config=StationaryConfig(iterations=0)), case),
                                    "heuristic_rmse_gain_aligned": gain_aligned_rmse(
                                        heuristic_maps(photo, settings=case.settings), case)}
         rows.append(row)
         print(f"{case.name:18s} truth {truth['imprint/max']:.2f} | " + " | ".join(
-            f"{n} {r['scores']['imprint/max']:.2f} ({r['vs_truth']:.2f}) rmse {r['rmse_gain_aligned']:.4f} / heur "
-            f"{r['heuristic_rmse_gain_aligned']:.4f} "
+            f"{n} {r['scores']['imprint/max']:.2f} ({r['vs_truth']:.2f}) rmse {r['rmse_gain_aligned']:.4f} / base "
+            f"{r['base_rmse_gain_aligned']:.4f} / heur {r['heuristic_rmse_gain_aligned']:.4f} "
             + " ".join(f"{m[:2]} {r['scores'][f'imprint/{m}/mean']:+.2f}/{r['scores'][f'imprint/{m}/contrast']:+.2f}"
                        for m in MAPS)
             for n, r in row["photos"].items()), flush=True)
@@ -174,12 +179,13 @@ def main() -> None:
                          "vs_truth_within_0.15": sum(r["photos"][name]["vs_truth"] <= 0.15 for r in rows),
                          "worst": max(r["photos"][name]["scores"]["imprint/max"] for r in rows),
                          **{k: sum(r["photos"][name][k] for r in rows) / len(rows)
-                            for k in ("rmse_gain_aligned", "heuristic_rmse_gain_aligned")}}
+                            for k in ("rmse_gain_aligned", "base_rmse_gain_aligned", "heuristic_rmse_gain_aligned")
+                            if k in rows[0]["photos"][name]}}
         print(f"  {name}: imprint within ±0.15 on {summary[name]['imprint_within_0.15']}/{len(rows)}, within ±0.15 "
               f"of the truth's on {summary[name]['vs_truth_within_0.15']}/{len(rows)}, "
               f"worst {summary[name]['worst']:.2f}, novel-light RMSE after a gain "
-              f"{summary[name]['rmse_gain_aligned']:.4f} "
-              f"(heuristic {summary[name]['heuristic_rmse_gain_aligned']:.4f})")
+              f"{summary[name]['rmse_gain_aligned']:.4f} (base {summary[name]['base_rmse_gain_aligned']:.4f}, "
+              f"heuristic {summary[name]['heuristic_rmse_gain_aligned']:.4f})")
     print(f"  the true maps' own within ±0.15 on {sum(r['truth']['imprint/max'] <= 0.15 for r in rows)}/{len(rows)}")
     write_record(record_path(args, "", DEFAULT_PIPELINES), "probe_camera_pipeline.py", args, summary=summary,
                  cases=rows)

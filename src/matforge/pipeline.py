@@ -756,10 +756,12 @@ def renderer_of(manifest: dict):
 
 
 def expand_command(model: Path, photo: Path, out: Path, *, scale: int = 4, curve: str = "auto",
-                   normal_convention: str = "opengl", bits: int = 16, formats: tuple[str, ...] = ("png",),
+                   camera: Path | None = None, normal_convention: str = "opengl", bits: int = 16, formats: tuple[str, ...] = ("png",),
                    name: str | None = None, presets: tuple[str, ...] = (), device: str = "auto",
                    force: bool = False, progress: bool = True) -> Path:
-    """``matforge expand``: a trained EGSR 2020 model's iterative 2x expansion of ``photo``, without retraining."""
+    """``matforge expand``: a trained EGSR 2020 model's iterative 2x expansion of ``photo``, without retraining;
+    ``camera``: the photo linearised through that camera response (``matforge calibrate-camera``) instead of a
+    colour curve."""
     from matforge.export import check_request, export_all
     from matforge.io.images import read_photo_tensor
     from matforge.methods.egsr2020.infer import expand as run_expand
@@ -774,10 +776,15 @@ def expand_command(model: Path, photo: Path, out: Path, *, scale: int = 4, curve
         model = model / "model"  # the folder of a capture
     generator, meta = load_generator(model)
     settings = meta["settings"]
-    if curve == "auto":
+    response = None
+    if camera is not None:
+        from matforge.io.camera import load_response
+
+        response = load_response(camera)
+    elif curve == "auto":
         curve = meta.get("training", {}).get("photo_curve", "auto")  # as the model was trained
     stage = outdir.begin(out, force)
-    linear, info = read_photo_tensor(photo, curve=curve, min_side=16)
+    linear, info = read_photo_tensor(photo, curve=curve, min_side=16, response=response)
     with stage_progress(progress, "synthesis") as bar:
         maps = run_expand(generator.to(dev), linear, scale, settings=settings, device=dev, progress=bar)
     export_all(maps.to("cpu"), stage, formats=list(formats), bits=bits, normal_convention=normal_convention,

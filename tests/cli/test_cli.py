@@ -290,6 +290,12 @@ def test_gan_capture_writes_2x_maps_and_a_reusable_model(gan_result, tmp_path):
     side = np.asarray(Image.open(tmp_path / "x4" / "diffuse.png")).shape[:2]
     assert side == (4 * 320, 4 * 320)
     assert (tmp_path / "x4" / "viewer.html").is_file() and (tmp_path / "x4" / "report.html").is_file()
+    # a photo through a camera's measured tone curve (`expand --camera`, as `capture --camera`)
+    assert invoke("example", "-o", tmp_path / "phone", "--size", "64", "--shoulder", "1").exit_code == 0
+    assert invoke("calibrate-camera", tmp_path / "phone" / "grey_scale.png", "-o", tmp_path / "cam").exit_code == 0
+    r = invoke("expand", out, photo, "-o", tmp_path / "x2", "--scale", "2", "--camera", tmp_path / "cam")
+    assert r.exit_code == 0, r.output
+    assert json.loads((tmp_path / "x2" / "manifest.json").read_text())["config"]["photo"]["curve"] == "camera"
 
 
 def test_gan_photo_too_small_for_the_tiles(example, tmp_path):

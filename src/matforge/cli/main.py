@@ -313,6 +313,8 @@ def expand(
     out: OutDir = ...,
     scale: int = typer.Option(4, help="2, 4, 8 or 16."),
     curve: str = typer.Option("auto", help="Photo encoding: auto, srgb, gamma2.2 or linear."),
+    camera: Optional[Path] = typer.Option(None, help="Your camera mode's tone curve from `matforge calibrate-camera`, "
+                                                     "instead of --curve (as the model's capture was given it)."),
     normal: Normal = "opengl",
     bits: Bits = 16,
     formats: str = typer.Option("png", help="Comma-separated: png, exr, tiff, jpeg, gltf, glb, usd."),
@@ -324,7 +326,7 @@ def expand(
     """Reuse a trained model on any photo: iterative 2x expansion without retraining."""
     from matforge.pipeline import expand_command
 
-    expand_command(model, photo, out, scale=scale, curve=curve, normal_convention=normal, bits=bits,
+    expand_command(model, photo, out, scale=scale, curve=curve, camera=camera, normal_convention=normal, bits=bits,
                    formats=_formats(formats), name=name, presets=_formats(preset_export or ""), device=device,
                    force=force)
     typer.echo(f"wrote {out}")
