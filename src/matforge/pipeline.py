@@ -229,6 +229,16 @@ def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
                         f"{discard_border:g} discarded, cropped around the highlight), but the paper preset's "
                         f"{config.tile} px candidate tiles need at least {config.min_photo_side} px on each side "
                         "(paper Sec. 3.1); use a larger photo, or --preset fast")
+    if response is None and info["curve"] == "srgb":
+        from matforge.io.images import exif_camera
+
+        info["exif_camera"] = exif_camera(photo)
+        if info["exif_camera"] is not None and opts.progress:
+            import sys
+
+            print(f"note: a camera photo ({info['exif_camera']}) decoded as sRGB; a phone's own tone curve makes the "
+                  "material read less glossy: measure it once with `matforge calibrate-camera` and give --camera "
+                  "(README, Taking a good photo)", file=sys.stderr)
     if not prep_record.get("highlight_stands_out", True) and opts.progress:
         import sys
 

@@ -187,6 +187,24 @@ def test_calibrate_camera_then_capture_through_it(example, tmp_path):
     assert_one_line_error(r, "do not get darker")
 
 
+def test_a_camera_photo_without_a_response_gets_a_hint(example, tmp_path):
+    """A JPEG whose EXIF names its camera, decoded as sRGB, gets a note pointing at `calibrate-camera` (the
+    manifest keeps the camera's name); the same pixels without the tags get none."""
+    image = Image.open(example / "photo.png").convert("RGB")
+    exif = Image.Exif()
+    exif[0x010F], exif[0x0110] = "Phonemaker", "Model 7"
+    image.save(tmp_path / "tagged.jpg", quality=95, exif=exif)
+    image.save(tmp_path / "plain.jpg", quality=95)
+    r = invoke("capture", tmp_path / "tagged.jpg", "-o", tmp_path / "a", "--method", "heuristic", "--scale", "1",
+               "--formats", "png")
+    assert r.exit_code == 0 and "(Phonemaker Model 7)" in r.output and "calibrate-camera" in r.output, r.output
+    photo = json.loads((tmp_path / "a" / "manifest.json").read_text())["config"]["photo"]
+    assert photo["exif_camera"] == "Phonemaker Model 7"
+    r = invoke("capture", tmp_path / "plain.jpg", "-o", tmp_path / "b", "--method", "heuristic", "--scale", "1",
+               "--formats", "png")
+    assert r.exit_code == 0 and "calibrate-camera" not in r.output, r.output
+
+
 def test_batch_with_a_corrupt_photo(example, tmp_path):
     """A folder of three photos, one corrupt: two results, one failure line, exit 1; a re-run skips the two."""
     folder = tmp_path / "photos"

@@ -287,6 +287,22 @@ def read_image(path: str | os.PathLike, *, min_side: int = 1, max_side: int = MA
     return image, info
 
 
+#: EXIF tags of the camera's maker and model.
+_EXIF_MAKE, _EXIF_MODEL = 0x010F, 0x0110
+
+
+def exif_camera(path: str | os.PathLike) -> str | None:
+    """The camera a JPEG, PNG or TIFF names in its EXIF (maker and model), or None: a file without the tags, or one
+    Pillow cannot read them from (it was read as an image already; a camera's name is only a hint)."""
+    try:
+        with Image.open(path) as img:
+            exif = img.getexif()
+            name = " ".join(str(exif.get(t, "")).strip().strip("\x00") for t in (_EXIF_MAKE, _EXIF_MODEL)).strip()
+    except Exception:  # noqa: BLE001  any decoder failure means no hint, never a failed capture
+        return None
+    return name or None
+
+
 #: Colour curves :func:`read_photo_tensor` accepts.
 PHOTO_CURVES = ("srgb", "gamma2.2", "linear", "auto")
 
