@@ -16,7 +16,9 @@ user's exposure leaves open anyway), beside the capture's base alone (iteration 
 ``benchmarks/results/probe_camera_pipeline_{suite}.json`` (with other ``--pipelines`` than the default, their names
 after the suite's). With ``--calibrated`` each pipeline's photo is also linearised through the camera response that
 ``matforge calibrate-camera`` fits to the same pipeline's photo of a grey scale in even light (``NAME+cam``;
-records ``..._calibrated.json``). With ``--lobes-only`` it runs the heuristic's highlight fit
+records ``..._calibrated.json``). With ``--chroma`` each 4:2:0 JPEG's photo is also read with its chroma brought to full
+resolution by the luma-guided upsampling ``matforge capture`` applies to such files (``imaging.guided_chroma_upsampling``;
+``NAME+gc``; records ``..._chroma.json``). With ``--lobes-only`` it runs the heuristic's highlight fit
 alone (the default capture's starting lobe; seconds) and prints its global specular / roughness for each photo
 beside the truth's means (``probe_camera_pipeline_lobes_{suite}.json``).
 
@@ -38,7 +40,8 @@ import torch
 from matforge.eval.metrics import imprint_scores, imprint_vs_truth, rmse
 from matforge.io.camera import CameraResponse, fit_response
 from matforge.eval.scans import least_squares_gain
-from matforge.materials.maps import encode_photo, linear_to_srgb
+from matforge.imaging import guided_chroma_upsampling
+from matforge.materials.maps import decode_photo, encode_photo, linear_to_srgb
 from matforge.methods.heuristic import fit_highlight, heuristic_maps
 from matforge.methods.stationary import StationaryConfig, stationary_maps
 from matforge.simulation.photo import flash_photo, grey_scale_light, quantise, render_novel, shoulder_curve, to_linear
@@ -115,23 +118,27 @@ def gain_aligned_rmse(maps, case) -> float:
 
 
 def photos_of(case, i: int, pipelines: dict[str, tuple[float, int, float, bool]],
-              responses: dict[str, CameraResponse] | None = None) -> dict[str, torch.Tensor]:
+              responses: dict[str, CameraResponse] | None = None, chroma: bool = False) -> dict[str, torch.Tensor]:
     """The case's own photo and its render through each pipeline (noise seed ``i``, the case's index), decoded as
-    sRGB; with ``responses``, each pipeline's photo also linearised through its camera response (``NAME+cam``)."""
+    sRGB; with ``responses``, each pipeline's photo also linearised through its camera response (``NAME+cam``);
+    with ``chroma``, each 4:2:0 JPEG's also with its chroma restored as ``matforge capture`` does (``NAME+gc``)."""
     out = {"suite": case.photo}
     for p, (k, q, e, c) in pipelines.items():
         rgb = phone_photo(case, k, q, seed=i, exposure=e, full_chroma=c)
         out[p] = to_linear(rgb, "srgb")
         if responses is not None:
             out[p + "+cam"] = responses[p].linearise(_encoded(rgb))
+        if chroma and q and not c:
+            out[p + "+gc"] = decode_photo(guided_chroma_upsampling(_encoded(rgb), "4:2:0"), "srgb")
     return out
 
 
 def record_path(args, kind: str, default_pipelines: str) -> Path:
     """Where a record goes: named by the suite, and by ``--pipelines`` where they are not ``default_pipelines``
-    (and ``_calibrated`` with ``--calibrated``)."""
+    (and ``_calibrated`` with ``--calibrated``, ``_chroma`` with ``--chroma``)."""
     tag = "" if args.pipelines == default_pipelines else "_" + args.pipelines.replace(",", "+")
     tag += "_calibrated" if getattr(args, "calibrated", False) else ""
+    tag += "_chroma" if getattr(args, "chroma", False) else ""
     return HERE / "results" / f"probe_camera_pipeline{kind}_{suite_stem(args)}{tag}.json"
 
 
@@ -141,6 +148,8 @@ def main() -> None:
     ap.add_argument("--lobes-only", action="store_true", help="the heuristic's highlight fit alone (module docstring)")
     ap.add_argument("--calibrated", action="store_true",
                     help="also each pipeline's photo linearised by its calibrate-camera response (module docstring)")
+    ap.add_argument("--chroma", action="store_true",
+                    help="also each 4:2:0 JPEG's photo with its chroma restored by guided upsampling (module docstring)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     try:
@@ -157,7 +166,7 @@ def main() -> None:
     for i, case in enumerate(suite_cases(args)):
         truth = imprint_scores(case.maps)
         row = {"case": case.name, "truth": truth, "photos": {}}
-        for name, photo in photos_of(case, i, pipelines, responses).items():
+        for name, photo in photos_of(case, i, pipelines, responses, args.chroma).items():
             maps = stationary_maps(photo, settings=case.settings)
             s = imprint_scores(maps)
             row["photos"][name] = {"scores": s, "vs_truth": imprint_vs_truth(s, truth),
@@ -196,7 +205,7 @@ def lobes(args, pipelines: dict[str, tuple[float, int, float, bool]],
     """``--lobes-only``: the highlight fit's global (specular, roughness) of every photo beside the truth's means."""
     rows = []
     for i, case in enumerate(suite_cases(args)):
-        photos = photos_of(case, i, pipelines, responses)
+        photos = photos_of(case, i, pipelines, responses, args.chroma)
         row = {"case": case.name, "truth": [float(case.maps.specular.mean()), float(case.maps.roughness.mean())],
                "fit": {n: list(fit_highlight(ph, case.settings)[1:]) for n, ph in photos.items()}}
         rows.append(row)

@@ -159,3 +159,68 @@ def push_pull_fill(values: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
     coarse = push_pull_fill(coarse_values, (4.0 * w_sum).clamp(max=1.0))
     up = F.interpolate(coarse, size=values.shape[-2:], mode="bilinear", align_corners=False)
     return weight * values + (1.0 - weight) * up
+
+
+#: The chroma planes' subsampling (rows, columns) of each JPEG sampling scheme.
+CHROMA_FACTORS = {"4:4:4": (1, 1), "4:2:2": (1, 2), "4:4:0": (2, 1), "4:2:0": (2, 2)}
+#: The guided chroma upsampling's regulariser ε (encoded units squared): below this luma variance in a window
+#: the chroma is left as decoded, so that sensor noise and JPEG's ringing in flat regions do not print into it.
+CHROMA_EPS = 1e-4
+
+
+def guided_chroma_upsampling(encoded: torch.Tensor, scheme: str = "4:2:0", radius: int = 1,
+                             eps: float = CHROMA_EPS) -> torch.Tensor:
+    """Full-resolution colour for an image decoded from subsampled chroma (a JPEG saved 4:2:0, as phones do):
+    guided upsampling with the full-resolution luma as guide.
+
+    A JPEG keeps its luma Y at full resolution and its chroma Cb, Cr at half (4:2:0: each 2 × 2 block averaged);
+    the decoder interpolates them back, so colour edges finer than two pixels are smeared (a blue-and-white weave
+    comes out pale blue). Within a small window colour varies with luma along a line (the colour-lines prior of
+    He et al.'s guided filter, TPAMI 2013), so at the chroma's own resolution each window's slope a of Cb against
+    the luma averaged as the chroma was is fitted by least squares, and, averaged over the windows and brought to
+    full resolution, it carries into the chroma what the same interpolation loses of the luma:
+    Cb = Cb_decoded + a · (Y − up(Y_coarse)). Edges that the luma shows come back into the colour; where the luma
+    is flat (variance below ``eps``) a → 0 and the chroma stays as decoded.
+
+    Args:
+        encoded: ``(B, 3, H, W)`` RGB as the file holds it (encoded, in [0, 1]); the luma is JPEG's (ITU-T T.871).
+        scheme: ``"4:2:0"``, ``"4:2:2"`` (columns halved), ``"4:4:0"`` (rows halved: a 4:2:2 file turned by its
+            EXIF orientation) or ``"4:4:4"`` (returned unchanged).
+        radius: the window's radius in chroma pixels.
+
+    Returns:
+        ``(B, 3, H, W)`` in [0, 1]: the same luma, the chroma replaced.
+    """
+    from kornia.color import rgb_to_ycbcr, ycbcr_to_rgb
+    from kornia.filters import box_blur
+
+    if scheme not in CHROMA_FACTORS:
+        raise UserError(f"unknown chroma subsampling {scheme!r}; use one of {', '.join(CHROMA_FACTORS)}")
+    fy, fx = CHROMA_FACTORS[scheme]
+    if (fy, fx) == (1, 1):
+        return encoded
+    if encoded.dim() != 4 or encoded.shape[1] != 3:
+        raise UserError(f"guided chroma upsampling needs (B, 3, H, W) RGB, got {tuple(encoded.shape)}")
+    h, w = encoded.shape[-2:]
+    ycc = rgb_to_ycbcr(encoded)
+    y = ycc[:, :1]
+    k = 2 * radius + 1
+
+    def coarse(x: torch.Tensor) -> torch.Tensor:
+        return F.avg_pool2d(x, (fy, fx), ceil_mode=True)
+
+    def mean(x: torch.Tensor) -> torch.Tensor:
+        return box_blur(x, k, border_type="replicate")
+
+    def up(x: torch.Tensor) -> torch.Tensor:
+        return F.interpolate(x, size=(h, w), mode="bilinear", align_corners=False)
+
+    y_c, c_c = coarse(y), coarse(ycc[:, 1:])
+    mean_y, mean_c = mean(y_c), mean(c_c)
+    a = (mean(y_c * c_c) - mean_y * mean_c) / (mean(y_c * y_c) - mean_y * mean_y + eps)
+    # what the decoder's interpolation lost of the luma, carried into the chroma along each window's line: the
+    # decoded chroma stays wherever a = 0 (flat luma), up to the image's edges
+    chroma = ycc[:, 1:] + up(mean(a)) * (y - up(y_c))
+    # the change only: the colour transform's round trip then adds nothing where the chroma is left as it was
+    out = encoded + ycbcr_to_rgb(torch.cat([y, chroma], dim=1)) - ycbcr_to_rgb(ycc)
+    return out.clamp(0.0, 1.0)

@@ -69,6 +69,7 @@ class CaptureOptions:
     discard_border: float | None = None
     curve: str = "auto"
     camera: Path | None = None
+    chroma: str = "guided"
     normal_convention: str = "opengl"
     bits: int = 16
     formats: tuple[str, ...] = field(default_factory=lambda: default_formats())
@@ -145,6 +146,10 @@ class CaptureOptions:
 
             # Read now, so that a wrong file stops the run before anything starts.
             load_relief(self.relief_model)
+        from matforge.io.images import CHROMA_MODES
+
+        if self.chroma not in CHROMA_MODES:
+            raise UserError(f"--chroma must be one of {', '.join(CHROMA_MODES)}, got {self.chroma!r}")
         if self.camera is not None:
             if self.curve != "auto":
                 raise UserError(f"--curve {self.curve} and --camera both say how to linearise the photo: give one "
@@ -212,7 +217,7 @@ def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
         response = load_response(opts.camera)
     elif curve == "auto" and config is not None:
         curve = config.photo_curve  # as the preset says (paper: x^2.2, fast: the exact sRGB curve)
-    linear, info = read_photo_tensor(photo, curve=curve, min_side=64, response=response)
+    linear, info = read_photo_tensor(photo, curve=curve, min_side=64, response=response, chroma=opts.chroma)
     discard_border, working_size = opts.photo_preparation()
     prepared, prep_record = prepare_photo(linear, discard_border=discard_border, working_size=working_size,
                                          allow_upscale=False, edge_highlight="centre", fov_deg=opts.fov_deg)

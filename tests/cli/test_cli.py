@@ -154,6 +154,7 @@ def test_bad_photos_get_one_line(case, tmp_path):
     (["--devices", "cuda:0"], "CUDA GPU"),
     (["--threads", "0"], "--threads"),
     (["--displacement", "3", "--formats", "png,usd"], "(0, 1]"),
+    (["--chroma", "sharp"], "--chroma"),
 ])
 def test_wrong_arguments(args, fragment, example, tmp_path):
     """Wrong option values are refused with one line that names the option."""

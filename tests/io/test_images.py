@@ -263,3 +263,24 @@ def test_read_photo_tensor_curves(tmp_path):
     assert info["curve"] == "linear" and torch.equal(photo[0].permute(1, 2, 0), torch.from_numpy(a))
     with pytest.raises(UserError, match="unknown colour curve"):
         read_photo_tensor(tmp_path / "a.png", curve="rec709")
+
+
+def test_a_jpegs_subsampled_chroma_is_restored_guided_by_the_luma(tmp_path):
+    """A 4:2:0 JPEG is read with its chroma brought back to full resolution (``info["chroma"]`` says so), unless
+    ``chroma="decoded"``; a 4:4:4 JPEG or a PNG is left as decoded; a wrong mode is one line."""
+    yy, xx = np.meshgrid(np.arange(48), np.arange(48), indexing="ij")
+    weave = ((yy + xx) % 3 == 0)[..., None]
+    rgb = np.where(weave, np.array([40, 60, 170]), np.array([235, 235, 230])).astype(np.uint8)
+    Image.fromarray(rgb).save(tmp_path / "a.jpg", quality=100, subsampling=2)
+    Image.fromarray(rgb).save(tmp_path / "full.jpg", quality=100, subsampling=0)
+    Image.fromarray(rgb).save(tmp_path / "a.png")
+    restored, info = read_photo_tensor(tmp_path / "a.jpg")
+    assert info["chroma"] == {"stored": "4:2:0", "restored": True}
+    decoded, info = read_photo_tensor(tmp_path / "a.jpg", chroma="decoded")
+    assert info["chroma"] == {"stored": "4:2:0", "restored": False}
+    truth, info = read_photo_tensor(tmp_path / "a.png")
+    assert info["chroma"] == {"stored": None, "restored": False}
+    assert float((restored - truth).abs().mean()) < 0.8 * float((decoded - truth).abs().mean())
+    assert read_photo_tensor(tmp_path / "full.jpg")[1]["chroma"] == {"stored": "4:4:4", "restored": False}
+    with pytest.raises(UserError, match="--chroma"):
+        read_photo_tensor(tmp_path / "a.jpg", chroma="sharp")

@@ -132,6 +132,9 @@ def capture(
     camera: Optional[Path] = typer.Option(None, help="Your camera mode's tone curve from `matforge calibrate-camera` "
                                                      "(its folder or camera.json), instead of --curve: a phone's "
                                                      "curve lifts the mid-tones and flattens the highlight."),
+    chroma: str = typer.Option("guided", help="A JPEG's colour saved at half resolution (4:2:0, as phones save): "
+                                              "guided (brought back to full resolution along the luma's edges) "
+                                              "or decoded (the decoder's interpolation)."),
     normal: str = typer.Option("opengl", help="Normal map convention: opengl (+Y up: glTF, Blender, Unity) or "
                                               "directx (+Y down: Unreal, Substance)."),
     bits: int = typer.Option(16, help="Bit depth of the PNG maps: 16 or 8."),
@@ -169,8 +172,9 @@ def capture(
 
     opts = CaptureOptions(method=method, preset=preset, scale=scale, enlarge=enlarge, output_size=output_size,
                           tileable=tileable, fov_deg=fov, working_size=size,
-                          discard_border=discard_border, curve=curve, camera=camera, normal_convention=normal,
-                          bits=bits, formats=_capture_formats(formats), name=name, presets=_formats(preset_export or ""),
+                          discard_border=discard_border, curve=curve, camera=camera, chroma=chroma,
+                          normal_convention=normal, bits=bits, formats=_capture_formats(formats), name=name,
+                          presets=_formats(preset_export or ""),
                           displacement=displacement, iterations=iterations, seed=seed, relief=relief,
                           relief_prior=relief_prior, relief_model=relief_model, device=device, threads=threads,
                           resume=resume, force=force)

@@ -303,12 +303,32 @@ def exif_camera(path: str | os.PathLike) -> str | None:
     return name or None
 
 
+#: Pillow's JPEG sampling codes (``JpegImagePlugin.get_sampling``) as chroma subsampling schemes.
+_JPEG_SAMPLING = {0: "4:4:4", 1: "4:2:2", 2: "4:2:0"}
+#: How :func:`read_photo_tensor` brings a JPEG's subsampled chroma to full resolution.
+CHROMA_MODES = ("guided", "decoded")
+
+
+def jpeg_chroma_subsampling(path: str | os.PathLike) -> str | None:
+    """A colour JPEG's chroma subsampling as stored (``"4:2:0"``, ``"4:2:2"``, ``"4:4:4"``), or None (not a colour
+    JPEG, or another scheme)."""
+    from PIL import JpegImagePlugin
+
+    try:
+        with Image.open(path) as img:
+            if img.format != "JPEG" or img.mode != "RGB":
+                return None
+            return _JPEG_SAMPLING.get(JpegImagePlugin.get_sampling(img))
+    except Exception:  # noqa: BLE001  it was read as an image already: no scheme means no restoration
+        return None
+
+
 #: Colour curves :func:`read_photo_tensor` accepts.
 PHOTO_CURVES = ("srgb", "gamma2.2", "linear", "auto")
 
 
 def read_photo_tensor(path: str | os.PathLike, curve: str = "auto", *, min_side: int = 1,
-                      response: CameraResponse | None = None) -> tuple[torch.Tensor, dict]:
+                      response: CameraResponse | None = None, chroma: str = "guided") -> tuple[torch.Tensor, dict]:
     """Read a photo as a linear ``(1, 3, H, W)`` float32 tensor.
 
     Args:
@@ -317,17 +337,31 @@ def read_photo_tensor(path: str | os.PathLike, curve: str = "auto", *, min_side:
             ``"linear"`` for float files).
         response: instead of a colour curve, the camera's measured tone curve (``matforge calibrate-camera``,
             :mod:`matforge.io.camera`), for integer files; ``curve`` must then be ``"auto"``.
+        chroma: a JPEG saved with subsampled colour (4:2:0, as phones save): ``"guided"`` brings it to full
+            resolution guided by the luma (:func:`~matforge.imaging.guided_chroma_upsampling`), ``"decoded"`` keeps
+            the decoder's interpolation.
 
     Returns:
         ``(photo, info)``; ``info`` is :func:`read_image`'s plus ``curve``, the curve applied (``"camera"`` for a
-        ``response``).
+        ``response``), and ``chroma``: the stored scheme and what was done with it.
     """
     if curve not in PHOTO_CURVES:
         raise UserError(f"unknown colour curve {curve!r}; use one of {', '.join(PHOTO_CURVES)}")
+    if chroma not in CHROMA_MODES:
+        raise UserError(f"--chroma must be one of {', '.join(CHROMA_MODES)}, got {chroma!r}")
     if response is not None and curve != "auto":
         raise UserError(f"--curve {curve} and --camera both say how to linearise the photo: give one of them")
     image, info = read_image(path, min_side=min_side)
     encoded = torch.from_numpy(image).permute(2, 0, 1).unsqueeze(0).contiguous()
+    scheme = jpeg_chroma_subsampling(path) if info["format"] == "jpeg" and not info["grayscale"] else None
+    info["chroma"] = {"stored": scheme, "restored": False}
+    if scheme in ("4:2:0", "4:2:2") and chroma == "guided":
+        from matforge.imaging import guided_chroma_upsampling
+
+        if scheme == "4:2:2" and info["orientation"] in (5, 6, 7, 8):
+            scheme = "4:4:0"  # the orientation transposed the image: its halved columns are rows now
+        encoded = guided_chroma_upsampling(encoded, scheme)
+        info["chroma"]["restored"] = True
     if response is not None:
         if info["color_space"] != "srgb":
             raise UserError(f"{path} holds floating-point (linear) values: a camera response is for the 8- or "
