@@ -69,7 +69,7 @@ class CaptureOptions:
     discard_border: float | None = None
     curve: str = "auto"
     camera: Path | None = None
-    chroma: str = "guided"
+    chroma: str = "auto"
     normal_convention: str = "opengl"
     bits: int = 16
     formats: tuple[str, ...] = field(default_factory=lambda: default_formats())
@@ -96,6 +96,13 @@ class CaptureOptions:
         border = self.discard_border if self.discard_border is not None else (PAPER_DISCARD_BORDER if paper else 0.0)
         size = self.working_size if self.working_size is not None else (PAPER_WORKING_SIZE if paper else 1024)
         return border, size
+
+    def photo_chroma(self) -> str:
+        """How a JPEG's subsampled chroma is read (``io.images.read_photo_tensor``): as given, or for ``auto`` guided
+        by the luma, except for the GAN's paper preset, which reads photos as the paper's code does (decoded)."""
+        if self.chroma != "auto":
+            return self.chroma
+        return "decoded" if self.method == "gan" and self.preset == "paper" else "guided"
 
     def validate(self) -> None:
         if self.method not in METHODS:
@@ -146,14 +153,10 @@ class CaptureOptions:
 
             # Read now, so that a wrong file stops the run before anything starts.
             load_relief(self.relief_model)
-        from matforge.io.images import CHROMA_MODES
+        from matforge.io.images import check_photo_reading
 
-        if self.chroma not in CHROMA_MODES:
-            raise UserError(f"--chroma must be one of {', '.join(CHROMA_MODES)}, got {self.chroma!r}")
+        check_photo_reading(self.curve, self.photo_chroma(), self.camera is not None)
         if self.camera is not None:
-            if self.curve != "auto":
-                raise UserError(f"--curve {self.curve} and --camera both say how to linearise the photo: give one "
-                                "of them")
             from matforge.io.camera import load_response
 
             load_response(self.camera)  # a wrong file stops the run before anything starts
@@ -217,7 +220,7 @@ def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
         response = load_response(opts.camera)
     elif curve == "auto" and config is not None:
         curve = config.photo_curve  # as the preset says (paper: x^2.2, fast: the exact sRGB curve)
-    linear, info = read_photo_tensor(photo, curve=curve, min_side=64, response=response, chroma=opts.chroma)
+    linear, info = read_photo_tensor(photo, curve=curve, min_side=64, response=response, chroma=opts.photo_chroma())
     discard_border, working_size = opts.photo_preparation()
     prepared, prep_record = prepare_photo(linear, discard_border=discard_border, working_size=working_size,
                                          allow_upscale=False, edge_highlight="centre", fov_deg=opts.fov_deg)
@@ -771,7 +774,8 @@ def renderer_of(manifest: dict):
 
 
 def expand_command(model: Path, photo: Path, out: Path, *, scale: int = 4, curve: str = "auto",
-                   camera: Path | None = None, normal_convention: str = "opengl", bits: int = 16, formats: tuple[str, ...] = ("png",),
+                   camera: Path | None = None, normal_convention: str = "opengl", bits: int = 16,
+                   formats: tuple[str, ...] = ("png",),
                    name: str | None = None, presets: tuple[str, ...] = (), device: str = "auto",
                    force: bool = False, progress: bool = True) -> Path:
     """``matforge expand``: a trained EGSR 2020 model's iterative 2x expansion of ``photo``, without retraining;

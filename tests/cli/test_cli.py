@@ -530,3 +530,14 @@ def test_relief_options_refuse_bad_values(example, tmp_path):
         r = invoke("capture", example / "photo.png", "-o", out, "--iterations", "1", *extra)
         assert_one_line_error(r, message)
         assert not out.exists()
+
+
+def test_the_paper_preset_reads_a_jpeg_as_the_papers_code_does():
+    """``--chroma auto`` restores a JPEG's subsampled chroma (guided), except for the GAN's paper preset, which is
+    kept exact: the decoder's interpolation, as the paper's code reads photos."""
+    from matforge.pipeline import CaptureOptions
+
+    assert CaptureOptions().photo_chroma() == "guided"
+    assert CaptureOptions(method="gan", preset="fast").photo_chroma() == "guided"
+    assert CaptureOptions(method="gan", preset="paper").photo_chroma() == "decoded"
+    assert CaptureOptions(method="gan", preset="paper", chroma="guided").photo_chroma() == "guided"

@@ -132,9 +132,10 @@ def capture(
     camera: Optional[Path] = typer.Option(None, help="Your camera mode's tone curve from `matforge calibrate-camera` "
                                                      "(its folder or camera.json), instead of --curve: a phone's "
                                                      "curve lifts the mid-tones and flattens the highlight."),
-    chroma: str = typer.Option("guided", help="A JPEG's colour saved at half resolution (4:2:0, as phones save): "
-                                              "guided (brought back to full resolution along the luma's edges) "
-                                              "or decoded (the decoder's interpolation)."),
+    chroma: str = typer.Option("auto", help="A JPEG's colour saved at half resolution (4:2:0, as phones save): "
+                                            "guided (brought back to full resolution along the luma's edges), "
+                                            "decoded (the decoder's interpolation) or auto (guided; decoded for "
+                                            "the GAN's paper preset, as the paper's code)."),
     normal: str = typer.Option("opengl", help="Normal map convention: opengl (+Y up: glTF, Blender, Unity) or "
                                               "directx (+Y down: Unreal, Substance)."),
     bits: int = typer.Option(16, help="Bit depth of the PNG maps: 16 or 8."),

@@ -327,6 +327,17 @@ def jpeg_chroma_subsampling(path: str | os.PathLike) -> str | None:
 PHOTO_CURVES = ("srgb", "gamma2.2", "linear", "auto")
 
 
+def check_photo_reading(curve: str, chroma: str, camera: bool) -> None:
+    """One-line errors for :func:`read_photo_tensor`'s arguments (``camera``: a response is given), before a photo
+    is read."""
+    if curve not in PHOTO_CURVES:
+        raise UserError(f"unknown colour curve {curve!r}; use one of {', '.join(PHOTO_CURVES)}")
+    if chroma not in CHROMA_MODES:
+        raise UserError(f"--chroma must be one of {', '.join(CHROMA_MODES)}, got {chroma!r}")
+    if camera and curve != "auto":
+        raise UserError(f"--curve {curve} and --camera both say how to linearise the photo: give one of them")
+
+
 def read_photo_tensor(path: str | os.PathLike, curve: str = "auto", *, min_side: int = 1,
                       response: CameraResponse | None = None, chroma: str = "guided") -> tuple[torch.Tensor, dict]:
     """Read a photo as a linear ``(1, 3, H, W)`` float32 tensor.
@@ -345,12 +356,7 @@ def read_photo_tensor(path: str | os.PathLike, curve: str = "auto", *, min_side:
         ``(photo, info)``; ``info`` is :func:`read_image`'s plus ``curve``, the curve applied (``"camera"`` for a
         ``response``), and ``chroma``: the stored scheme and what was done with it.
     """
-    if curve not in PHOTO_CURVES:
-        raise UserError(f"unknown colour curve {curve!r}; use one of {', '.join(PHOTO_CURVES)}")
-    if chroma not in CHROMA_MODES:
-        raise UserError(f"--chroma must be one of {', '.join(CHROMA_MODES)}, got {chroma!r}")
-    if response is not None and curve != "auto":
-        raise UserError(f"--curve {curve} and --camera both say how to linearise the photo: give one of them")
+    check_photo_reading(curve, chroma, response is not None)
     image, info = read_image(path, min_side=min_side)
     encoded = torch.from_numpy(image).permute(2, 0, 1).unsqueeze(0).contiguous()
     scheme = jpeg_chroma_subsampling(path) if info["format"] == "jpeg" and not info["grayscale"] else None
