@@ -5,8 +5,9 @@ does more: a tone curve that lifts the mid-tones and rolls the highlight off (a 
 t(x) = (1 + k) x / (1 + k x), which keeps black and white and compresses the highlight by 1 + k), then JPEG. The
 fit decodes such a photo as sRGB, so the highlight it sees is flatter and wider than the flash made it. For every
 case of a suite this captures the suite's own photo and the same render through such a pipeline (``--pipelines``,
-``kK_qQ[s444][_eE]``: shoulder k, JPEG quality Q (q0: no JPEG; 4:2:0 chroma as phones save it, ``s444``: full),
-exposure E times the suite's (a darker photo: E < 1)),
+``kK_qQ[s444][_eE][_uU]``: shoulder k, JPEG quality Q (q0: no JPEG; 4:2:0 chroma as phones save it, ``s444``:
+full), exposure E times the suite's (a darker photo: E < 1), unsharp mask of amount U (radius 1 px) on the encoded
+image, as camera apps sharpen),
 with the default capture, and prints each map's flash imprint (mean / local contrast,
 ``eval.metrics.flash_imprint``), the worst over the maps, the worst difference from the true maps' own
 (``eval.metrics.imprint_vs_truth``), and the novel-light render RMSE (sRGB, the bench's conditions) after one
@@ -32,10 +33,12 @@ beside the truth's means (``probe_camera_pipeline_lobes_{suite}.json``).
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 import cv2
 import numpy as np
 import torch
+from kornia.filters import gaussian_blur2d
 
 from matforge.eval.metrics import imprint_scores, imprint_vs_truth, rmse
 from matforge.io.camera import CameraResponse, fit_response
@@ -58,47 +61,61 @@ CALIBRATION_SEED = 10_000
 LOBE_PIPELINES = "k1_q90,k1_q0,k3_q85"
 
 
-def parse_pipeline(name: str) -> tuple[float, int, float, bool]:
-    """``kK_qQ[s444][_eE]`` as (shoulder k, JPEG quality (0: none), exposure factor E on the suite's exposure (default
-    1), whether the JPEG keeps full-resolution chroma (``s444``; else 4:2:0, what phones save))."""
+class Pipeline(NamedTuple):
+    """A phone-like pipeline (module docstring): shoulder k, JPEG quality (0: none), exposure factor on the suite's,
+    whether the JPEG keeps full-resolution chroma, and the unsharp-mask amount (radius 1 px, in encoded values)."""
+
+    shoulder: float
+    quality: int
+    exposure: float = 1.0
+    full_chroma: bool = False
+    sharpen: float = 0.0
+
+
+def parse_pipeline(name: str) -> Pipeline:
+    """``kK_qQ[s444][_eE][_uU]`` as a :class:`Pipeline` (``s444``: full-resolution chroma, else 4:2:0, what phones
+    save; ``eE``: exposure factor, default 1; ``uU``: unsharp-mask amount, default 0)."""
     try:
-        k, q, *e = name.split("_")
+        k, q, *rest = name.split("_")
         full_chroma = q.endswith("s444")
         q = q.removesuffix("s444")
-        assert k[0] == "k" and q[0] == "q" and len(e) <= 1 and all(x[0] == "e" for x in e)
-        return float(k[1:]), int(q[1:]), float(e[0][1:]) if e else 1.0, full_chroma
+        options = {x[0]: float(x[1:]) for x in rest}
+        assert k[0] == "k" and q[0] == "q" and len(options) == len(rest) and set(options) <= {"e", "u"}
+        return Pipeline(float(k[1:]), int(q[1:]), options.get("e", 1.0), full_chroma, options.get("u", 0.0))
     except (ValueError, AssertionError, IndexError):
-        raise ValueError(f"--pipelines: {name!r} is not kK_qQ[s444][_eE] (e.g. k1_q90, k0_q90s444, "
-                         "k0_q0_e0.4)") from None
+        raise ValueError(f"--pipelines: {name!r} is not kK_qQ[s444][_eE][_uU] (e.g. k1_q90, k0_q90s444, "
+                         "k0_q0_e0.4, k1_q90_u1)") from None
 
 
-def phone_pipeline(linear: torch.Tensor, shoulder: float, quality: int, seed: int,
-                   full_chroma: bool = False) -> np.ndarray:
-    """An exposed linear image ``(1, 3, H, W)`` through a phone-like pipeline (noise, tone curve, sRGB, 8 bits,
-    JPEG): the file's values, ``(H, W, 3)`` uint8."""
+def phone_pipeline(linear: torch.Tensor, pipeline: Pipeline, seed: int) -> np.ndarray:
+    """An exposed linear image ``(1, 3, H, W)`` through a phone-like pipeline (noise, tone curve, sRGB, sharpening,
+    8 bits, JPEG): the file's values, ``(H, W, 3)`` uint8."""
     noisy = (linear + NOISE_STD * torch.randn(linear.shape, generator=torch.Generator().manual_seed(seed))).clamp(0, 1)
-    rgb = quantise(encode_photo(shoulder_curve(noisy, shoulder), "srgb"), 8)
-    if quality:
-        sampling = cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444 if full_chroma else cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420
-        options = [cv2.IMWRITE_JPEG_QUALITY, quality, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, sampling]
+    encoded = encode_photo(shoulder_curve(noisy, pipeline.shoulder), "srgb")
+    if pipeline.sharpen:
+        blurred = gaussian_blur2d(encoded, (7, 7), (1.0, 1.0), border_type="reflect")
+        encoded = encoded + pipeline.sharpen * (encoded - blurred)
+    rgb = quantise(encoded.clamp(0.0, 1.0), 8)
+    if pipeline.quality:
+        sampling = cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444 if pipeline.full_chroma else cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420
+        options = [cv2.IMWRITE_JPEG_QUALITY, pipeline.quality, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, sampling]
         _, buf = cv2.imencode(".jpg", np.ascontiguousarray(rgb[..., ::-1]), options)
         rgb = np.ascontiguousarray(cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1])
     return rgb
 
 
-def phone_photo(case, shoulder: float, quality: int, seed: int, exposure: float = 1.0,
-                full_chroma: bool = False) -> np.ndarray:
-    """The case's exposed render (times ``exposure``) through :func:`phone_pipeline`: the file's values."""
+def phone_photo(case, pipeline: Pipeline, seed: int) -> np.ndarray:
+    """The case's exposed render (times the pipeline's exposure) through :func:`phone_pipeline`: the file's
+    values."""
     _, clean = flash_photo(case.maps, case.settings, noise_std=0.0, auto_expose=False)
-    return phone_pipeline(exposure * clean, shoulder, quality, seed, full_chroma)
+    return phone_pipeline(pipeline.exposure * clean, pipeline, seed)
 
 
-def camera_response(shoulder: float, quality: int, full_chroma: bool) -> CameraResponse:
+def camera_response(pipeline: Pipeline) -> CameraResponse:
     """``matforge calibrate-camera``'s response from a Kodak Q-13 grey scale photographed in even light through the
-    same pipeline, its white step at 0.9 of the sensor's white (bright but not white, as the README asks)."""
-    rgb = phone_pipeline(grey_scale_light(white=0.9), shoulder, quality, seed=CALIBRATION_SEED,
-                         full_chroma=full_chroma)
-    return fit_response(_encoded(rgb))
+    same pipeline, its white step at 0.9 of the sensor's white (bright but not white, as the README asks; the
+    grey scale's exposure is its own: a fixed curve of the sensor's value reads the same at any exposure)."""
+    return fit_response(_encoded(phone_pipeline(grey_scale_light(white=0.9), pipeline, seed=CALIBRATION_SEED)))
 
 
 def _encoded(rgb: np.ndarray) -> torch.Tensor:
@@ -117,19 +134,22 @@ def gain_aligned_rmse(maps, case) -> float:
                for k in pred) / len(pred)
 
 
-def photos_of(case, i: int, pipelines: dict[str, tuple[float, int, float, bool]],
-              responses: dict[str, CameraResponse] | None = None, chroma: bool = False) -> dict[str, torch.Tensor]:
+def photos_of(case, i: int, pipelines: dict[str, Pipeline], responses: dict[str, CameraResponse] | None = None,
+              chroma: bool = False) -> dict[str, torch.Tensor]:
     """The case's own photo and its render through each pipeline (noise seed ``i``, the case's index), decoded as
-    sRGB; with ``responses``, each pipeline's photo also linearised through its camera response (``NAME+cam``);
-    with ``chroma``, each 4:2:0 JPEG's also with its chroma restored as ``matforge capture`` does (``NAME+gc``)."""
+    sRGB; with ``responses``, each pipeline's photo also through its camera response (``NAME+cam``); with
+    ``chroma``, each 4:2:0 JPEG's also with its chroma restored (``NAME+gc``), and its ``NAME+cam`` too: both as
+    ``matforge capture`` reads such a file by default."""
     out = {"suite": case.photo}
-    for p, (k, q, e, c) in pipelines.items():
-        rgb = phone_photo(case, k, q, seed=i, exposure=e, full_chroma=c)
+    for p, pipe in pipelines.items():
+        rgb = phone_photo(case, pipe, seed=i)
         out[p] = to_linear(rgb, "srgb")
+        encoded = _encoded(rgb)
+        if chroma and pipe.quality and not pipe.full_chroma:
+            encoded = guided_chroma_upsampling(encoded, "4:2:0")
+            out[p + "+gc"] = decode_photo(encoded, "srgb")
         if responses is not None:
-            out[p + "+cam"] = responses[p].linearise(_encoded(rgb))
-        if chroma and q and not c:
-            out[p + "+gc"] = decode_photo(guided_chroma_upsampling(_encoded(rgb), "4:2:0"), "srgb")
+            out[p + "+cam"] = responses[p].decode(encoded)
     return out
 
 
@@ -156,9 +176,10 @@ def main() -> None:
         pipelines = {p: parse_pipeline(p) for p in args.pipelines.split(",")}
     except ValueError as e:
         ap.error(str(e))  # exit 2, as for any other wrong option
-    # the grey scale's exposure is its own: a fixed curve of the sensor's value reads the same at any exposure
-    responses = ({p: camera_response(k, q, c) for p, (k, q, _, c) in pipelines.items()} if args.calibrated
-                 else None)
+    responses = {p: camera_response(pipe) for p, pipe in pipelines.items()} if args.calibrated else None
+    for p, r in (responses or {}).items():
+        print(f"{p}: calibrate-camera reads γ {r.summary()['gamma_mid']:.2f} / {r.summary()['gamma_top']:.2f}, "
+              f"sharpening {r.sharpen:.2f} (blur σ {r.blur_sigma:.2f} px)")
     if args.lobes_only:
         lobes(args, pipelines, responses)
         return
@@ -200,7 +221,7 @@ def main() -> None:
                  cases=rows)
 
 
-def lobes(args, pipelines: dict[str, tuple[float, int, float, bool]],
+def lobes(args, pipelines: dict[str, Pipeline],
           responses: dict[str, CameraResponse] | None = None) -> None:
     """``--lobes-only``: the highlight fit's global (specular, roughness) of every photo beside the truth's means."""
     rows = []

@@ -1,5 +1,6 @@
 """Image operations shared by the methods: wide Gaussian blurs, local mean and deviation, hole filling
-(:func:`push_pull_fill`), and the guessed diffuse map of the per-photo GAN (EGSR 2020, paper eq. 4-7),
+(:func:`push_pull_fill`), undoing a JPEG's chroma subsampling (:func:`guided_chroma_upsampling`) and an unsharp mask
+(:func:`unsharpen`), and the guessed diffuse map of the per-photo GAN (EGSR 2020, paper eq. 4-7),
 which the heuristic method also builds on.
 
 The paper normalises the linear photo X by a strong local mean and standard deviation (after
@@ -19,6 +20,8 @@ guess without the border artefact.
 """
 
 from __future__ import annotations
+
+import math
 
 import torch
 import torch.nn.functional as F
@@ -224,3 +227,29 @@ def guided_chroma_upsampling(encoded: torch.Tensor, scheme: str = "4:2:0", radiu
     # the change only: the colour transform's round trip then adds nothing where the chroma is left as it was
     out = encoded + ycbcr_to_rgb(torch.cat([y, chroma], dim=1)) - ycbcr_to_rgb(ycc)
     return out.clamp(0.0, 1.0)
+
+
+#: Border reflected around an image before :func:`unsharpen`'s transform (pixels).
+UNSHARPEN_PAD = 32
+
+
+def unsharpen(encoded: torch.Tensor, amount: float) -> torch.Tensor:
+    """The inverse of an unsharp mask y = x + amount · (x − G₁ x) on encoded values ``(B, C, H, W)`` (G₁ a Gaussian
+    of σ 1 px; what a scanner's software (``methods.flatbed.scanners.finish``) or a phone's camera app applies):
+    in the Fourier domain its transfer 1 + amount · (1 − Ĝ₁) is at least 1, so the
+    division is stable and damps the noise added after it rather than amplifying it. The inverse's kernel is a
+    few pixels wide (for amounts up to 5, well inside :data:`UNSHARPEN_PAD`), so reflecting that many pixels at
+    the borders keeps the transform's wrap-around out, at the scan's own size. ``amount`` 0 returns ``encoded``."""
+    if amount < 0:
+        raise UserError(f"the sharpening amount must be non-negative, got {amount}")
+    if amount == 0:
+        return encoded
+    h, w = encoded.shape[-2:]
+    pad = min(UNSHARPEN_PAD, h - 1, w - 1)
+    big = F.pad(encoded, (pad, pad, pad, pad), mode="reflect")
+    hp, wp = big.shape[-2:]
+    fy = torch.fft.fftfreq(hp, device=encoded.device, dtype=encoded.dtype).view(-1, 1)
+    fx = torch.fft.rfftfreq(wp, device=encoded.device, dtype=encoded.dtype).view(1, -1)
+    blur = torch.exp(-2.0 * math.pi ** 2 * (fy * fy + fx * fx))
+    out = torch.fft.irfft2(torch.fft.rfft2(big) / (1.0 + amount * (1.0 - blur)), s=(hp, wp))
+    return out[..., pad:pad + h, pad:pad + w].clamp(0.0, 1.0)

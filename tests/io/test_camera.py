@@ -130,3 +130,25 @@ def test_read_photo_tensor_through_a_response(tmp_path):
     OpenEXR.File(header, {"RGB": np.full((8, 8, 3), 0.5, np.float32)}).write(str(tmp_path / "a.exr"))
     with pytest.raises(UserError, match="drop --camera"):
         read_photo_tensor(tmp_path / "a.exr", response=response)
+
+
+def test_a_response_reads_the_cameras_sharpening_and_decode_undoes_it():
+    """A camera that sharpens (an unsharp mask of amount 1, radius 1 px, on the encoded image, after its curve):
+    the grey scale's edges give the amount within 0.15, an unsharpened camera's within 0.05 of 0; a photo of the
+    same camera decodes, halos undone, to within a third of the error its curve alone leaves."""
+    from kornia.filters import gaussian_blur2d
+
+    def sharpened(linear: torch.Tensor, amount: float, seed: int) -> torch.Tensor:
+        x = (linear + 0.005 * torch.randn(linear.shape, generator=torch.Generator().manual_seed(seed))).clamp(0, 1)
+        encoded = linear_to_srgb(shoulder_curve(x, 1.0))
+        encoded = encoded + amount * (encoded - gaussian_blur2d(encoded, (7, 7), (1.0, 1.0), border_type="reflect"))
+        return (encoded.clamp(0, 1) * 255).round() / 255
+
+    assert fit_response(sharpened(_grey_scale(0.9), 0.0, 0)).sharpen < 0.05
+    response = fit_response(sharpened(_grey_scale(0.9), 1.0, 0))
+    assert abs(response.sharpen - 1.0) < 0.15
+    yy, xx = torch.meshgrid(torch.arange(64), torch.arange(64), indexing="ij")
+    texture = (0.2 + 0.5 * ((yy // 3 + xx // 5) % 2)).float().view(1, 1, 64, 64).expand(1, 3, 64, 64)
+    photo = sharpened(texture, 1.0, 1)
+    curve_only = float((response.linearise(photo) - texture).abs().mean())
+    assert float((response.decode(photo) - texture).abs().mean()) < curve_only / 3

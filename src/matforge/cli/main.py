@@ -547,15 +547,17 @@ def calibrate_camera(
                                                        "nominal 0.05, 0.15, ..., 1.95."),
     force: Force = False,
 ) -> None:
-    """A camera mode's tone curve from its photo of a grey scale, for `matforge capture --camera` (photograph the
-    grey scale with its white step bright but not white)."""
+    """A camera mode's tone curve and sharpening from its photo of a grey scale, for `matforge capture --camera`
+    (photograph the grey scale with its white step bright but not white)."""
     from matforge.io.camera import RESPONSE_FILE, SHORT_RANGE, load_response
     from matforge.pipeline import calibrate_camera_command
 
     calibrate_camera_command(photo_path, out, densities=_densities(densities), force=force)
     s = load_response(out / RESPONSE_FILE).summary()
     typer.echo(f"tone curve γ {s['gamma_mid']:.2f} in the mid-tones, {s['gamma_top']:.2f} at the top "
-               f"(a plain sRGB file: about 2.2 at both); measured up to {s['top_encoded']:.2f} of white")
+               f"(a plain sRGB file: about 2.2 at both); measured up to {s['top_encoded']:.2f} of white; "
+               f"sharpening {s['sharpen']:.2f} (radius 1 px; a JPEG's own ringing reads as about 0.2-0.3), "
+               f"blur σ {s['blur_sigma']:.2f} px (not undone)")
     if s["top_encoded"] < SHORT_RANGE:
         typer.echo(f"note: the lightest step reads {s['top_encoded']:.2f} of white; brighter pixels follow the "
                    "curve's end slope. Photograph the grey scale brighter (its white step just below white).")

@@ -14,6 +14,9 @@ the exposure), crop the photo to the steps, side by side along the width, and fi
   coordinates between the steps and extended beyond the end steps with the end three's slope. One curve for
   all channels: the grey scale's light is not the flash, so a white balance read from it would be the wrong one
   for the flash photos; their own white balance is kept.
+- **The sharpening.** Camera apps sharpen (an unsharp mask on the encoded image), and a photo's halos read as relief
+  and as texture in every map (``benchmarks/probe_camera_pipeline.py``). The amount is read off the steps' edges as
+  for a scanner (:func:`~matforge.io.grey_scale.fit_sharpening`, radius 1 px) and undone before the curve.
 - **The scale.** Light is known only up to the exposure, so :meth:`CameraResponse.linearise` scales the curve to
   take the file's white (1.0) to 1.0, as a colour curve does. Above the lightest unclipped step the curve is the
   extension only: the grey scale's white step should be photographed just below white.
@@ -24,6 +27,7 @@ off for the calibration and for the flash photos, or give RAW developed linearly
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -34,8 +38,9 @@ import torch
 
 from matforge.errors import UserError
 from matforge.io.atomic import atomic_write_bytes
-from matforge.io.grey_scale import (GREY_SCALE_DENSITIES, MIN_ENCODED, MIN_STEPS, interp_extended, log_log_curve,
-                                    read_steps)
+from matforge.imaging import unsharpen
+from matforge.io.grey_scale import (GREY_SCALE_DENSITIES, MIN_ENCODED, MIN_STEPS, fit_sharpening, interp_extended,
+                                    log_log_curve, read_steps)
 from matforge.materials.maps import srgb_to_linear
 
 #: What :func:`save_response` writes into its JSON, and :func:`load_response` asks of one.
@@ -48,11 +53,21 @@ SHORT_RANGE = 0.75
 
 @dataclass(frozen=True)
 class CameraResponse:
-    """A camera mode's tone curve: the grey scale's unclipped steps, darkest first, as the mean encoded value over
-    the channels (``encoded``, in (0, 1]) and the step's reflectance (``reflectance``); module docstring."""
+    """A camera mode's tone curve and sharpening (module docstring).
+
+    Attributes:
+        encoded: the grey scale's unclipped steps, darkest first, as the mean encoded value over the channels, in
+            (0, 1].
+        reflectance: the steps' reflectances, in the same order.
+        sharpen: the unsharp-mask amount (radius 1 px, in encoded values) the camera applied, which
+            :meth:`decode` undoes first.
+        blur_sigma: the optical blur (Gaussian σ, pixels) read with it; reported, not undone.
+    """
 
     encoded: tuple[float, ...]
     reflectance: tuple[float, ...]
+    sharpen: float = 0.0
+    blur_sigma: float = 0.0
 
     def __post_init__(self) -> None:
         if len(self.encoded) != len(self.reflectance) or len(self.encoded) < MIN_STEPS:
@@ -61,6 +76,10 @@ class CameraResponse:
         for c in (self.encoded, self.reflectance):
             if any(not math.isfinite(v) or v <= 0 or v > 1 for v in c) or any(b <= a for a, b in zip(c, c[1:])):
                 raise UserError("a camera response's steps must be in (0, 1] and rising from step to step")
+        if not (math.isfinite(self.sharpen) and 0 <= self.sharpen <= 5 and math.isfinite(self.blur_sigma)
+                and self.blur_sigma >= 0):
+            raise UserError(f"a camera response's sharpening must be in [0, 5] and its blur non-negative, got "
+                            f"{self.sharpen}, {self.blur_sigma}")
 
     def _curve(self, dtype: torch.dtype = torch.float64) -> tuple[torch.Tensor, torch.Tensor, float, float]:
         return log_log_curve(self.encoded, self.reflectance, dtype)
@@ -71,13 +90,19 @@ class CameraResponse:
         return float(interp_extended(torch.zeros(1, dtype=torch.float64), x, y, lo, hi))
 
     def linearise(self, photo: torch.Tensor) -> torch.Tensor:
-        """Linear light of a photo ``(B, 3, H, W)`` (encoded, in [0, 1]), 1.0 at the file's white; in [0, 1]."""
+        """Linear light of encoded values ``(B, 3, H, W)`` in [0, 1] through the curve alone (a photo's sharpening
+        undone first: :meth:`decode`), 1.0 at the file's white; in [0, 1]."""
         if photo.dim() != 4 or photo.shape[1] != 3:
             raise UserError(f"a photo to linearise must be (B, 3, H, W), got {tuple(photo.shape)}")
         dtype = photo.dtype if photo.is_floating_point() else torch.float32
         x, y, lo, hi = self._curve(dtype)
         log_v = photo.detach().to(dtype).clamp_min(MIN_ENCODED).log()
         return (interp_extended(log_v, x, y, lo, hi) - self._log_white()).exp().clamp(0.0, 1.0)
+
+    def decode(self, photo: torch.Tensor) -> torch.Tensor:
+        """Linear light of a photo ``(B, 3, H, W)`` as the camera saved it (encoded, in [0, 1]): its unsharp mask
+        undone (:func:`~matforge.imaging.unsharpen`), then :meth:`linearise`."""
+        return self.linearise(unsharpen(photo, self.sharpen))
 
     def encode(self, linear: torch.Tensor) -> torch.Tensor:
         """The inverse of :meth:`linearise`: encoded values of linear light (1.0 at the file's white)."""
@@ -92,17 +117,18 @@ class CameraResponse:
         x, y, _, hi = self._curve()
         a, b = int((y - math.log(0.1)).abs().argmin()), int((y - math.log(0.6)).abs().argmin())
         return {"gamma_mid": float((y[b] - y[a]) / (x[b] - x[a])) if b != a else float("nan"), "gamma_top": hi,
-                "top_encoded": self.encoded[-1]}
+                "top_encoded": self.encoded[-1], "sharpen": self.sharpen, "blur_sigma": self.blur_sigma}
 
     def to_dict(self) -> dict:
         return {"format": FORMAT, "encoded": list(self.encoded), "reflectance": list(self.reflectance),
-                "summary": self.summary()}
+                "sharpen": self.sharpen, "blur_sigma": self.blur_sigma, "summary": self.summary()}
 
     @classmethod
     def from_dict(cls, d: dict) -> CameraResponse:
         try:
             return cls(encoded=tuple(float(v) for v in d["encoded"]),
-                       reflectance=tuple(float(v) for v in d["reflectance"]))
+                       reflectance=tuple(float(v) for v in d["reflectance"]),
+                       sharpen=float(d.get("sharpen", 0.0)), blur_sigma=float(d.get("blur_sigma", 0.0)))
         except (KeyError, TypeError, ValueError) as e:
             raise UserError(f"not a camera response (from `matforge calibrate-camera`): {e}") from None
 
@@ -114,7 +140,9 @@ def fit_response(photo: torch.Tensor, densities: tuple[float, ...] | list[float]
     steps = read_steps(photo, densities, "photo")
     encoded, reflectance = steps.ascending()
     mean = tuple(sum(c[i] for c in encoded) / 3.0 for i in range(len(reflectance)))
-    return CameraResponse(encoded=mean, reflectance=reflectance)
+    curve = CameraResponse(encoded=mean, reflectance=reflectance)
+    sharpen, blur = fit_sharpening(curve, steps.profile, steps.edges)
+    return dataclasses.replace(curve, sharpen=sharpen, blur_sigma=blur)
 
 
 def save_response(response: CameraResponse, path: str | os.PathLike) -> Path:

@@ -8,16 +8,26 @@ one's central half over the middle rows, orders them lightest first and keeps th
 the order. A curve between the steps is interpolated linearly in log-log coordinates (a power law between each
 pair of steps, exact for a γ curve) and extended beyond the end steps with the slope of the end three
 (:func:`log_log_curve`, :func:`interp_extended`).
+
+**Sharpening.** Along the steps' row-averaged profile, an unsharp mask (radius 1 px, as :func:`~matforge.imaging.
+unsharpen` undoes it) adds a · (q − G₁ q) to the encoded profile q of the blurred steps. For each optical blur σ
+on a grid, q is the fitted curve applied to the steps blurred by σ, and the amount a that best explains the
+profile's detail is a least-squares ratio; the pair with the smallest residual is kept (:func:`fit_sharpening`).
+The steps' edges are located in the image itself, so that a hand-cropped strip need not be cut exactly at its
+first step.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import torch
+import torch.nn.functional as F
 
 from matforge.errors import UserError
+from matforge.imaging import UNSHARPEN_PAD, unsharpen
 
 #: Optical densities of the Kodak Q-13 / Q-14 grey scale's 20 steps, nominal: 0.05 to 1.95 in steps of 0.10.
 GREY_SCALE_DENSITIES = tuple(round(0.05 + 0.10 * k, 2) for k in range(20))
@@ -81,6 +91,15 @@ def log_log_curve(encoded: tuple[float, ...], reflectance: tuple[float, ...], dt
     return x.to(dtype), y.to(dtype), end_slope(x[:3], y[:3]), end_slope(x[-3:], y[-3:])
 
 
+class Curves(Protocol):
+    """Tone curves fitted to a grey scale's steps (a scanner's or a camera's calibration): encoded values of
+    ``(B, 3, H, W)`` to light and back."""
+
+    def linearise(self, encoded: torch.Tensor) -> torch.Tensor: ...
+
+    def encode(self, linear: torch.Tensor) -> torch.Tensor: ...
+
+
 @dataclass(frozen=True)
 class GreySteps:
     """A grey scale read from an image by :func:`read_steps`.
@@ -139,3 +158,101 @@ def read_steps(image: torch.Tensor, densities: tuple[float, ...] | list[float] =
                         f"{what} to the grey scale's steps, side by side along the width, and give their densities "
                         "(--densities) if they are not a Kodak Q-13 / Q-14's")
     return GreySteps(profile=profile, edges=edges, means=means, reflectance=rho, kept=tuple(kept))
+
+
+# ---------------------------------------------------------------------------------------------
+# the sharpening, read off the steps' edges
+# ---------------------------------------------------------------------------------------------
+#: The optical blurs (Gaussian σ, pixels) the sharpening fit tries.
+BLUR_GRID = tuple(round(0.02 * k, 2) for k in range(81))
+#: The unsharp mask's radius (Gaussian σ in pixels) of ``scanners.finish`` and ``imaging.unsharpen``.
+SHARPEN_SIGMA = 1.0
+#: Detail scale of the sharpening fit: both profiles are high-passed at this σ (pixels), so that slow light
+#: variations along the strip (a lamp's fall-off, the glass's glare) stay out of it.
+DETAIL_SIGMA = 4.0
+def _blur_1d(x: torch.Tensor, sigma: float) -> torch.Tensor:
+    """A Gaussian blur of σ pixels along the last axis of ``(C, W)``, reflected at the ends."""
+    if sigma <= 0:
+        return x
+    r = max(1, math.ceil(3.0 * sigma))
+    r = min(r, x.shape[-1] - 1)
+    t = torch.arange(-r, r + 1, dtype=x.dtype)
+    k = torch.exp(-0.5 * (t / sigma) ** 2)
+    k = (k / k.sum()).view(1, 1, -1)
+    return F.conv1d(F.pad(x.unsqueeze(1), (r, r), mode="reflect"), k).squeeze(1)
+
+
+def _located_edges(lin_profile: torch.Tensor, edges: torch.Tensor, levels: torch.Tensor) -> torch.Tensor:
+    """The steps' inner boundaries in the linear profile ``(W,)`` of steps at ``levels`` ``(K,)``, near the nominal
+    ``edges``: between the middles of two steps, the number of pixels' worth of the first step's level the
+    profile holds (its area above the second's level over the two levels' difference), which a symmetric blur
+    leaves unchanged; the outer two stay at the image's ends."""
+    out = edges.clone()
+    for k in range(1, len(edges) - 1):
+        a = math.floor(0.5 * float(edges[k - 1] + edges[k]))
+        b = math.ceil(0.5 * float(edges[k] + edges[k + 1]))
+        step = float(levels[k - 1] - levels[k])
+        if abs(step) < 1e-9:
+            continue
+        share = float(((lin_profile[a:b] - levels[k]) / step).sum())
+        out[k] = min(max(a + share, float(edges[k - 1])), float(edges[k + 1]))
+    return out
+
+
+def box_steps(levels: torch.Tensor, edges: torch.Tensor, width: int) -> torch.Tensor:
+    """Steps of ``levels`` ``(K,)`` between ``edges``, each pixel the area-weighted level it covers, ``(W,)``
+    (the outer steps run on to the image's ends)."""
+    x0 = torch.arange(width, dtype=torch.float64)
+    lo = torch.cat([edges[:1].clamp(max=0.0), edges[1:-1]])
+    hi = torch.cat([edges[1:-1], edges[-1:].clamp(min=float(width))])
+    # the share of pixel [x, x + 1) that each step covers
+    cover = (torch.minimum(x0[:, None] + 1, hi[None]) - torch.maximum(x0[:, None], lo[None])).clamp_min(0)
+    return (cover * levels[None]).sum(1)
+
+
+def _unsharpened_profile(profile: torch.Tensor, amount: float) -> torch.Tensor:
+    """A row-averaged profile ``(3, W)`` with an unsharp mask of ``amount`` undone (``imaging.unsharpen`` on
+    copies of the row, which is what it does to a scan whose rows are all alike)."""
+    rows = 2 * UNSHARPEN_PAD + 1
+    block = profile.view(1, 3, 1, -1).expand(1, 3, rows, -1).contiguous()
+    return unsharpen(block, amount)[0, :, UNSHARPEN_PAD]
+
+
+#: Rounds of the sharpening fit: each locates the steps' edges on the profile with the last round's amount
+#: undone (an unsharp mask in encoded values overshoots more on an edge's bright side than on its dark one once
+#: linearised, which moves the located edge), then fits again.
+SHARPENING_ROUNDS = 3
+
+
+def fit_sharpening(curves: Curves, profile: torch.Tensor, edges: torch.Tensor
+                    ) -> tuple[float, float]:
+    """The (amount, blur σ) of the module docstring's sharpening fit on the row-averaged profile ``(3, W)``
+    (:attr:`GreySteps.profile`), through ``curves`` fitted to the same steps."""
+    w = profile.shape[-1]
+    margin = max(3, math.ceil(3 * (max(BLUR_GRID) + SHARPEN_SIGMA)))
+    inner = slice(margin, w - margin)
+
+    def detail(x: torch.Tensor) -> torch.Tensor:
+        return (x - _blur_1d(x, DETAIL_SIGMA))[:, inner]
+
+    p = detail(profile)
+    # an overshoot that the file clipped says nothing of the amount: those pixels, and their neighbours, are left out
+    near_clip = (profile <= CLIP_LOW) | (profile >= CLIP_HIGH)
+    use = ~F.max_pool1d(near_clip.double().unsqueeze(1), 7, stride=1, padding=3).squeeze(1).bool()[:, inner]
+    best = (math.inf, 0.0, 0.0)
+    for _ in range(SHARPENING_ROUNDS):
+        plain = _unsharpened_profile(profile.float(), best[1]).double() if best[1] > 0 else profile
+        lin = curves.linearise(plain.view(1, 3, 1, w).float()).double().view(3, w)
+        levels = step_means(lin, edges)                    # (K, 3): what the scanner saw of each step
+        located = _located_edges(lin.mean(0), edges, levels.mean(1))
+        scene = torch.stack([box_steps(levels[:, c], located, w) for c in range(3)])
+        best = (math.inf, 0.0, 0.0)
+        for sigma in BLUR_GRID:
+            q = curves.encode(_blur_1d(scene, sigma).view(1, 3, 1, w)).view(3, w).double()
+            u, r = detail(q - _blur_1d(q, SHARPEN_SIGMA)) * use, (p - detail(q)) * use
+            amount = float((r * u).sum() / (u * u).sum().clamp_min(1e-12))
+            amount = min(max(amount, 0.0), 5.0)
+            residual = float(((r - amount * u) ** 2).sum())
+            if residual < best[0]:
+                best = (residual, amount, sigma)
+    return round(best[1], 3), best[2]

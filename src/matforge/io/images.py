@@ -373,7 +373,7 @@ def read_photo_tensor(path: str | os.PathLike, curve: str = "auto", *, min_side:
             raise UserError(f"{path} holds floating-point (linear) values: a camera response is for the 8- or "
                             "16-bit files a camera encodes; drop --camera")
         info["curve"], info["camera_response"] = "camera", response.to_dict()
-        return response.linearise(encoded), info
+        return response.decode(encoded), info
     if curve == "auto":
         curve = "srgb" if info["color_space"] == "srgb" else "linear"
     info["curve"] = curve

@@ -18,8 +18,9 @@ density (the Kodak Q-13 / Q-14 layout by default: :data:`GREY_SCALE_DENSITIES`):
   ``matforge scan --unsharpen`` undoes it) adds a · (q − G₁ q) to the encoded profile q of the blurred steps.
   For each optical blur σ on a grid, q is the fitted curve applied to the steps blurred by σ, and the amount a
   that best explains the profile's detail is a least-squares ratio; the pair with the smallest residual is
-  kept. The blur is reported, not undone (deblurring amplifies the noise), and the steps' edges are located in
-  the scan itself, so that a hand-cropped strip need not be cut exactly at its first step.
+  kept (``io.grey_scale.fit_sharpening``, shared with the camera's calibration). The blur is reported, not undone
+  (deblurring amplifies the noise), and the steps' edges are located in the scan itself, so that a hand-cropped
+  strip need not be cut exactly at its first step.
 
 :func:`calibrate` fits a :class:`ScannerCalibration` from the strip's scan (cropped to its steps, steps side by
 side along the image's width, either end first); :meth:`ScannerCalibration.linearise` maps a scan of the same
@@ -44,21 +45,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import torch
-import torch.nn.functional as F
 
 from matforge.errors import UserError
-from matforge.io.grey_scale import (CLIP_HIGH, CLIP_LOW, GREY_SCALE_DENSITIES, MIN_ENCODED, MIN_STEPS, interp_extended,
-                                    log_log_curve, read_steps, step_edges, step_means, step_reflectances)
+from matforge.io.grey_scale import (GREY_SCALE_DENSITIES, MIN_ENCODED, MIN_STEPS, box_steps, fit_sharpening,
+                                    interp_extended, log_log_curve, read_steps, step_edges, step_reflectances)
 from matforge.materials.maps import MaterialMaps, luminance
-from matforge.methods.flatbed.scanners import DIFFUSE_REFERENCE, UNSHARPEN_PAD, unsharpen
+from matforge.methods.flatbed.scanners import DIFFUSE_REFERENCE, unsharpen
 
-#: The optical blurs (Gaussian σ, pixels) the sharpening fit tries.
-BLUR_GRID = tuple(round(0.02 * k, 2) for k in range(81))
-#: The unsharp mask's radius (Gaussian σ in pixels) of ``scanners.finish`` and ``scanners.unsharpen``.
-SHARPEN_SIGMA = 1.0
-#: Detail scale of the sharpening fit: both profiles are high-passed at this σ (pixels), so that slow light
-#: variations along the strip (a lamp's fall-off, the glass's glare) stay out of it.
-DETAIL_SIGMA = 4.0
 #: The least luminance (through the curves) a back-lit scan of the empty bed may read: below it the back light is
 #: off, or the scan is of something on the glass.
 MIN_BACKLIT_WHITE = 0.1
@@ -66,24 +59,12 @@ def grey_scale_maps(height: int, width: int, densities: tuple[float, ...] = GREY
     """The grey scale as flat, opaque, matte thin-layer maps ``(1, ·, height, width)``: the steps side by side,
     lightest on the left, each pixel the area-weighted reflectance of the steps it covers."""
     rho = step_reflectances(densities)
-    row = _box_steps(rho, step_edges(width, len(rho)), width).float()
+    row = box_steps(rho, step_edges(width, len(rho)), width).float()
     diffuse = row.view(1, 1, 1, width).expand(1, 3, height, width).contiguous()
     ones = torch.ones(1, 1, height, width)
     normal = torch.cat([torch.zeros(1, 2, height, width), ones], dim=1)
     return MaterialMaps(diffuse=diffuse, specular=0.0 * ones, roughness=ones.clone(), normal=normal,
                         opacity=ones.clone(), transmittance=0.0 * ones)
-
-
-def _blur_1d(x: torch.Tensor, sigma: float) -> torch.Tensor:
-    """A Gaussian blur of σ pixels along the last axis of ``(C, W)``, reflected at the ends."""
-    if sigma <= 0:
-        return x
-    r = max(1, math.ceil(3.0 * sigma))
-    r = min(r, x.shape[-1] - 1)
-    t = torch.arange(-r, r + 1, dtype=x.dtype)
-    k = torch.exp(-0.5 * (t / sigma) ** 2)
-    k = (k / k.sum()).view(1, 1, -1)
-    return F.conv1d(F.pad(x.unsqueeze(1), (r, r), mode="reflect"), k).squeeze(1)
 
 
 @dataclass(frozen=True)
@@ -94,7 +75,7 @@ class ScannerCalibration:
     Attributes:
         encoded: per channel, the steps' mean encoded values, ascending, ``[[r...], [g...], [b...]]``.
         reflectance: the steps' reflectances in the same (ascending) order.
-        sharpen: the unsharp-mask amount (radius :data:`SHARPEN_SIGMA` px) the scanner's software applied.
+        sharpen: the unsharp-mask amount (radius 1 px) the scanner's software applied.
         blur_sigma: the optical blur (Gaussian σ, pixels) before the tone curve; reported, not undone.
         backlit_white: the luminance a back-lit scan of the empty bed reads through these curves
             (:func:`backlit_level`); None: not measured. With it, a back-lit scan bounds the opacity from below
@@ -211,34 +192,6 @@ def load_calibration(path: str | os.PathLike) -> ScannerCalibration:
     return ScannerCalibration.from_dict(d)
 
 
-def _located_edges(lin_profile: torch.Tensor, edges: torch.Tensor, levels: torch.Tensor) -> torch.Tensor:
-    """The steps' inner boundaries in the linear profile ``(W,)`` of steps at ``levels`` ``(K,)``, near the nominal
-    ``edges``: between the middles of two steps, the number of pixels' worth of the first step's level the
-    profile holds (its area above the second's level over the two levels' difference), which a symmetric blur
-    leaves unchanged; the outer two stay at the image's ends."""
-    out = edges.clone()
-    for k in range(1, len(edges) - 1):
-        a = math.floor(0.5 * float(edges[k - 1] + edges[k]))
-        b = math.ceil(0.5 * float(edges[k] + edges[k + 1]))
-        step = float(levels[k - 1] - levels[k])
-        if abs(step) < 1e-9:
-            continue
-        share = float(((lin_profile[a:b] - levels[k]) / step).sum())
-        out[k] = min(max(a + share, float(edges[k - 1])), float(edges[k + 1]))
-    return out
-
-
-def _box_steps(levels: torch.Tensor, edges: torch.Tensor, width: int) -> torch.Tensor:
-    """Steps of ``levels`` ``(K,)`` between ``edges``, each pixel the area-weighted level it covers, ``(W,)``
-    (the outer steps run on to the image's ends)."""
-    x0 = torch.arange(width, dtype=torch.float64)
-    lo = torch.cat([edges[:1].clamp(max=0.0), edges[1:-1]])
-    hi = torch.cat([edges[1:-1], edges[-1:].clamp(min=float(width))])
-    # the share of pixel [x, x + 1) that each step covers
-    cover = (torch.minimum(x0[:, None] + 1, hi[None]) - torch.maximum(x0[:, None], lo[None])).clamp_min(0)
-    return (cover * levels[None]).sum(1)
-
-
 def calibrate(scan: torch.Tensor, densities: tuple[float, ...] | list[float] = GREY_SCALE_DENSITIES
               ) -> ScannerCalibration:
     """A :class:`ScannerCalibration` from a scan ``(1, 3, H, W)`` (encoded, in [0, 1]) of a grey scale of
@@ -248,7 +201,7 @@ def calibrate(scan: torch.Tensor, densities: tuple[float, ...] | list[float] = G
     encoded, reflectance = steps.ascending()
     calibration = ScannerCalibration(encoded=encoded, reflectance=reflectance)
     profile, edges = steps.profile, steps.edges
-    sharpen, blur = _fit_sharpening(calibration, profile, edges)
+    sharpen, blur = fit_sharpening(calibration, profile, edges)
     return ScannerCalibration(calibration.encoded, calibration.reflectance, sharpen=sharpen, blur_sigma=blur)
 
 
@@ -262,53 +215,6 @@ def backlit_level(calibration: ScannerCalibration, empty: torch.Tensor) -> Scann
         raise UserError(f"the empty bed's back-lit scan reads {level:.3f} of white: scan the bed with the transparency "
                         "unit on and nothing on the glass, with the settings of your back-lit scans")
     return dataclasses.replace(calibration, backlit_white=level)
-
-
-def _unsharpened_profile(profile: torch.Tensor, amount: float) -> torch.Tensor:
-    """A row-averaged profile ``(3, W)`` with an unsharp mask of ``amount`` undone (``scanners.unsharpen`` on
-    copies of the row, which is what it does to a scan whose rows are all alike)."""
-    rows = 2 * UNSHARPEN_PAD + 1
-    block = profile.view(1, 3, 1, -1).expand(1, 3, rows, -1).contiguous()
-    return unsharpen(block, amount)[0, :, UNSHARPEN_PAD]
-
-
-#: Rounds of the sharpening fit: each locates the steps' edges on the profile with the last round's amount
-#: undone (an unsharp mask in encoded values overshoots more on an edge's bright side than on its dark one once
-#: linearised, which moves the located edge), then fits again.
-SHARPENING_ROUNDS = 3
-
-
-def _fit_sharpening(calibration: ScannerCalibration, profile: torch.Tensor, edges: torch.Tensor
-                    ) -> tuple[float, float]:
-    """The (amount, blur σ) of the module docstring's sharpening fit on the row-averaged profile ``(3, W)``."""
-    w = profile.shape[-1]
-    margin = max(3, math.ceil(3 * (max(BLUR_GRID) + SHARPEN_SIGMA)))
-    inner = slice(margin, w - margin)
-
-    def detail(x: torch.Tensor) -> torch.Tensor:
-        return (x - _blur_1d(x, DETAIL_SIGMA))[:, inner]
-
-    p = detail(profile)
-    # an overshoot that the file clipped says nothing of the amount: those pixels, and their neighbours, are left out
-    near_clip = (profile <= CLIP_LOW) | (profile >= CLIP_HIGH)
-    use = ~F.max_pool1d(near_clip.double().unsqueeze(1), 7, stride=1, padding=3).squeeze(1).bool()[:, inner]
-    best = (math.inf, 0.0, 0.0)
-    for _ in range(SHARPENING_ROUNDS):
-        plain = _unsharpened_profile(profile.float(), best[1]).double() if best[1] > 0 else profile
-        lin = calibration.linearise(plain.view(1, 3, 1, w).float()).double().view(3, w)
-        levels = step_means(lin, edges)                    # (K, 3): what the scanner saw of each step
-        located = _located_edges(lin.mean(0), edges, levels.mean(1))
-        scene = torch.stack([_box_steps(levels[:, c], located, w) for c in range(3)])
-        best = (math.inf, 0.0, 0.0)
-        for sigma in BLUR_GRID:
-            q = calibration.encode(_blur_1d(scene, sigma).view(1, 3, 1, w)).view(3, w).double()
-            u, r = detail(q - _blur_1d(q, SHARPEN_SIGMA)) * use, (p - detail(q)) * use
-            amount = float((r * u).sum() / (u * u).sum().clamp_min(1e-12))
-            amount = min(max(amount, 0.0), 5.0)
-            residual = float(((r - amount * u) ** 2).sum())
-            if residual < best[0]:
-                best = (residual, amount, sigma)
-    return round(best[1], 3), best[2]
 
 
 def curves_plot(calibration: ScannerCalibration, path: str | os.PathLike) -> Path:

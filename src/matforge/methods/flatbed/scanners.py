@@ -53,9 +53,9 @@ from dataclasses import dataclass
 
 import kornia
 import torch
-import torch.nn.functional as F
 
 from matforge.errors import UserError
+from matforge.imaging import UNSHARPEN_PAD, unsharpen  # noqa: F401  (the scanners' sharpening, undone)
 from matforge.materials.maps import MaterialMaps, linear_to_srgb
 from matforge.render.flash import SCANNER, RenderSettings
 from matforge.render.thin_layer import thin_layer_reflection, thin_layer_transmission
@@ -292,10 +292,6 @@ def random_scanner(gen: torch.Generator, name: str = "random") -> Scanner:
                    jpeg_quality=int(60 + 35 * r[16]) if r[17] < 0.5 else 0)
 
 
-#: Border reflected around a scan before :func:`unsharpen`'s transform (pixels).
-UNSHARPEN_PAD = 32
-
-
 def _blur(img: torch.Tensor, sigma: float) -> torch.Tensor:
     if sigma <= 0:
         return img
@@ -338,27 +334,6 @@ def _jpeg(img: torch.Tensor, quality: int) -> torch.Tensor:
         back = cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1].astype(np.float32) / 255.0
         out.append(torch.from_numpy(back.copy()).permute(2, 0, 1))
     return torch.stack(out).to(img)
-
-
-def unsharpen(encoded: torch.Tensor, amount: float) -> torch.Tensor:
-    """The inverse of :func:`finish`'s unsharp mask, y = x + amount · (x − G₁ x) on the encoded scan ``(B, C, H, W)``
-    (G₁ a Gaussian of σ 1 px): in the Fourier domain its transfer 1 + amount · (1 − Ĝ₁) is at least 1, so the
-    division is stable and damps the noise added after it rather than amplifying it. The inverse's kernel is a
-    few pixels wide (for amounts up to 5, well inside :data:`UNSHARPEN_PAD`), so reflecting that many pixels at
-    the borders keeps the transform's wrap-around out, at the scan's own size. ``amount`` 0 returns ``encoded``."""
-    if amount < 0:
-        raise UserError(f"the sharpening amount must be non-negative, got {amount}")
-    if amount == 0:
-        return encoded
-    h, w = encoded.shape[-2:]
-    pad = min(UNSHARPEN_PAD, h - 1, w - 1)
-    big = F.pad(encoded, (pad, pad, pad, pad), mode="reflect")
-    hp, wp = big.shape[-2:]
-    fy = torch.fft.fftfreq(hp, device=encoded.device, dtype=encoded.dtype).view(-1, 1)
-    fx = torch.fft.rfftfreq(wp, device=encoded.device, dtype=encoded.dtype).view(1, -1)
-    blur = torch.exp(-2.0 * math.pi ** 2 * (fy * fy + fx * fx))
-    out = torch.fft.irfft2(torch.fft.rfft2(big) / (1.0 + amount * (1.0 - blur)), s=(hp, wp))
-    return out[..., pad:pad + h, pad:pad + w].clamp(0.0, 1.0)
 
 
 #: Lowest frequency (cycles per pixel) of :func:`estimate_sharpening`'s fit: below it an annulus holds too few
