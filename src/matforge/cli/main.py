@@ -556,7 +556,7 @@ def calibrate_camera(
     s = load_response(out / RESPONSE_FILE).summary()
     typer.echo(f"tone curve γ {s['gamma_mid']:.2f} in the mid-tones, {s['gamma_top']:.2f} at the top "
                f"(a plain sRGB file: about 2.2 at both); measured up to {s['top_encoded']:.2f} of white; "
-               f"sharpening {s['sharpen']:.2f} (radius 1 px; a JPEG's own ringing reads as about 0.2-0.3), "
+               f"sharpening {s['sharpen']:.2f} (radius 1 px; a JPEG's own ringing can read as up to about 0.3), "
                f"blur σ {s['blur_sigma']:.2f} px (not undone)")
     if s["top_encoded"] < SHORT_RANGE:
         typer.echo(f"note: the lightest step reads {s['top_encoded']:.2f} of white; brighter pixels follow the "
