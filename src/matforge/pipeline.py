@@ -870,27 +870,29 @@ def export_command(maps_dir: Path, out: Path, *, formats: tuple[str, ...] = ("gl
 
 
 def example_command(out: Path, *, family: str = "leather", size: int = 1024, seed: int = 0, shoulder: float = 0.0,
-                    force: bool = False) -> Path:
+                    sharpen: float = 0.0, force: bool = False) -> Path:
     """``matforge example``: a procedural flash photo (``photo.png``), the same camera's photo of a grey scale
     (``grey_scale.png``, for ``matforge calibrate-camera``) and the material's ground-truth maps (``truth/``);
-    ``shoulder``: both photos through a phone's tone curve
-    (:func:`~matforge.simulation.photo.shoulder_curve`)."""
+    ``shoulder``, ``sharpen``: both photos through a phone's tone curve and sharpening
+    (:func:`~matforge.simulation.photo.shoulder_curve`, :func:`~matforge.simulation.photo.sharpened`)."""
     from matforge.export import export_all
     from matforge.materials.procedural import FAMILIES, generate
     from matforge.render.flash import PAPER
-    from matforge.simulation.photo import save_flash_photo, save_grey_scale_photo, shoulder_curve
+    from matforge.simulation.photo import save_flash_photo, save_grey_scale_photo, sharpened, shoulder_curve
 
     if family not in FAMILIES:
         raise UserError(f"unknown family {family!r}; use one of {', '.join(FAMILIES)}")
     if not 64 <= size <= 8192:
         raise UserError(f"--size must be between 64 and 8192, got {size}")
-    shoulder_curve(torch.zeros(1), shoulder)  # a wrong shoulder stops before anything is written
+    # wrong values stop before anything is written
+    shoulder_curve(torch.zeros(1), shoulder)
+    sharpened(torch.zeros(1, 1, 1, 1), sharpen)
     stage = outdir.begin(out, force)
     maps = generate(family, size, seed)
-    save_flash_photo(maps, stage / "photo.png", seed=seed, shoulder=shoulder)
-    save_grey_scale_photo(stage / "grey_scale.png", seed=seed, shoulder=shoulder)
+    save_flash_photo(maps, stage / "photo.png", seed=seed, shoulder=shoulder, sharpen=sharpen)
+    save_grey_scale_photo(stage / "grey_scale.png", seed=seed, shoulder=shoulder, sharpen=sharpen)
     export_all(maps, stage / "truth", formats=["png"], bits=16, normal_convention="opengl",
-               config={"family": family, "size": size, "seed": seed, "shoulder": shoulder},
+               config={"family": family, "size": size, "seed": seed, "shoulder": shoulder, "sharpen": sharpen},
                renderer_settings=PAPER.to_dict(),
                overwrite=True)
     return outdir.commit(stage, out)

@@ -163,15 +163,17 @@ def test_wrong_arguments(args, fragment, example, tmp_path):
 
 
 def test_calibrate_camera_then_capture_through_it(example, tmp_path):
-    """``example --shoulder`` writes a phone-like photo and the same camera's grey scale; ``calibrate-camera`` writes
-    the response and its plot and says its γ (steeper at the top: the shoulder); ``capture --camera`` linearises
+    """``example --shoulder --sharpen`` writes a phone-like photo and the same camera's grey scale;
+    ``calibrate-camera`` writes the response and its plot, says its γ (steeper at the top: the shoulder) and reads
+    the sharpening; ``capture --camera`` linearises
     through it (the manifest says so); with --curve as well, a missing response or a photo of no grey scale: one
     line."""
     phone = tmp_path / "phone"
-    assert invoke("example", "-o", phone, "--size", "128", "--shoulder", "1").exit_code == 0
+    assert invoke("example", "-o", phone, "--size", "128", "--shoulder", "1", "--sharpen", "1").exit_code == 0
     r = invoke("calibrate-camera", phone / "grey_scale.png", "-o", tmp_path / "cam")
     assert r.exit_code == 0, r.output
     assert "in the mid-tones" in r.output
+    assert 0.7 < json.loads((tmp_path / "cam" / "camera.json").read_text())["sharpen"] < 1.3
     assert (tmp_path / "cam" / "camera.json").is_file() and (tmp_path / "cam" / "curve.png").is_file()
     out = tmp_path / "out"
     r = invoke("capture", phone / "photo.png", "-o", out, "--method", "heuristic", "--scale", "1", "--formats",

@@ -402,13 +402,15 @@ def example(
     shoulder: float = typer.Option(0.0, help="Take both photos through a phone-like tone curve "
                                              "(1 + k) x / (1 + k x) of this k (0: none; 1 to 3 are phone-like), "
                                              "to try `matforge calibrate-camera` on."),
+    sharpen: float = typer.Option(0.0, help="And through a camera app's sharpening: an unsharp mask of this amount "
+                                            "(radius 1 px; 0: none; about 1 is phone-like)."),
     force: Force = False,
 ) -> None:
     """Write a procedural flash photo (photo.png), the same camera's photo of a grey scale (grey_scale.png, for
     `matforge calibrate-camera`) and the material's ground-truth maps (truth/)."""
     from matforge.pipeline import example_command
 
-    example_command(out, family=family, size=size, seed=seed, shoulder=shoulder, force=force)
+    example_command(out, family=family, size=size, seed=seed, shoulder=shoulder, sharpen=sharpen, force=force)
     typer.echo(f"wrote {out}/photo.png, {out}/grey_scale.png and the ground truth in {out}/truth")
 
 

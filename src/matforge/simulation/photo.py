@@ -125,8 +125,20 @@ def shoulder_curve(x: torch.Tensor, shoulder: float) -> torch.Tensor:
     return (1.0 + shoulder) * x / (1.0 + shoulder * x)
 
 
+def sharpened(encoded: torch.Tensor, amount: float) -> torch.Tensor:
+    """A camera app's unsharp mask on the encoded image, y = x + amount · (x − G₁ x) (G₁ a Gaussian of σ 1 px,
+    the mask :func:`~matforge.imaging.unsharpen` undoes); ``amount`` 0 returns ``encoded``."""
+    if not (math.isfinite(amount) and amount >= 0.0):
+        raise UserError(f"a sharpening amount must be >= 0, got {amount!r}")
+    if amount == 0.0:
+        return encoded
+    from kornia.filters import gaussian_blur2d
+
+    return encoded + amount * (encoded - gaussian_blur2d(encoded, (7, 7), (1.0, 1.0), border_type="reflect"))
+
+
 def flash_photo(maps: MaterialMaps, settings: RenderSettings = PAPER, *, noise_std: float = 0.01,
-                seed: int = 0, bits: int = 8, curve: str = "srgb", shoulder: float = 0.0,
+                seed: int = 0, bits: int = 8, curve: str = "srgb", shoulder: float = 0.0, sharpen: float = 0.0,
                 auto_expose: bool = True) -> tuple[np.ndarray, torch.Tensor]:
     """A simulated photo of ``maps`` (batch 1) under ``settings``.
 
@@ -136,6 +148,7 @@ def flash_photo(maps: MaterialMaps, settings: RenderSettings = PAPER, *, noise_s
         bits: 8 or 16 (the encoded photo's dtype is uint8 or uint16).
         curve: colour curve of the encoding, ``"srgb"``, ``"gamma2.2"`` or ``"linear"``.
         shoulder: a phone's tone curve before it (:func:`shoulder_curve`; 0: none).
+        sharpen: a camera app's unsharp mask after it (:func:`sharpened`; 0: none).
         auto_expose: expose with :func:`auto_exposure` (True) or use ``settings`` as given (False,
             e.g. to simulate a blown-out highlight).
 
@@ -154,7 +167,8 @@ def flash_photo(maps: MaterialMaps, settings: RenderSettings = PAPER, *, noise_s
     clean = clean.detach().float()
     gen = torch.Generator().manual_seed(int(seed))
     noisy = clean + noise_std * torch.randn(clean.shape, generator=gen)
-    return quantise(encode_photo(shoulder_curve(noisy.clamp(0.0, 1.0), shoulder), curve), bits), clean
+    encoded = sharpened(encode_photo(shoulder_curve(noisy.clamp(0.0, 1.0), shoulder), curve), sharpen)
+    return quantise(encoded, bits), clean
 
 
 def grey_scale_light(white: float = 0.9, height: int = 48, step_px: int = 32,
@@ -195,17 +209,18 @@ def render_novel(maps: MaterialMaps, settings: RenderSettings = PAPER,
     return {c.name: render_condition(maps, c, settings) for c in conditions}
 
 
-def save_flash_photo(maps: MaterialMaps, path, *, seed: int = 0, shoulder: float = 0.0):
+def save_flash_photo(maps: MaterialMaps, path, *, seed: int = 0, shoulder: float = 0.0, sharpen: float = 0.0):
     """Write an 8-bit sRGB flash photo of ``maps`` (the EGSR 2020 flash, auto-exposed, sensor noise, through a
-    phone's ``shoulder``: :func:`shoulder_curve`) to ``path``."""
+    phone's ``shoulder`` and ``sharpen``: :func:`shoulder_curve`, :func:`sharpened`) to ``path``."""
     from matforge.io.images import write_png
     from matforge.render.flash import PAPER
 
-    encoded, _ = flash_photo(maps, PAPER, seed=seed, shoulder=shoulder)
+    encoded, _ = flash_photo(maps, PAPER, seed=seed, shoulder=shoulder, sharpen=sharpen)
     return write_png(path, encoded.astype("float32") / 255.0, bits=8)
 
 
-def save_grey_scale_photo(path, *, seed: int = 0, shoulder: float = 0.0, noise_std: float = 0.01):
+def save_grey_scale_photo(path, *, seed: int = 0, shoulder: float = 0.0, sharpen: float = 0.0,
+                          noise_std: float = 0.01):
     """Write the same camera's 8-bit photo of a Kodak Q-13 grey scale in even light (:func:`grey_scale_light`), for
     ``matforge calibrate-camera``, to ``path``."""
     from matforge.io.images import write_png
@@ -213,5 +228,5 @@ def save_grey_scale_photo(path, *, seed: int = 0, shoulder: float = 0.0, noise_s
     light = grey_scale_light()
     gen = torch.Generator().manual_seed(int(seed) + 1)
     noisy = (light + noise_std * torch.randn(light.shape, generator=gen)).clamp(0.0, 1.0)
-    encoded = quantise(encode_photo(shoulder_curve(noisy, shoulder), "srgb"), 8)
+    encoded = quantise(sharpened(encode_photo(shoulder_curve(noisy, shoulder), "srgb"), sharpen), 8)
     return write_png(path, encoded.astype("float32") / 255.0, bits=8)
