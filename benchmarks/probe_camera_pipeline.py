@@ -38,7 +38,6 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 import torch
-from kornia.filters import gaussian_blur2d
 
 from matforge.eval.metrics import imprint_scores, imprint_vs_truth, rmse
 from matforge.io.camera import CameraResponse, fit_response
@@ -47,7 +46,8 @@ from matforge.imaging import guided_chroma_upsampling
 from matforge.materials.maps import decode_photo, encode_photo, linear_to_srgb
 from matforge.methods.heuristic import fit_highlight, heuristic_maps
 from matforge.methods.stationary import StationaryConfig, stationary_maps
-from matforge.simulation.photo import flash_photo, grey_scale_light, quantise, render_novel, shoulder_curve, to_linear
+from matforge.simulation.photo import (flash_photo, grey_scale_light, quantise, render_novel, sharpened, shoulder_curve,
+                                       to_linear)
 
 from _suite_args import suite_cases, suite_parser, suite_stem, write_record  # noqa: E402  (beside this script)
 
@@ -91,11 +91,8 @@ def phone_pipeline(linear: torch.Tensor, pipeline: Pipeline, seed: int) -> np.nd
     """An exposed linear image ``(1, 3, H, W)`` through a phone-like pipeline (noise, tone curve, sRGB, sharpening,
     8 bits, JPEG): the file's values, ``(H, W, 3)`` uint8."""
     noisy = (linear + NOISE_STD * torch.randn(linear.shape, generator=torch.Generator().manual_seed(seed))).clamp(0, 1)
-    encoded = encode_photo(shoulder_curve(noisy, pipeline.shoulder), "srgb")
-    if pipeline.sharpen:
-        blurred = gaussian_blur2d(encoded, (7, 7), (1.0, 1.0), border_type="reflect")
-        encoded = encoded + pipeline.sharpen * (encoded - blurred)
-    rgb = quantise(encoded.clamp(0.0, 1.0), 8)
+    encoded = sharpened(encode_photo(shoulder_curve(noisy, pipeline.shoulder), "srgb"), pipeline.sharpen)
+    rgb = quantise(encoded, 8)
     if pipeline.quality:
         sampling = cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444 if pipeline.full_chroma else cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420
         options = [cv2.IMWRITE_JPEG_QUALITY, pipeline.quality, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, sampling]
