@@ -129,9 +129,10 @@ def capture(
     discard_border: Optional[float] = typer.Option(None, help="Fraction of the photo's border to drop first "
                                                               "(default 0; the GAN's paper preset 0.37, as the paper)."),
     curve: str = typer.Option("auto", help="Photo encoding: auto, srgb, gamma2.2 (paper) or linear."),
-    camera: Optional[Path] = typer.Option(None, help="Your camera mode's tone curve from `matforge calibrate-camera` "
-                                                     "(its folder or camera.json), instead of --curve: a phone's "
-                                                     "curve lifts the mid-tones and flattens the highlight."),
+    camera: Optional[Path] = typer.Option(None, help="Your camera mode's tone curve and sharpening from `matforge "
+                                                     "calibrate-camera` (its folder or camera.json), undone instead "
+                                                     "of --curve: a phone's curve lifts the mid-tones and flattens "
+                                                     "the highlight, its sharpening adds halos."),
     chroma: str = typer.Option("auto", help="A JPEG's colour saved at half resolution (4:2:0, as phones save): "
                                             "guided (brought back to full resolution along the luma's edges), "
                                             "decoded (the decoder's interpolation) or auto (guided; decoded for "
@@ -318,8 +319,9 @@ def expand(
     out: OutDir = ...,
     scale: int = typer.Option(4, help="2, 4, 8 or 16."),
     curve: str = typer.Option("auto", help="Photo encoding: auto, srgb, gamma2.2 or linear."),
-    camera: Optional[Path] = typer.Option(None, help="Your camera mode's tone curve from `matforge calibrate-camera`, "
-                                                     "instead of --curve (as the model's capture was given it)."),
+    camera: Optional[Path] = typer.Option(None, help="Your camera mode's tone curve and sharpening from `matforge "
+                                                     "calibrate-camera`, undone instead of --curve (as the model's "
+                                                     "capture was given it)."),
     normal: Normal = "opengl",
     bits: Bits = 16,
     formats: str = typer.Option("png", help="Comma-separated: png, exr, tiff, jpeg, gltf, glb, usd."),
