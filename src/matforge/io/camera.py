@@ -3,7 +3,8 @@
 A phone's camera app does not save the light its sensor measured through the sRGB curve alone: it lifts the
 mid-tones and rolls the highlight off (a shoulder). Decoded as sRGB, such a photo's flash highlight is flatter and
 wider than the material made it, and every map reads it (``benchmarks/probe_camera_pipeline.py``: a shoulder
-t(x) = 2x / (1 + x) raises the default capture's novel-light error by 40% on the SuperTuxKart suite). A curve
+t(x) = 2x / (1 + x) and JPEG 90 raise the default capture's novel-light error by 40% on the SuperTuxKart suite,
+JPEG 90 alone by 9%). A curve
 that is the same for every photo of a camera mode can be measured once, as digitisation practice measures a
 scanner's: photograph a grey scale of known reflectances (a Kodak Q-13 / Q-14 by default) in even light with the
 mode of the flash photos (exposure locked or not: a fixed curve of the sensor's value reads the same whatever
