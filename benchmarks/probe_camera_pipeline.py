@@ -18,7 +18,8 @@ user's exposure leaves open anyway), beside the capture's base alone (iteration 
 after the suite's). With ``--calibrated`` each pipeline's photo is also linearised through the camera response that
 ``matforge calibrate-camera`` fits to the same pipeline's photo of a grey scale in even light (``NAME+cam``;
 records ``..._calibrated.json``). With ``--chroma`` each 4:2:0 JPEG's photo is also read with its chroma brought to full
-resolution by the luma-guided upsampling ``matforge capture`` applies to such files (``imaging.guided_chroma_upsampling``;
+resolution by the luma-guided upsampling ``matforge capture`` applies to such files
+(``imaging.guided_chroma_upsampling``;
 ``NAME+gc``; records ``..._chroma.json``). With ``--lobes-only`` it runs the heuristic's highlight fit
 alone (the default capture's starting lobe; seconds) and prints its global specular / roughness for each photo
 beside the truth's means (``probe_camera_pipeline_lobes_{suite}.json``).
@@ -94,7 +95,8 @@ def phone_pipeline(linear: torch.Tensor, pipeline: Pipeline, seed: int) -> np.nd
     encoded = sharpened(encode_photo(shoulder_curve(noisy, pipeline.shoulder), "srgb"), pipeline.sharpen)
     rgb = quantise(encoded, 8)
     if pipeline.quality:
-        sampling = cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444 if pipeline.full_chroma else cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420
+        full = pipeline.full_chroma
+        sampling = cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444 if full else cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420
         options = [cv2.IMWRITE_JPEG_QUALITY, pipeline.quality, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, sampling]
         _, buf = cv2.imencode(".jpg", np.ascontiguousarray(rgb[..., ::-1]), options)
         rgb = np.ascontiguousarray(cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1])
@@ -166,7 +168,8 @@ def main() -> None:
     ap.add_argument("--calibrated", action="store_true",
                     help="also each pipeline's photo linearised by its calibrate-camera response (module docstring)")
     ap.add_argument("--chroma", action="store_true",
-                    help="also each 4:2:0 JPEG's photo with its chroma restored by guided upsampling (module docstring)")
+                    help="also each 4:2:0 JPEG's photo with its chroma restored by guided upsampling "
+                         "(module docstring)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     try:

@@ -32,7 +32,8 @@ def _jpeg_420(rgb: np.ndarray, quality: int = 100) -> np.ndarray:
     """``rgb`` (H, W, 3) uint8 through a JPEG with 4:2:0 chroma, decoded."""
     import cv2
 
-    options = [cv2.IMWRITE_JPEG_QUALITY, quality, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420]
+    options = [cv2.IMWRITE_JPEG_QUALITY, quality,
+               cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420]
     buf = cv2.imencode(".jpg", np.ascontiguousarray(rgb[..., ::-1]), options)[1]
     return np.ascontiguousarray(cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1])
 

@@ -117,7 +117,8 @@ class ScannerCalibration:
         # in the scan's own precision: a large scan in float64 would take twice the memory for nothing
         dtype = scan.dtype if scan.is_floating_point() else torch.float32
         log_v = scan.detach().to(dtype).clamp_min(MIN_ENCODED).log()
-        out = [interp_extended(log_v[:, i], x, y, lo, hi).exp() for i, (x, y, lo, hi) in enumerate(self._log_curves(dtype))]
+        curves = enumerate(self._log_curves(dtype))
+        out = [interp_extended(log_v[:, i], x, y, lo, hi).exp() for i, (x, y, lo, hi) in curves]
         return torch.stack(out, dim=1).clamp(0.0, 1.0).to(scan.dtype)
 
     def opacity_floor(self, backlit: torch.Tensor) -> torch.Tensor | None:
