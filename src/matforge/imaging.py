@@ -236,9 +236,10 @@ UNSHARPEN_PAD = 32
 def unsharpen(encoded: torch.Tensor, amount: float) -> torch.Tensor:
     """The inverse of an unsharp mask y = x + amount · (x − G₁ x) on encoded values ``(B, C, H, W)`` (G₁ a
     Gaussian of σ 1 px; what a scanner's software (``methods.flatbed.scanners.finish``) or a phone's camera app
-    applies): in the Fourier domain its transfer 1 + amount · (1 − Ĝ₁) is at least 1, so the division is stable and damps the noise added after it rather than amplifying it. The inverse's kernel is a
-    few pixels wide (for amounts up to 5, well inside :data:`UNSHARPEN_PAD`), so reflecting that many pixels at
-    the borders keeps the transform's wrap-around out, at the scan's own size. ``amount`` 0 returns ``encoded``."""
+    applies): in the Fourier domain its transfer 1 + amount · (1 − Ĝ₁) is at least 1, so the division is stable and
+    damps the noise added after it rather than amplifying it. The inverse's kernel is a few pixels wide (for amounts
+    up to 5, well inside :data:`UNSHARPEN_PAD`), so reflecting that many pixels at the borders keeps the transform's
+    wrap-around out, at the image's own size. ``amount`` 0 returns ``encoded``."""
     if amount < 0:
         raise UserError(f"the sharpening amount must be non-negative, got {amount}")
     if amount == 0:
