@@ -40,6 +40,7 @@ import torch
 from matforge.errors import UserError
 from matforge.io.atomic import atomic_write_bytes
 from matforge.imaging import unsharpen
+from matforge.io.jsonfile import read_tagged_json
 from matforge.io.grey_scale import (GREY_SCALE_DENSITIES, MIN_ENCODED, MIN_STEPS, fit_sharpening, interp_extended,
                                     log_log_curve, read_steps)
 from matforge.materials.maps import srgb_to_linear
@@ -157,15 +158,9 @@ def load_response(path: str | os.PathLike) -> CameraResponse:
     path = Path(path)
     if path.is_dir():
         path = path / RESPONSE_FILE
-    if not path.is_file():
-        raise UserError(f"camera response {path} not found: make one with `matforge calibrate-camera GREY_SCALE_PHOTO "
-                        "-o camera/`")
-    try:
-        d = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-        d = None
-    if not isinstance(d, dict) or d.get("format") != FORMAT:
-        raise UserError(f"{path} is not a camera response (JSON from `matforge calibrate-camera`)")
+    d = read_tagged_json(path, FORMAT, missing=f"camera response {path} not found: make one with `matforge "
+                         "calibrate-camera GREY_SCALE_PHOTO -o camera/`",
+                         foreign=f"{path} is not a camera response (JSON from `matforge calibrate-camera`)")
     return CameraResponse.from_dict(d)
 
 

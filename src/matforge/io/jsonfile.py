@@ -57,3 +57,20 @@ def write_json(path: str | os.PathLike, data, *, indent: int = 2, nonfinite: str
     """Write ``data`` (converted by :func:`to_jsonable`) as strict JSON, atomically."""
     text = json.dumps(to_jsonable(data, Path(path).stem, nonfinite=nonfinite), indent=indent, allow_nan=False)
     return atomic_write_text(path, text + "\n", overwrite)
+
+
+def read_tagged_json(path: str | os.PathLike, fmt: str, *, missing: str, foreign: str) -> dict:
+    """The JSON object of ``path`` whose ``"format"`` is ``fmt`` (a calibration's, say); one-line errors: ``missing``
+    for no such file, ``foreign`` for a file that is not such an object (unreadable, not JSON, another format)."""
+    from matforge.errors import UserError
+
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(missing)
+    try:
+        d = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        d = None
+    if not isinstance(d, dict) or d.get("format") != fmt:
+        raise UserError(foreign)
+    return d

@@ -47,6 +47,7 @@ from pathlib import Path
 import torch
 
 from matforge.errors import UserError
+from matforge.io.jsonfile import read_tagged_json
 from matforge.io.grey_scale import (GREY_SCALE_DENSITIES, MIN_ENCODED, MIN_STEPS, box_steps, fit_sharpening,
                                     interp_extended, log_log_curve, read_steps, step_edges, step_reflectances)
 from matforge.materials.maps import MaterialMaps, luminance
@@ -180,16 +181,10 @@ def save_calibration(calibration: ScannerCalibration, path: str | os.PathLike) -
 
 def load_calibration(path: str | os.PathLike) -> ScannerCalibration:
     """A calibration written by :func:`save_calibration`; a one-line error for a missing or foreign file."""
-    path = Path(path)
-    if not path.is_file():
-        raise UserError(f"scanner calibration {path} not found: make one with `matforge calibrate-scanner "
-                        "GREY_SCALE_SCAN -o scanner.json`")
-    try:
-        d = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-        raise UserError(f"{path} is not a scanner calibration (JSON from `matforge calibrate-scanner`)") from None
-    if not isinstance(d, dict) or d.get("format") != "matforge-scanner-calibration/1":
-        raise UserError(f"{path} is not a scanner calibration (JSON from `matforge calibrate-scanner`)")
+    d = read_tagged_json(path, "matforge-scanner-calibration/1",
+                         missing=f"scanner calibration {path} not found: make one with `matforge calibrate-scanner "
+                         "GREY_SCALE_SCAN -o scanner.json`",
+                         foreign=f"{path} is not a scanner calibration (JSON from `matforge calibrate-scanner`)")
     return ScannerCalibration.from_dict(d)
 
 
