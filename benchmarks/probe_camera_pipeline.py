@@ -40,14 +40,13 @@ import cv2
 import numpy as np
 import torch
 
-from matforge.eval.metrics import imprint_scores, imprint_vs_truth, rmse
+from matforge.eval.metrics import imprint_scores, imprint_vs_truth, novel_light_rmse_after_gain
 from matforge.io.camera import CameraResponse, fit_response
-from matforge.eval.scans import least_squares_gain
 from matforge.imaging import guided_chroma_upsampling
-from matforge.materials.maps import decode_photo, encode_photo, linear_to_srgb
+from matforge.materials.maps import decode_photo, encode_photo
 from matforge.methods.heuristic import fit_highlight, heuristic_maps
 from matforge.methods.stationary import StationaryConfig, stationary_maps
-from matforge.simulation.photo import (flash_photo, grey_scale_light, quantise, render_novel, sharpened, shoulder_curve,
+from matforge.simulation.photo import (flash_photo, grey_scale_light, quantise, sharpened, shoulder_curve,
                                        to_linear)
 
 from _suite_args import suite_cases, suite_parser, suite_stem, write_record  # noqa: E402  (beside this script)
@@ -125,12 +124,7 @@ def _encoded(rgb: np.ndarray) -> torch.Tensor:
 def gain_aligned_rmse(maps, case) -> float:
     """Mean novel-light render RMSE (sRGB) of ``maps`` against the truth's after one least-squares gain (linear)
     on all of ``maps``' renders."""
-    with torch.no_grad():
-        pred, true = render_novel(maps, case.settings), render_novel(case.maps, case.settings)
-    p, t = torch.cat([pred[k].flatten() for k in pred]), torch.cat([true[k].flatten() for k in pred])
-    gain = least_squares_gain(p, t, torch.ones_like(t, dtype=torch.bool))
-    return sum(float(rmse(linear_to_srgb((gain * pred[k]).clamp(0, 1)), linear_to_srgb(true[k].clamp(0, 1))).mean())
-               for k in pred) / len(pred)
+    return novel_light_rmse_after_gain(maps, case.maps, case.settings)
 
 
 def photos_of(case, i: int, pipelines: dict[str, Pipeline], responses: dict[str, CameraResponse] | None = None,

@@ -27,6 +27,7 @@ from matforge.io import outdir
 from matforge.io.images import check_bits
 from matforge.io.jsonfile import to_jsonable, write_json
 from matforge.materials.maps import NORMAL_CONVENTIONS
+from matforge.render.flash import PAPER
 from matforge.threads import ThreadPolicy
 
 #: Where a GAN capture's training writes its curves (``OUT/model/``).
@@ -44,6 +45,8 @@ SCALES = (1, 2, 4, 8, 16)
 ENLARGE = ("auto", "upscale", "synthesis")
 #: Output sides a user may ask for (square maps).
 MIN_OUTPUT_SIZE, MAX_OUTPUT_SIZE = 64, 16384
+#: The field of view of a photo whose EXIF does not give it: the EGSR 2020 paper's camera.
+DEFAULT_FOV = PAPER.fov_deg
 
 #: The paper's photo preparation (EGSR 2020 Sec. 4.1), the defaults of ``--preset paper``.
 PAPER_DISCARD_BORDER = 0.37
@@ -64,7 +67,7 @@ class CaptureOptions:
     enlarge: str = "auto"
     output_size: int | None = None
     tileable: bool = False
-    fov_deg: float = 66.0
+    fov_deg: float | None = None
     working_size: int | None = None
     discard_border: float | None = None
     curve: str = "auto"
@@ -104,6 +107,22 @@ class CaptureOptions:
             return self.chroma
         return "decoded" if self.method == "gan" and self.preset == "paper" else "guided"
 
+    def photo_fov(self, photo: Path, width: int, height: int) -> tuple[float, str]:
+        """The camera's horizontal field of view over the photo as displayed (``width`` x ``height``), degrees, and
+        where it came from: as given (``--fov``); else, but for the GAN's paper preset (which assumes the paper's
+        camera), what the photo's EXIF says (:func:`matforge.io.images.exif_field_of_view`); else the EGSR 2020
+        paper's 66°."""
+        if self.fov_deg is not None:
+            return float(self.fov_deg), "--fov"
+        if self.method == "gan" and self.preset == "paper":
+            return DEFAULT_FOV, "the EGSR 2020 paper's camera (the GAN's paper preset)"
+        from matforge.io.images import exif_field_of_view
+
+        fov, source = exif_field_of_view(photo, width, height)
+        if fov is None or not 1.0 < fov < 179.0:
+            return DEFAULT_FOV, f"{source}: the EGSR 2020 paper's {DEFAULT_FOV:g}°"
+        return fov, source
+
     def validate(self) -> None:
         if self.method not in METHODS:
             raise UserError(f"unknown method {self.method!r}; use one of {', '.join(METHODS)}")
@@ -126,7 +145,7 @@ class CaptureOptions:
             raise UserError(f"--normal must be opengl or directx, got {self.normal_convention!r}")
         if self.discard_border is not None and not 0.0 <= self.discard_border < 0.9:
             raise UserError(f"--discard-border must be in [0, 0.9), got {self.discard_border}")
-        if not 1.0 < self.fov_deg < 179.0:
+        if self.fov_deg is not None and not 1.0 < self.fov_deg < 179.0:
             raise UserError(f"--fov must be between 1 and 179 degrees, got {self.fov_deg}")
         from matforge.export import check_request
 
@@ -207,7 +226,6 @@ def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
     """
     from matforge.io.images import read_photo_tensor
     from matforge.io.prepare import prepare_photo
-    from matforge.render.flash import PAPER
 
     opts.validate()
     t0 = time.perf_counter()
@@ -222,8 +240,10 @@ def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
         curve = config.photo_curve  # as the preset says (paper: x^2.2, fast: the exact sRGB curve)
     linear, info = read_photo_tensor(photo, curve=curve, min_side=64, response=response, chroma=opts.photo_chroma())
     discard_border, working_size = opts.photo_preparation()
+    fov_deg, fov_source = opts.photo_fov(photo, linear.shape[-1], linear.shape[-2])
+    info["fov"] = {"deg": fov_deg, "source": fov_source}
     prepared, prep_record = prepare_photo(linear, discard_border=discard_border, working_size=working_size,
-                                         allow_upscale=False, edge_highlight="centre", fov_deg=opts.fov_deg)
+                                         allow_upscale=False, edge_highlight="centre", fov_deg=fov_deg)
     if config is not None and opts.preset != "paper" and min(prepared.shape[-2:]) < config.min_photo_side:
         # a small photo trains on the largest candidate tile it holds twice (paper Sec. 3.1)
         fit = min(prepared.shape[-2:]) // 2 // 8 * 8
@@ -247,6 +267,10 @@ def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
             print(f"note: a camera photo ({info['exif_camera']}) decoded as sRGB; a phone's own tone curve makes the "
                   "material read less glossy: measure it once with `matforge calibrate-camera` and give --camera "
                   "(README, Taking a good photo)", file=sys.stderr)
+    if opts.progress and fov_source.startswith(("EXIF", "the photo is")):
+        import sys
+
+        print(f"note: field of view {fov_deg:.1f}° across the photo ({fov_source})", file=sys.stderr)
     if not prep_record.get("highlight_stands_out", True) and opts.progress:
         import sys
 
@@ -381,7 +405,6 @@ def finish_result(stage: Path, maps, settings=None, *, config: dict, photo=None,
     ``settings`` are the renderer the maps were made for (default: the EGSR 2020 flash, also for scans,
     whose viewer relights the reflection); maps larger than :data:`VIEWER_MAX_SIDE` are subsampled.
     """
-    from matforge.render.flash import PAPER
     from matforge.viewer.html import write_viewer
     from matforge.viewer.report import write_report
 
@@ -432,7 +455,8 @@ def gan_config(opts: CaptureOptions):
 
     if opts.preset not in PRESETS:
         raise UserError(f"unknown preset {opts.preset!r}; use one of {', '.join(PRESETS)}")
-    changes: dict = {"fov_deg": opts.fov_deg}
+    # the field of view is the prepared photo's, set once the photo is read (:func:`capture`)
+    changes: dict = {} if opts.fov_deg is None else {"fov_deg": opts.fov_deg}
     if opts.iterations is not None:
         if opts.iterations < 1:
             raise UserError(f"--iterations must be at least 1, got {opts.iterations}")
@@ -819,7 +843,7 @@ def render_command(maps_dir: Path, out: Path, *, light: str = "colocated", fov: 
     from matforge.io.images import write_exr, write_png
     from matforge.io.mapset import read_map_set
     from matforge.materials.maps import linear_to_srgb
-    from matforge.render.flash import PAPER, parse_vector, render as run_render
+    from matforge.render.flash import parse_vector, render as run_render
 
     out = Path(out)
     if out.exists() and not force:
@@ -877,7 +901,6 @@ def example_command(out: Path, *, family: str = "leather", size: int = 1024, see
     (:func:`~matforge.simulation.photo.shoulder_curve`, :func:`~matforge.simulation.photo.sharpened`)."""
     from matforge.export import export_all
     from matforge.materials.procedural import FAMILIES, generate
-    from matforge.render.flash import PAPER
     from matforge.simulation.photo import save_flash_photo, save_grey_scale_photo, sharpened, shoulder_curve
 
     if family not in FAMILIES:

@@ -155,6 +155,8 @@ def test_bad_photos_get_one_line(case, tmp_path):
     (["--threads", "0"], "--threads"),
     (["--displacement", "3", "--formats", "png,usd"], "(0, 1]"),
     (["--chroma", "sharp"], "--chroma"),
+    (["--fov", "wide"], "--fov"),
+    (["--fov", "200"], "--fov"),
 ])
 def test_wrong_arguments(args, fragment, example, tmp_path):
     """Wrong option values are refused with one line that names the option."""
@@ -206,6 +208,31 @@ def test_a_camera_photo_without_a_response_gets_a_hint(example, tmp_path):
     r = invoke("capture", tmp_path / "plain.jpg", "-o", tmp_path / "b", "--method", "heuristic", "--scale", "1",
                "--formats", "png")
     assert r.exit_code == 0 and "calibrate-camera" not in r.output, r.output
+
+
+def test_the_field_of_view_comes_from_the_exif_unless_given(example, tmp_path):
+    """``--fov auto`` (the default) reads a phone JPEG's 35 mm equivalent focal length (26 mm on a square frame:
+    60.9° across), says so, and renders the prepared photo with it (narrowed by the crop around the highlight);
+    ``--fov`` overrides it; a photo without EXIF, and the GAN's paper preset, take the paper's 66°."""
+    from matforge.pipeline import CaptureOptions
+
+    image = Image.open(example / "photo.png").convert("RGB")
+    exif = Image.Exif()
+    exif.get_ifd(0x8769).update({0xA405: 26, 0xA002: 3000, 0xA003: 3000})
+    image.save(tmp_path / "phone.jpg", quality=95, exif=exif)
+    args = ("--method", "heuristic", "--scale", "1", "--formats", "png")
+    r = invoke("capture", tmp_path / "phone.jpg", "-o", tmp_path / "a", *args)
+    assert r.exit_code == 0 and "field of view 60.9°" in r.output, r.output
+    config = json.loads((tmp_path / "a" / "manifest.json").read_text())["config"]
+    assert config["photo"]["fov"]["deg"] == pytest.approx(60.9, abs=0.05) and "EXIF" in config["photo"]["fov"]["source"]
+    assert config["prepare"]["fov_deg"] <= config["photo"]["fov"]["deg"]
+    r = invoke("capture", tmp_path / "phone.jpg", "-o", tmp_path / "b", "--fov", "40", *args)
+    assert r.exit_code == 0 and "field of view" not in r.output, r.output
+    assert json.loads((tmp_path / "b" / "manifest.json").read_text())["config"]["photo"]["fov"] == {
+        "deg": 40.0, "source": "--fov"}
+    r = invoke("capture", example / "photo.png", "-o", tmp_path / "c", *args)
+    assert json.loads((tmp_path / "c" / "manifest.json").read_text())["config"]["photo"]["fov"]["deg"] == 66.0
+    assert CaptureOptions(method="gan", preset="paper").photo_fov(tmp_path / "phone.jpg", 128, 128)[0] == 66.0
 
 
 def test_batch_with_a_corrupt_photo(example, tmp_path):

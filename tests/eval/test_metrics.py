@@ -313,3 +313,18 @@ def test_novel_light_rmse_and_the_cross_position_statistic():
     photo = render(flat, PAPER)
     assert cross_position_statistic(flat, photo, tile=32, pairs=20) < 1e-6
     assert cross_position_statistic(pred, photo, tile=32, pairs=20) > 0.01
+
+
+def test_the_novel_light_rmse_after_a_gain_ignores_the_exposure_only():
+    """Maps whose albedos are all halved render at half the light everywhere: after one gain they score as the truth
+    (0); another material does not."""
+    from matforge.eval.metrics import novel_light_rmse, novel_light_rmse_after_gain
+    from matforge.materials import procedural
+    from matforge.render.flash import PAPER
+
+    true = procedural.preset("denim", 64)
+    dim = dataclasses.replace(true, diffuse=0.5 * true.diffuse, specular=0.5 * true.specular)
+    assert novel_light_rmse(dim, PAPER, true, PAPER) > 0.05
+    assert novel_light_rmse_after_gain(dim, true, PAPER) < 1e-3   # Schlick's Fresnel is not quite linear in F0
+    other = procedural.preset("linen", 64)
+    assert novel_light_rmse_after_gain(other, true, PAPER) > 0.02

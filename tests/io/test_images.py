@@ -284,3 +284,41 @@ def test_a_jpegs_subsampled_chroma_is_restored_guided_by_the_luma(tmp_path):
     assert read_photo_tensor(tmp_path / "full.jpg")[1]["chroma"] == {"stored": "4:4:4", "restored": False}
     with pytest.raises(UserError, match="--chroma"):
         read_photo_tensor(tmp_path / "a.jpg", chroma="sharp")
+
+
+def _tagged_jpeg(path, size, **tags):
+    """A JPEG of ``size`` (w, h) whose EXIF sub-IFD holds ``tags`` ({tag id: value})."""
+    from PIL.TiffImagePlugin import IFDRational
+
+    exif = Image.Exif()
+    ifd = exif.get_ifd(0x8769)
+    for tag, value in tags.items():
+        ifd[int(tag, 16)] = IFDRational(value) if isinstance(value, float) else value
+    Image.new("RGB", size, (120, 60, 30)).save(path, exif=exif)
+    return path
+
+
+def test_the_field_of_view_is_read_from_the_exif(tmp_path):
+    """A phone's 35 mm equivalent (26 mm on a 4:3 frame: 67.3° across the long side, the short side's in portrait);
+    a camera's focal length on its sensor (35 mm on a 23.5 x 15.6 mm APS-C sensor: 37.1°, halved in tangent by a 2x
+    digital zoom); a photo cropped to another aspect, or without the tags, gives none."""
+    from matforge.io.images import exif_field_of_view
+
+    phone = _tagged_jpeg(tmp_path / "phone.jpg", (400, 300), **{"0xA405": 26, "0xA002": 4000, "0xA003": 3000})
+    fov, source = exif_field_of_view(phone, 400, 300)
+    assert fov == pytest.approx(67.30, abs=0.01) and "26 mm" in source
+    assert exif_field_of_view(phone, 300, 400)[0] == pytest.approx(53.06, abs=0.01)   # shown in portrait
+    fov, why = exif_field_of_view(phone, 400, 400)
+    assert fov is None and "cropped" in why
+    per_inch = {"0xA20E": 6000 / (23.5 / 25.4), "0xA20F": 4000 / (15.6 / 25.4), "0xA210": 2}
+    camera = _tagged_jpeg(tmp_path / "camera.jpg", (600, 400), **{"0x920A": 35.0, "0xA002": 6000, "0xA003": 4000},
+                          **per_inch)
+    assert exif_field_of_view(camera, 600, 400)[0] == pytest.approx(37.1, abs=0.1)
+    zoomed = _tagged_jpeg(tmp_path / "zoomed.jpg", (600, 400), **{"0x920A": 35.0, "0xA002": 6000, "0xA003": 4000,
+                                                                   "0xA404": 2.0}, **per_inch)
+    fov = exif_field_of_view(zoomed, 600, 400)[0]
+    assert np.tan(np.radians(fov) / 2) == pytest.approx(np.tan(np.radians(37.1) / 2) / 2, rel=0.01)
+    Image.new("RGB", (64, 48)).save(tmp_path / "plain.jpg")
+    assert exif_field_of_view(tmp_path / "plain.jpg", 64, 48)[0] is None
+    write_png(tmp_path / "p.png", _rand(), 8)
+    assert exif_field_of_view(tmp_path / "p.png", 20, 12)[0] is None

@@ -84,6 +84,16 @@ def _formats(text: str) -> tuple[str, ...]:
     return tuple(f.strip().lower() for f in text.split(",") if f.strip())
 
 
+def _fov(text: str) -> float | None:
+    """``--fov``: ``auto`` (None: the photo's EXIF, else the paper's camera) or degrees."""
+    if text.strip().lower() == "auto":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise UserError(f"--fov takes degrees (e.g. 66) or auto, got {text!r}") from None
+
+
 def _capture_formats(text: str | None) -> tuple[str, ...]:
     """``--formats`` as given, or the defaults (USD only when usd-core is installed, said once)."""
     from matforge.pipeline import default_formats
@@ -123,7 +133,9 @@ def capture(
                                               "(e.g. 1024, 2048, 4096; default: the enlarged photo's short side, "
                                               "or, with --enlarge synthesis, the power of two nearest to it)."),
     tileable: bool = typer.Option(False, help="Make every map wrap without a seam (the same seam for all maps)."),
-    fov: float = typer.Option(66.0, help="Horizontal field of view of the camera, degrees (paper: 66)."),
+    fov: str = typer.Option("auto", help="Horizontal field of view of the camera across the photo, degrees, or auto "
+                                         "(from the photo's EXIF focal length; else, and for the GAN's paper "
+                                         "preset, the EGSR 2020 paper's 66)."),
     size: Optional[int] = typer.Option(None, help="Working size: the prepared photo's long side in pixels, at most "
                                                   "(default 1024; the GAN's paper preset 1632, as the paper)."),
     discard_border: Optional[float] = typer.Option(None, help="Fraction of the photo's border to drop first "
@@ -173,7 +185,7 @@ def capture(
     from matforge.pipeline import CaptureOptions, capture as run_capture
 
     opts = CaptureOptions(method=method, preset=preset, scale=scale, enlarge=enlarge, output_size=output_size,
-                          tileable=tileable, fov_deg=fov, working_size=size,
+                          tileable=tileable, fov_deg=_fov(fov), working_size=size,
                           discard_border=discard_border, curve=curve, camera=camera, chroma=chroma,
                           normal_convention=normal, bits=bits, formats=_capture_formats(formats), name=name,
                           presets=_formats(preset_export or ""),

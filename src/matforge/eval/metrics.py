@@ -111,6 +111,36 @@ def novel_light_rmse(pred: MaterialMaps, pred_settings: RenderSettings, true: Ma
     return sum(errors) / len(errors)
 
 
+def least_squares_gain(pred: torch.Tensor, true: torch.Tensor, mask: torch.Tensor) -> float:
+    """The gain g minimising Σ (g · pred − true)² over ``mask`` (1 where the mask is empty)."""
+    m = mask.expand_as(true)
+    p, t = pred[m], true[m]
+    if p.numel() == 0:
+        return 1.0
+    return float((p * t).sum() / (p * p).sum().clamp_min(1e-12))
+
+
+def gain_aligned_rmse(pred: torch.Tensor, true: torch.Tensor, mask: torch.Tensor) -> float:
+    """RMSE of ``g · pred`` against ``true`` over ``mask``, g the least-squares gain."""
+    m = mask.expand_as(true)
+    if not bool(m.any()):
+        return math.nan
+    g = least_squares_gain(pred, true, mask)
+    return float(((g * pred[m] - true[m]) ** 2).mean().sqrt())
+
+
+def novel_light_rmse_after_gain(pred: MaterialMaps, true: MaterialMaps, settings: RenderSettings) -> float:
+    """:func:`novel_light_rmse` of ``pred`` against ``true`` (both under ``settings``) after one least-squares gain
+    (linear) on all of ``pred``'s renders: for photos whose exposure the capture cannot know (a phone's, a photo
+    under another camera than the suite's), which a user's exposure leaves open anyway."""
+    with torch.no_grad():
+        rp, rt = render_novel(pred, settings), render_novel(true, settings)
+    p, t = torch.cat([rp[k].flatten() for k in rp]), torch.cat([rt[k].flatten() for k in rp])
+    g = least_squares_gain(p, t, torch.ones_like(t, dtype=torch.bool))
+    errors = [float(rmse(linear_to_srgb((g * rp[k]).clamp(0, 1)), linear_to_srgb(rt[k].clamp(0, 1))).mean()) for k in rp]
+    return sum(errors) / len(errors)
+
+
 def _mean_std(srgb: torch.Tensor) -> torch.Tensor:
     """Per-channel mean and standard deviation of ``(B, 3, H, W)``, ``(B, 6)``."""
     return torch.cat([srgb.mean((-2, -1)), srgb.std((-2, -1))], 1)

@@ -67,7 +67,7 @@ import kornia
 import torch
 
 from matforge.errors import UserError
-from matforge.eval.metrics import angular_error_deg
+from matforge.eval.metrics import angular_error_deg, gain_aligned_rmse, least_squares_gain  # noqa: F401  (re-exported)
 from matforge.materials.maps import MaterialMaps, height_to_normal, luminance, normalize, srgb_to_linear
 from matforge.methods.flatbed.calibration import ScannerCalibration, backlit_level, calibrate, grey_scale_maps
 from matforge.methods.flatbed.families import ALL_FAMILIES, generate_material
@@ -308,22 +308,6 @@ def constant_maps(scan: torch.Tensor, truth: MaterialMaps | list[MaterialMaps]) 
 # ---------------------------------------------------------------------------------------------
 # measures
 # ---------------------------------------------------------------------------------------------
-def least_squares_gain(pred: torch.Tensor, true: torch.Tensor, mask: torch.Tensor) -> float:
-    """The gain g minimising Σ (g · pred − true)² over ``mask`` (1 where the mask is empty)."""
-    m = mask.expand_as(true)
-    p, t = pred[m], true[m]
-    if p.numel() == 0:
-        return 1.0
-    return float((p * t).sum() / (p * p).sum().clamp_min(1e-12))
-
-
-def gain_aligned_rmse(pred: torch.Tensor, true: torch.Tensor, mask: torch.Tensor) -> float:
-    """RMSE of ``g · pred`` against ``true`` over ``mask``, g the least-squares gain."""
-    m = mask.expand_as(true)
-    if not bool(m.any()):
-        return math.nan
-    g = least_squares_gain(pred, true, mask)
-    return float(((g * pred[m] - true[m]) ** 2).mean().sqrt())
 
 
 def scan_errors(pred: MaterialMaps, truth: MaterialMaps) -> dict[str, float]:

@@ -21,6 +21,7 @@ because Pillow reduces 16-bit RGB to 8 bits.
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import warnings
 from pathlib import Path
@@ -301,6 +302,63 @@ def exif_camera(path: str | os.PathLike) -> str | None:
     except Exception:  # noqa: BLE001  any decoder failure means no hint, never a failed capture
         return None
     return name or None
+
+
+#: The EXIF sub-IFD and its tags that give the field of view: the 35 mm equivalent focal length; the physical focal
+#: length with the focal plane's resolution (pixels per unit, unit 2 = inch, 3 = cm, 4 = mm) and the image's size
+#: when shot; the digital zoom.
+_EXIF_IFD = 0x8769
+_FOCAL_35MM, _FOCAL_LENGTH, _DIGITAL_ZOOM = 0xA405, 0x920A, 0xA404
+_PIXEL_X, _PIXEL_Y = 0xA002, 0xA003
+_PLANE_X, _PLANE_Y, _PLANE_UNIT = 0xA20E, 0xA20F, 0xA210
+_PLANE_UNIT_MM = {2: 25.4, 3: 10.0, 4: 1.0}
+#: The diagonal of a 36 x 24 mm frame, which a 35 mm equivalent focal length refers to (CIPA DC-008).
+FULL_FRAME_DIAGONAL_MM = math.hypot(36.0, 24.0)
+
+
+def exif_field_of_view(path: str | os.PathLike, width: int, height: int) -> tuple[float | None, str]:
+    """The horizontal field of view, in degrees across ``width``, of a photo whose EXIF says how it was taken, and
+    where it came from; ``(None, why not)`` when its EXIF does not say, or no longer holds for the image.
+
+    ``width`` and ``height`` are the image's as displayed (after its orientation), so a portrait photo's field of
+    view is its short side's. Read from the 35 mm equivalent focal length (phones write it): the lens sees the
+    diagonal of a 36 x 24 mm frame at that focal length, and the image's diagonal is that frame's. Else from the
+    physical focal length and the sensor's size (the focal plane's resolution over the image as shot, as cameras
+    write it), narrowed by the digital zoom. An image whose aspect is not the one it was shot at (the EXIF's pixel
+    size) was cropped afterwards: its field of view is unknown.
+    """
+    try:
+        with Image.open(path) as img:
+            exif = img.getexif().get_ifd(_EXIF_IFD)
+    except Exception:  # noqa: BLE001  it was read as an image already: no EXIF means the default camera
+        return None, "no EXIF"
+
+    def number(tag: int) -> float | None:
+        try:
+            v = float(exif[tag])
+        except (KeyError, TypeError, ValueError, ZeroDivisionError):
+            return None
+        return v if math.isfinite(v) and v > 0 else None
+
+    shot_x, shot_y = number(_PIXEL_X), number(_PIXEL_Y)
+    if shot_x and shot_y:
+        aspect, shot = max(width, height) / min(width, height), max(shot_x, shot_y) / min(shot_x, shot_y)
+        if abs(aspect / shot - 1.0) > 0.01:
+            return None, (f"the photo is {width}x{height} px, but its EXIF says it was shot at {shot_x:.0f}x"
+                          f"{shot_y:.0f} px: cropped since, so its EXIF focal length no longer gives its field of view")
+    across = width / math.hypot(width, height)   # the width's share of the diagonal
+    f35 = number(_FOCAL_35MM)
+    if f35:
+        fov = math.degrees(2.0 * math.atan(FULL_FRAME_DIAGONAL_MM * across / (2.0 * f35)))
+        return fov, f"EXIF: {f35:g} mm (35 mm equivalent)"
+    focal, plane_x, plane_y = number(_FOCAL_LENGTH), number(_PLANE_X), number(_PLANE_Y)
+    unit = _PLANE_UNIT_MM.get(int(number(_PLANE_UNIT) or 2))
+    if focal and plane_x and plane_y and shot_x and shot_y and unit:
+        diagonal = math.hypot(shot_x / plane_x, shot_y / plane_y) * unit   # the sensor's, mm
+        zoom = max(number(_DIGITAL_ZOOM) or 1.0, 1.0)
+        fov = math.degrees(2.0 * math.atan(diagonal * across / (2.0 * focal * zoom)))
+        return fov, f"EXIF: {focal:g} mm on a {diagonal:.1f} mm sensor diagonal" + (f", zoom {zoom:g}" if zoom > 1 else "")
+    return None, "no focal length in its EXIF"
 
 
 #: Pillow's JPEG sampling codes (``JpegImagePlugin.get_sampling``) as chroma subsampling schemes.

@@ -1,0 +1,98 @@
+"""Probe: what does a wrong camera model cost the default capture (the field of view, the flash's falloff)?
+
+The capture places the flash and the camera by the field of view (``--fov``; 66°, the EGSR 2020 paper's camera, when
+the photo's EXIF does not say): it fixes the direction toward the flash at every pixel, so the shading and the
+highlight's shape the fit expects. A phone's main camera is near that (a 26 mm equivalent: about 67° across the long
+side of a 4:3 frame), but its other lenses and digital zoom are not (2x: about 37°; ultra-wide: about 100°). And the
+paper's flash has no falloff (its code's light: the irradiance is the cosine alone), while a real flash is a small
+source whose light falls with the square of the distance, and an LED's beam with the angle from its axis.
+
+For every case of a suite this renders the same material as a photo taken with each camera of ``--fovs`` x
+``--falloffs`` (the suite's flash otherwise, auto-exposed, the suite's 8-bit sRGB and noise; falloff ``none``,
+``inverse_square`` or ``cone``, :class:`matforge.render.flash.RenderSettings`), and captures it twice with the default
+capture: told that camera, and assuming the default one (66°, no falloff). Prints the novel-light render RMSE (sRGB,
+the bench's conditions under the true camera) after one least-squares gain on the result's renders
+(``eval.metrics.novel_light_rmse_after_gain``), for both, for the capture's base alone (iteration 0) told and
+assuming, and for the heuristic told; writes ``benchmarks/results/probe_camera_model_{suite}.json`` (other
+``--falloffs`` than ``none`` are named after the suite).
+
+    .venv/bin/python benchmarks/probe_camera_model.py --suite supertuxkart              # ~12 min, 1 thread
+    .venv/bin/python benchmarks/probe_camera_model.py --suite procedural --seed 0 --fovs 66 --falloffs inverse_square
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from matforge.eval.metrics import novel_light_rmse_after_gain
+from matforge.methods.heuristic import heuristic_maps
+from matforge.methods.stationary import StationaryConfig, stationary_maps
+from matforge.render.flash import PAPER
+from matforge.simulation.photo import auto_exposure, flash_photo, to_linear
+
+from _suite_args import suite_cases, suite_parser, suite_stem, write_record  # beside this script
+
+HERE = Path(__file__).resolve().parent
+NOISE_STD = 0.01
+FALLOFFS = ("none", "inverse_square", "cone")
+
+
+def camera_name(fov: float, falloff: str) -> str:
+    return f"{fov:g}°" + ("" if falloff == "none" else f" {falloff}")
+
+
+def main() -> None:
+    ap = suite_parser(__doc__)
+    ap.add_argument("--fovs", default="40,90", help="comma-separated true fields of view of the photos, degrees")
+    ap.add_argument("--falloffs", default="none", help=f"comma-separated true falloffs: {', '.join(FALLOFFS)}")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    try:
+        fovs = [float(f) for f in args.fovs.split(",")]
+    except ValueError:
+        ap.error(f"--fovs takes comma-separated degrees, got {args.fovs!r}")
+    falloffs = args.falloffs.split(",")
+    if not all(1.0 < f < 179.0 for f in fovs):
+        ap.error("--fovs must be between 1 and 179 degrees")
+    if not set(falloffs) <= set(FALLOFFS):
+        ap.error(f"--falloffs takes {', '.join(FALLOFFS)}, got {args.falloffs!r}")
+    base = StationaryConfig(iterations=0)
+    rows = []
+    for i, case in enumerate(suite_cases(args)):
+        row = {"case": case.name, "cameras": {}}
+        for fov in fovs:
+            for falloff in falloffs:
+                true = auto_exposure(case.maps, case.settings.replace(fov_deg=fov, falloff=falloff, exposure=0.0))
+                assumed = true.replace(fov_deg=PAPER.fov_deg, falloff=PAPER.falloff)
+                encoded, _ = flash_photo(case.maps, true, noise_std=NOISE_STD, seed=i, auto_expose=False)
+                photo = to_linear(encoded, "srgb")
+
+                def score(maps, truth=case.maps, settings=true):
+                    return novel_light_rmse_after_gain(maps, truth, settings)
+
+                row["cameras"][camera_name(fov, falloff)] = {
+                    "told": score(stationary_maps(photo, settings=true)),
+                    "assumed": score(stationary_maps(photo, settings=assumed)),
+                    "base_told": score(stationary_maps(photo, settings=true, config=base)),
+                    "base_assumed": score(stationary_maps(photo, settings=assumed, config=base)),
+                    "heuristic_told": score(heuristic_maps(photo, settings=true))}
+        rows.append(row)
+        print(f"{case.name:18s} " + " | ".join(
+            f"{c}: told {r['told']:.4f} assumed {r['assumed']:.4f} base {r['base_told']:.4f} / {r['base_assumed']:.4f} "
+            f"heur {r['heuristic_told']:.4f}" for c, r in row["cameras"].items()), flush=True)
+    summary = {}
+    for c in rows[0]["cameras"]:
+        summary[c] = {k: sum(r["cameras"][c][k] for r in rows) / len(rows) for k in rows[0]["cameras"][c]}
+        summary[c]["assumed_worse_on"] = sum(r["cameras"][c]["assumed"] > r["cameras"][c]["told"] for r in rows)
+        print(f"  {c}: told {summary[c]['told']:.4f}, assumed {summary[c]['assumed']:.4f} "
+              f"(worse on {summary[c]['assumed_worse_on']}/{len(rows)}), base {summary[c]['base_told']:.4f} / "
+              f"{summary[c]['base_assumed']:.4f}, heuristic told {summary[c]['heuristic_told']:.4f}")
+    tag = "" if args.falloffs == "none" else "_" + args.falloffs.replace(",", "+")
+    write_record(HERE / "results" / f"probe_camera_model_{suite_stem(args)}{tag}.json", "probe_camera_model.py", args,
+                 summary=summary, cases=rows)
+
+
+if __name__ == "__main__":
+    main()
