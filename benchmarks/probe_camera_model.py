@@ -10,7 +10,9 @@ source whose light falls with the square of the distance, and an LED's beam with
 For every case of a suite this renders the same material as a photo taken with each camera of ``--fovs`` x
 ``--falloffs`` (the suite's flash otherwise, auto-exposed, the suite's 8-bit sRGB and noise; falloff ``none``,
 ``inverse_square`` or ``cone``, :class:`matforge.render.flash.RenderSettings`), and captures it twice with the default
-capture: told that camera, and assuming the default one (66°, no falloff). Prints the novel-light render RMSE (sRGB,
+capture: told that camera, assuming the paper's (66°, no falloff), and as ``matforge capture`` does by default, the
+field of view told (a photo's EXIF gives it) and the falloff fitted (``methods.heuristic.fit_falloff``; the cone
+exponent it finds is printed, the truth's: −2 none, 0 inverse square, 4 cone). Prints the novel-light render RMSE (sRGB,
 the bench's conditions under the true camera) after one least-squares gain on the result's renders
 (``eval.metrics.novel_light_rmse_after_gain``), for both, for the capture's base alone (iteration 0) told and
 assuming, and for the heuristic told; writes ``benchmarks/results/probe_camera_model_{suite}.json`` (other
@@ -27,7 +29,7 @@ from pathlib import Path
 import torch
 
 from matforge.eval.metrics import novel_light_rmse_after_gain
-from matforge.methods.heuristic import heuristic_maps
+from matforge.methods.heuristic import fit_falloff, heuristic_maps
 from matforge.methods.stationary import StationaryConfig, stationary_maps
 from matforge.render.flash import PAPER
 from matforge.simulation.photo import auto_exposure, flash_photo, to_linear
@@ -72,22 +74,27 @@ def main() -> None:
                 def score(maps, truth=case.maps, settings=true):
                     return novel_light_rmse_after_gain(maps, truth, settings)
 
+                # what ``matforge capture`` does: the field of view told (from the EXIF), the falloff fitted
+                auto, fit = fit_falloff(photo, true.replace(falloff=PAPER.falloff))
                 row["cameras"][camera_name(fov, falloff)] = {
                     "told": score(stationary_maps(photo, settings=true)),
                     "assumed": score(stationary_maps(photo, settings=assumed)),
+                    "falloff_fitted": score(stationary_maps(photo, settings=auto)),
+                    "fitted_cone_exponent": fit["cone_exponent"],
                     "base_told": score(stationary_maps(photo, settings=true, config=base)),
                     "base_assumed": score(stationary_maps(photo, settings=assumed, config=base)),
                     "heuristic_told": score(heuristic_maps(photo, settings=true))}
         rows.append(row)
         print(f"{case.name:18s} " + " | ".join(
-            f"{c}: told {r['told']:.4f} assumed {r['assumed']:.4f} base {r['base_told']:.4f} / {r['base_assumed']:.4f} "
+            f"{c}: told {r['told']:.4f} assumed {r['assumed']:.4f} falloff fitted {r['falloff_fitted']:.4f} "
+            f"(k {r['fitted_cone_exponent']:+.1f}) base {r['base_told']:.4f} / {r['base_assumed']:.4f} "
             f"heur {r['heuristic_told']:.4f}" for c, r in row["cameras"].items()), flush=True)
     summary = {}
     for c in rows[0]["cameras"]:
         summary[c] = {k: sum(r["cameras"][c][k] for r in rows) / len(rows) for k in rows[0]["cameras"][c]}
         summary[c]["assumed_worse_on"] = sum(r["cameras"][c]["assumed"] > r["cameras"][c]["told"] for r in rows)
         print(f"  {c}: told {summary[c]['told']:.4f}, assumed {summary[c]['assumed']:.4f} "
-              f"(worse on {summary[c]['assumed_worse_on']}/{len(rows)}), base {summary[c]['base_told']:.4f} / "
+              f"(worse on {summary[c]['assumed_worse_on']}/{len(rows)}), falloff fitted {summary[c]['falloff_fitted']:.4f}, base {summary[c]['base_told']:.4f} / "
               f"{summary[c]['base_assumed']:.4f}, heuristic told {summary[c]['heuristic_told']:.4f}")
     tag = "" if args.falloffs == "none" else "_" + args.falloffs.replace(",", "+")
     write_record(HERE / "results" / f"probe_camera_model_{suite_stem(args)}{tag}.json", "probe_camera_model.py", args,

@@ -43,6 +43,8 @@ SCALES = (1, 2, 4, 8, 16)
 #: ``auto`` picks the mode of the method: upscaling for the 1x methods (it measures better, see
 #: ``benchmarks/README.md``), for the GAN what its preset does (paper: synthesis, fast: upscale).
 ENLARGE = ("auto", "upscale", "synthesis")
+#: The flash's falloff (``--falloff``): fitted to the photo, the EGSR 2020 paper's light without any, a point source's.
+FALLOFFS = ("auto", "none", "inverse_square")
 #: Output sides a user may ask for (square maps).
 MIN_OUTPUT_SIZE, MAX_OUTPUT_SIZE = 64, 16384
 #: The field of view of a photo whose EXIF does not give it: the EGSR 2020 paper's camera.
@@ -68,6 +70,7 @@ class CaptureOptions:
     output_size: int | None = None
     tileable: bool = False
     fov_deg: float | None = None
+    falloff: str = "auto"
     working_size: int | None = None
     discard_border: float | None = None
     curve: str = "auto"
@@ -123,6 +126,20 @@ class CaptureOptions:
             return DEFAULT_FOV, f"{source}: the EGSR 2020 paper's {DEFAULT_FOV:g}°"
         return fov, source
 
+    def photo_falloff(self, prepared: torch.Tensor, settings) -> tuple[object, dict]:
+        """The render settings of the prepared photo with the flash's falloff (``--falloff``), and a record: as given,
+        or for ``auto`` fitted to the photo (:func:`matforge.methods.heuristic.fit_falloff`); the GAN's presets keep
+        their renderer's light (the paper's, without falloff)."""
+        if self.method == "gan":
+            return settings, {"falloff": settings.falloff, "source": "the GAN preset's renderer"}
+        if self.falloff != "auto":
+            return settings.replace(falloff=self.falloff), {"falloff": self.falloff, "source": "--falloff"}
+        from matforge.methods.heuristic import fit_falloff
+
+        fitted, fit = fit_falloff(prepared, settings.replace(falloff="none"))
+        return fitted, {"falloff": fitted.falloff, "cone_exponent": fit.get("cone_exponent"), "source": "fitted",
+                        "costs": fit.get("costs")}
+
     def validate(self) -> None:
         if self.method not in METHODS:
             raise UserError(f"unknown method {self.method!r}; use one of {', '.join(METHODS)}")
@@ -147,6 +164,11 @@ class CaptureOptions:
             raise UserError(f"--discard-border must be in [0, 0.9), got {self.discard_border}")
         if self.fov_deg is not None and not 1.0 < self.fov_deg < 179.0:
             raise UserError(f"--fov must be between 1 and 179 degrees, got {self.fov_deg}")
+        if self.falloff not in FALLOFFS:
+            raise UserError(f"--falloff must be one of {', '.join(FALLOFFS)}, got {self.falloff!r}")
+        if self.method == "gan" and self.falloff != "auto":
+            raise UserError("the GAN's presets render with their own light (the paper's, without falloff); leave "
+                            "--falloff out, or use --method stationary")
         from matforge.export import check_request
 
         check_request(self.formats, self.name, self.presets, self.displacement)
@@ -282,8 +304,15 @@ def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
     if config is not None:
         config = config.replace(fov_deg=fov)
     settings = config.render_settings() if config is not None else PAPER.replace(fov_deg=fov)
+    settings, falloff_record = opts.photo_falloff(prepared, settings)
+    if opts.progress and falloff_record["source"] == "fitted" and settings.falloff != "none":
+        import sys
+
+        print(f"note: the flash's falloff fitted to the photo: {_falloff_words(settings)} (--falloff none: the EGSR "
+              "2020 paper's light)", file=sys.stderr)
     timings = {"read_prepare_s": time.perf_counter() - t0}
-    record: dict = {"options": to_jsonable(asdict(opts), "options"), "photo": {"path": str(photo), **info}, "prepare": prep_record}
+    record: dict = {"options": to_jsonable(asdict(opts), "options"), "photo": {"path": str(photo), **info},
+                    "prepare": prep_record, "falloff": falloff_record}
     stage = outdir.begin(out, opts.force, resume=opts.resume)
     try:
         # The GAN's narrow networks are small work; the stationary fit's FFTs and the paper preset are not.
@@ -447,6 +476,13 @@ def stage_progress(enabled: bool, title: str):
     from matforge.progress import progress_bar
 
     return progress_bar(title) if enabled else contextlib.nullcontext(None)
+
+
+def _falloff_words(settings) -> str:
+    """A fitted falloff as a user reads it: a flat sample's irradiance as a power of the cosine from the flash's axis."""
+    power = 3.0 if settings.falloff == "inverse_square" else 3.0 + settings.cone_exponent
+    name = "inverse square" if settings.falloff == "inverse_square" else f"cone exponent {settings.cone_exponent:g}"
+    return f"{name}, a flat sample lit as cos^{power:g} of the angle from the flash's axis"
 
 
 def gan_config(opts: CaptureOptions):

@@ -157,6 +157,8 @@ def test_bad_photos_get_one_line(case, tmp_path):
     (["--chroma", "sharp"], "--chroma"),
     (["--fov", "wide"], "--fov"),
     (["--fov", "200"], "--fov"),
+    (["--falloff", "quadratic"], "--falloff"),
+    (["--falloff", "none", "--method", "gan"], "--falloff"),
 ])
 def test_wrong_arguments(args, fragment, example, tmp_path):
     """Wrong option values are refused with one line that names the option."""
@@ -233,6 +235,25 @@ def test_the_field_of_view_comes_from_the_exif_unless_given(example, tmp_path):
     r = invoke("capture", example / "photo.png", "-o", tmp_path / "c", *args)
     assert json.loads((tmp_path / "c" / "manifest.json").read_text())["config"]["photo"]["fov"]["deg"] == 66.0
     assert CaptureOptions(method="gan", preset="paper").photo_fov(tmp_path / "phone.jpg", 128, 128)[0] == 66.0
+
+
+def test_the_flashs_falloff_is_fitted_unless_given(example, tmp_path):
+    """``--falloff auto`` (the default) fits the falloff to the photo (the example's light has none: a cone exponent
+    near −2) and renders the result with it; ``--falloff inverse_square`` is taken as given."""
+    from matforge.methods.heuristic import falloff_settings
+    from matforge.render.flash import PAPER
+
+    args = ("--method", "heuristic", "--scale", "1", "--formats", "png")
+    assert invoke("capture", example / "photo.png", "-o", tmp_path / "a", *args).exit_code == 0
+    manifest = json.loads((tmp_path / "a" / "manifest.json").read_text())
+    fitted = manifest["config"]["falloff"]
+    assert fitted["source"] == "fitted" and -2.0 <= fitted["cone_exponent"] <= 0.0, fitted
+    assert manifest["renderer"]["falloff"] == falloff_settings(PAPER, fitted["cone_exponent"]).falloff
+    r = invoke("capture", example / "photo.png", "-o", tmp_path / "b", "--falloff", "inverse_square", *args)
+    assert r.exit_code == 0, r.output
+    manifest = json.loads((tmp_path / "b" / "manifest.json").read_text())
+    assert manifest["config"]["falloff"] == {"falloff": "inverse_square", "source": "--falloff"}
+    assert manifest["renderer"]["falloff"] == "inverse_square"
 
 
 def test_batch_with_a_corrupt_photo(example, tmp_path):

@@ -187,3 +187,23 @@ def test_relief_scales_the_normals_and_keeps_the_input_view(bricks):
 def test_bad_relief_is_a_user_error(bricks, relief):
     with pytest.raises(UserError, match="relief"):
         heuristic_maps(bricks[1], relief=relief)
+
+
+@pytest.mark.parametrize("falloff, cone_exponent, expected", [("none", 4.0, (-2.0, -2.0)),
+                                                               ("inverse_square", 4.0, (-0.5, 0.5)),
+                                                               ("cone", 4.0, (3.0, 5.0))])
+def test_the_flashs_falloff_is_fitted_to_the_photo(falloff, cone_exponent, expected):
+    """A photo of red bricks under the paper's light (no falloff), a point source's (inverse square) and an LED's beam
+    (cone exponent 4) gets its falloff back as a cone exponent (−2 none, 0 inverse square), and the settings to render
+    it with; a light that is not a co-located flash is left as given."""
+    from matforge.methods.heuristic import falloff_settings, fit_falloff
+
+    maps = preset("red_bricks", 128, seed=3)
+    true = auto_exposure(maps, PAPER.replace(falloff=falloff, cone_exponent=cone_exponent))
+    encoded, _ = flash_photo(maps, true, seed=1, auto_expose=False)
+    settings, record = fit_falloff(to_linear(encoded), PAPER)
+    assert expected[0] <= record["cone_exponent"] <= expected[1], record
+    assert settings == falloff_settings(PAPER, record["cone_exponent"])
+    assert falloff_settings(PAPER, -2.0).falloff == "none" and falloff_settings(PAPER, 0.0).falloff == "inverse_square"
+    directional = PAPER.replace(light="directional")
+    assert fit_falloff(to_linear(encoded), directional) == (directional, {"fitted": False})

@@ -136,6 +136,9 @@ def capture(
     fov: str = typer.Option("auto", help="Horizontal field of view of the camera across the photo, degrees, or auto "
                                          "(from the photo's EXIF focal length; else, and for the GAN's paper "
                                          "preset, the EGSR 2020 paper's 66)."),
+    falloff: str = typer.Option("auto", help="How the flash's light falls toward the photo's edges: auto (fitted to "
+                                             "the photo), none (the EGSR 2020 paper's light) or inverse_square (a "
+                                             "point source); the GAN keeps its preset's (none)."),
     size: Optional[int] = typer.Option(None, help="Working size: the prepared photo's long side in pixels, at most "
                                                   "(default 1024; the GAN's paper preset 1632, as the paper)."),
     discard_border: Optional[float] = typer.Option(None, help="Fraction of the photo's border to drop first "
@@ -185,7 +188,7 @@ def capture(
     from matforge.pipeline import CaptureOptions, capture as run_capture
 
     opts = CaptureOptions(method=method, preset=preset, scale=scale, enlarge=enlarge, output_size=output_size,
-                          tileable=tileable, fov_deg=_fov(fov), working_size=size,
+                          tileable=tileable, fov_deg=_fov(fov), falloff=falloff, working_size=size,
                           discard_border=discard_border, curve=curve, camera=camera, chroma=chroma,
                           normal_convention=normal, bits=bits, formats=_capture_formats(formats), name=name,
                           presets=_formats(preset_export or ""),

@@ -137,6 +137,47 @@ def fit_highlight(photo: torch.Tensor, settings: RenderSettings = PAPER) -> tupl
     stronger one both explain a slowly varying image equally well and real dielectrics are weakly
     specular (the paper notes that its GAN over-estimates specular on fabric).
     """
+    return _highlight_fit(photo, settings)[:3]
+
+
+#: The flash falloffs :func:`fit_falloff` tries, as cone exponents k of the renderer's ``"cone"`` falloff: for a
+#: co-located flash a flat sample's irradiance is then cos^(3 + k) of the angle from the flash's axis; k = −2 is the
+#: EGSR 2020 paper's light (the cosine alone, no falloff), 0 a point source's inverse square, k > 0 an LED's beam
+#: that narrows toward its axis, k < 0 a beam widened to light the frame's edges.
+FALLOFF_GRID = (-2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)
+
+
+def falloff_settings(settings: RenderSettings, cone_exponent: float) -> RenderSettings:
+    """``settings`` with the flash falloff of cone exponent k (:data:`FALLOFF_GRID`), named as the renderer names it
+    where it can: k = −2 as ``"none"``, 0 as ``"inverse_square"``."""
+    if cone_exponent == -2.0:
+        return settings.replace(falloff="none")
+    if cone_exponent == 0.0:
+        return settings.replace(falloff="inverse_square")
+    return settings.replace(falloff="cone", cone_exponent=float(cone_exponent))
+
+
+def fit_falloff(photo: torch.Tensor, settings: RenderSettings = PAPER) -> tuple[RenderSettings, dict]:
+    """The flash's falloff that best explains the photo, with :func:`fit_highlight`'s model: ``settings`` with it,
+    and a record (``cone_exponent``, ``falloff`` and the fit's cost at each exponent tried).
+
+    A real flash is a small source whose light falls with the square of the distance, and an LED's beam with the
+    angle from its axis, while the EGSR 2020 paper's light has no falloff; how fast a photo darkens toward its edges
+    is the falloff times the mean albedo, since the material's statistics are the same everywhere, and the
+    highlight's lobe falls much faster (a broad lobe and a steep falloff can trade: the fit takes the least squares).
+    Only for a co-located flash seen in perspective; other settings come back as given.
+    """
+    if settings.light != "colocated" or settings.fov_deg is None:
+        return settings, {"fitted": False}
+    costs = [_highlight_fit(photo, falloff_settings(settings, k))[3] for k in FALLOFF_GRID]
+    best = FALLOFF_GRID[min(range(len(costs)), key=costs.__getitem__)]
+    fitted = falloff_settings(settings, best)
+    return fitted, {"fitted": True, "cone_exponent": best, "falloff": fitted.falloff,
+                    "costs": dict(zip(map(str, FALLOFF_GRID), costs))}
+
+
+def _highlight_fit(photo: torch.Tensor, settings: RenderSettings) -> tuple[float, float, float, float]:
+    """:func:`fit_highlight`, and the fit's cost (the weighted squared residual, clipped pixels as lower bounds)."""
     h, w = photo.shape[-2:]
     f = min(1.0, FIT_SIDE / max(h, w))
     hf, wf = max(4, round(h * f)), max(4, round(w * f))
@@ -167,7 +208,7 @@ def fit_highlight(photo: torch.Tensor, settings: RenderSettings = PAPER) -> tupl
     # ties, above all no lobe at any roughness (s = 0 everywhere: a photo whose highlight a tone curve rolled off
     # looks so), go to the roughest: at the specular floor a narrow lobe would still show as a sharp highlight
     best = int(torch.nonzero(score <= score.min()).max())
-    return float(a[best]), float(s[best]), float(ROUGHNESS_GRID[best])
+    return float(a[best]), float(s[best]), float(ROUGHNESS_GRID[best]), float(cost(a, s)[best])
 
 
 def _percentile_rescale(x: torch.Tensor, lo: float = 0.01, hi: float = 0.99) -> torch.Tensor:
