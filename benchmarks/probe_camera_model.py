@@ -24,6 +24,7 @@ assuming, and for the heuristic told; writes ``benchmarks/results/probe_camera_m
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import torch
@@ -41,14 +42,16 @@ NOISE_STD = 0.01
 FALLOFFS = ("none", "inverse_square", "cone")
 
 
-def camera_name(fov: float, falloff: str) -> str:
-    return f"{fov:g}°" + ("" if falloff == "none" else f" {falloff}")
+def camera_name(fov: float, falloff: str, ambient: float) -> str:
+    return f"{fov:g}°" + ("" if falloff == "none" else f" {falloff}") + (f" ambient {ambient:g}" if ambient else "")
 
 
 def main() -> None:
     ap = suite_parser(__doc__)
     ap.add_argument("--fovs", default="40,90", help="comma-separated true fields of view of the photos, degrees")
     ap.add_argument("--falloffs", default="none", help=f"comma-separated true falloffs: {', '.join(FALLOFFS)}")
+    ap.add_argument("--ambients", default="0", help="comma-separated room light beside the flash, relative to it "
+                                                     "(simulation.photo.ambient_light; 0: a dark room)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     try:
@@ -56,6 +59,10 @@ def main() -> None:
     except ValueError:
         ap.error(f"--fovs takes comma-separated degrees, got {args.fovs!r}")
     falloffs = args.falloffs.split(",")
+    try:
+        ambients = [float(a) for a in args.ambients.split(",")]
+    except ValueError:
+        ap.error(f"--ambients takes comma-separated fractions, got {args.ambients!r}")
     if not all(1.0 < f < 179.0 for f in fovs):
         ap.error("--fovs must be between 1 and 179 degrees")
     if not set(falloffs) <= set(FALLOFFS):
@@ -64,26 +71,26 @@ def main() -> None:
     rows = []
     for i, case in enumerate(suite_cases(args)):
         row = {"case": case.name, "cameras": {}}
-        for fov in fovs:
-            for falloff in falloffs:
-                true = auto_exposure(case.maps, case.settings.replace(fov_deg=fov, falloff=falloff, exposure=0.0))
-                assumed = true.replace(fov_deg=PAPER.fov_deg, falloff=PAPER.falloff)
-                encoded, _ = flash_photo(case.maps, true, noise_std=NOISE_STD, seed=i, auto_expose=False)
-                photo = to_linear(encoded, "srgb")
+        for fov, falloff, ambient in itertools.product(fovs, falloffs, ambients):
+            true = auto_exposure(case.maps, case.settings.replace(fov_deg=fov, falloff=falloff, exposure=0.0))
+            assumed = true.replace(fov_deg=PAPER.fov_deg, falloff=PAPER.falloff)
+            encoded, _ = flash_photo(case.maps, true, noise_std=NOISE_STD, seed=i, auto_expose=ambient > 0,
+                                     ambient=ambient)
+            photo = to_linear(encoded, "srgb")
 
-                def score(maps, truth=case.maps, settings=true):
-                    return novel_light_rmse_after_gain(maps, truth, settings)
+            def score(maps, truth=case.maps, settings=true):
+                return novel_light_rmse_after_gain(maps, truth, settings)
 
-                # what ``matforge capture`` does: the field of view told (from the EXIF), the falloff fitted
-                auto, fit = fit_falloff(photo, true.replace(falloff=PAPER.falloff))
-                row["cameras"][camera_name(fov, falloff)] = {
-                    "told": score(stationary_maps(photo, settings=true)),
-                    "assumed": score(stationary_maps(photo, settings=assumed)),
-                    "falloff_fitted": score(stationary_maps(photo, settings=auto)),
-                    "fitted_cone_exponent": fit["cone_exponent"],
-                    "base_told": score(stationary_maps(photo, settings=true, config=base)),
-                    "base_assumed": score(stationary_maps(photo, settings=assumed, config=base)),
-                    "heuristic_told": score(heuristic_maps(photo, settings=true))}
+            # what ``matforge capture`` does: the field of view told (from the EXIF), the falloff fitted
+            auto, fit = fit_falloff(photo, true.replace(falloff=PAPER.falloff))
+            row["cameras"][camera_name(fov, falloff, ambient)] = {
+                "told": score(stationary_maps(photo, settings=true)),
+                "assumed": score(stationary_maps(photo, settings=assumed)),
+                "falloff_fitted": score(stationary_maps(photo, settings=auto)),
+                "fitted_cone_exponent": fit["cone_exponent"],
+                "base_told": score(stationary_maps(photo, settings=true, config=base)),
+                "base_assumed": score(stationary_maps(photo, settings=assumed, config=base)),
+                "heuristic_told": score(heuristic_maps(photo, settings=true))}
         rows.append(row)
         print(f"{case.name:18s} " + " | ".join(
             f"{c}: told {r['told']:.4f} assumed {r['assumed']:.4f} falloff fitted {r['falloff_fitted']:.4f} "
@@ -97,6 +104,7 @@ def main() -> None:
               f"(worse on {summary[c]['assumed_worse_on']}/{len(rows)}), falloff fitted {summary[c]['falloff_fitted']:.4f}, base {summary[c]['base_told']:.4f} / "
               f"{summary[c]['base_assumed']:.4f}, heuristic told {summary[c]['heuristic_told']:.4f}")
     tag = "" if args.falloffs == "none" else "_" + args.falloffs.replace(",", "+")
+    tag += "" if args.ambients == "0" else "_ambient" + args.ambients.replace(",", "+")
     write_record(HERE / "results" / f"probe_camera_model_{suite_stem(args)}{tag}.json", "probe_camera_model.py", args,
                  summary=summary, cases=rows)
 

@@ -930,11 +930,12 @@ def export_command(maps_dir: Path, out: Path, *, formats: tuple[str, ...] = ("gl
 
 
 def example_command(out: Path, *, family: str = "leather", size: int = 1024, seed: int = 0, shoulder: float = 0.0,
-                    sharpen: float = 0.0, force: bool = False) -> Path:
+                    sharpen: float = 0.0, falloff: str = "none", ambient: float = 0.0, force: bool = False) -> Path:
     """``matforge example``: a procedural flash photo (``photo.png``), the same camera's photo of a grey scale
     (``grey_scale.png``, for ``matforge calibrate-camera``) and the material's ground-truth maps (``truth/``);
     ``shoulder``, ``sharpen``: both photos through a phone's tone curve and sharpening
-    (:func:`~matforge.simulation.photo.shoulder_curve`, :func:`~matforge.simulation.photo.sharpened`)."""
+    (:func:`~matforge.simulation.photo.shoulder_curve`, :func:`~matforge.simulation.photo.sharpened`); ``falloff``,
+    ``ambient``: the flash's falloff and room light beside it (:func:`~matforge.simulation.photo.ambient_light`)."""
     from matforge.export import export_all
     from matforge.materials.procedural import FAMILIES, generate
     from matforge.simulation.photo import save_flash_photo, save_grey_scale_photo, sharpened, shoulder_curve
@@ -946,12 +947,18 @@ def example_command(out: Path, *, family: str = "leather", size: int = 1024, see
     # wrong values stop before anything is written
     shoulder_curve(torch.zeros(1), shoulder)
     sharpened(torch.zeros(1, 1, 1, 1), sharpen)
+    if falloff not in ("none", "inverse_square"):
+        raise UserError(f"--falloff must be none or inverse_square, got {falloff!r}")
+    if not 0.0 <= ambient <= 10.0:
+        raise UserError(f"--ambient must be between 0 and 10 (the room's light over the flash's), got {ambient}")
     stage = outdir.begin(out, force)
     maps = generate(family, size, seed)
-    save_flash_photo(maps, stage / "photo.png", seed=seed, shoulder=shoulder, sharpen=sharpen)
+    save_flash_photo(maps, stage / "photo.png", seed=seed, shoulder=shoulder, sharpen=sharpen, falloff=falloff,
+                     ambient=ambient)
     save_grey_scale_photo(stage / "grey_scale.png", seed=seed, shoulder=shoulder, sharpen=sharpen)
     export_all(maps, stage / "truth", formats=["png"], bits=16, normal_convention="opengl",
-               config={"family": family, "size": size, "seed": seed, "shoulder": shoulder, "sharpen": sharpen},
+               config={"family": family, "size": size, "seed": seed, "shoulder": shoulder, "sharpen": sharpen,
+                       "falloff": falloff, "ambient": ambient},
                renderer_settings=PAPER.to_dict(),
                overwrite=True)
     return outdir.commit(stage, out)

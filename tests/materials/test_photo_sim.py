@@ -1,3 +1,4 @@
+import dataclasses
 import math
 
 import numpy as np
@@ -8,7 +9,7 @@ from matforge.errors import UserError
 from matforge.materials.maps import MaterialMaps, linear_to_srgb, normalize
 from matforge.simulation.photo import (EXPOSURE_TARGET, Condition, auto_exposure, flash_photo, grey_scale_light,
                                        novel_lights, render_condition, render_novel, shoulder_curve, to_linear)
-from matforge.materials.procedural import generate
+from matforge.materials.procedural import generate, preset
 from matforge.render.brdf import cook_torrance
 from matforge.render.flash import PAPER, PHYSICAL, render, surface_points
 
@@ -152,3 +153,24 @@ def test_the_grey_scale_in_even_light_has_its_steps_reflectances():
     assert light.shape == (1, 3, 48, 160)
     steps = light[0, 1, 0, ::8]
     assert torch.allclose(steps, 0.8 * 10.0 ** -(0.1 * torch.arange(20.0)), rtol=1e-5)
+
+
+def test_room_light_adds_the_sky_to_the_diffuse_and_the_specular():
+    """The ambient image of a flat white-diffuse sample is its sky radiance everywhere (a tilted normal sees less sky,
+    the specular adds F0); in a flash photo it lifts the edges, which the flash leaves darker than the centre."""
+    from matforge.simulation.photo import ambient_light
+
+    flat = MaterialMaps(diffuse=torch.ones(1, 3, 8, 8), specular=torch.zeros(1, 1, 8, 8),
+                        roughness=torch.full((1, 1, 8, 8), 0.5), normal=torch.tensor([0.0, 0.0, 1.0])
+                        .view(1, 3, 1, 1).expand(1, 3, 8, 8).contiguous())
+    assert torch.allclose(ambient_light(flat, 0.3), torch.full((1, 3, 8, 8), 0.3))
+    tilted = dataclasses.replace(flat, normal=torch.tensor([0.6, 0.0, 0.8]).view(1, 3, 1, 1).expand(1, 3, 8, 8),
+                                 specular=torch.full((1, 1, 8, 8), 0.04))
+    assert torch.allclose(ambient_light(tilted, 1.0), torch.full((1, 3, 8, 8), 0.9 + 0.04))
+    maps = preset("denim", 64)
+    _, dark = flash_photo(maps, PAPER, noise_std=0.0, auto_expose=False)
+    _, lit = flash_photo(maps, PAPER, noise_std=0.0, auto_expose=False, ambient=0.2)
+    ratio = lambda x: float(x[..., :8, :8].mean() / x[..., 28:36, 28:36].mean())  # noqa: E731
+    assert ratio(lit) > ratio(dark) + 0.02
+    with pytest.raises(UserError):
+        ambient_light(flat, -1.0)

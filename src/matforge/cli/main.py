@@ -421,13 +421,18 @@ def example(
                                              "to try `matforge calibrate-camera` on."),
     sharpen: float = typer.Option(0.0, help="And through a camera app's sharpening: an unsharp mask of this amount "
                                             "(radius 1 px; 0: none; about 1 is phone-like)."),
+    falloff: str = typer.Option("none", help="The flash's falloff: none (the EGSR 2020 paper's light) or "
+                                             "inverse_square (a real flash's)."),
+    ambient: float = typer.Option(0.0, help="Room light beside the flash, relative to the flash's light at the "
+                                            "highlight (0: a dark room)."),
     force: Force = False,
 ) -> None:
     """Write a procedural flash photo (photo.png), the same camera's photo of a grey scale (grey_scale.png, for
     `matforge calibrate-camera`) and the material's ground-truth maps (truth/)."""
     from matforge.pipeline import example_command
 
-    example_command(out, family=family, size=size, seed=seed, shoulder=shoulder, sharpen=sharpen, force=force)
+    example_command(out, family=family, size=size, seed=seed, shoulder=shoulder, sharpen=sharpen, falloff=falloff,
+                    ambient=ambient, force=force)
     typer.echo(f"wrote {out}/photo.png, {out}/grey_scale.png and the ground truth in {out}/truth")
 
 

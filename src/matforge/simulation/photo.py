@@ -137,9 +137,20 @@ def sharpened(encoded: torch.Tensor, amount: float) -> torch.Tensor:
     return encoded + amount * (encoded - gaussian_blur2d(encoded, (7, 7), (1.0, 1.0), border_type="reflect"))
 
 
+def ambient_light(maps: MaterialMaps, radiance: float) -> torch.Tensor:
+    """The image of ``maps`` under a room's light, linear ``(B, 3, H, W)``: a uniform sky of ``radiance`` (that of a
+    white Lambertian plane under it), whose diffuse part a normal tilted from the vertical sees less of ((1 + n_z) / 2,
+    the sky's share of its hemisphere) and whose specular part is the specular albedo F0 times the sky (a rough
+    reflection of a uniform sky, Fresnel at normal incidence)."""
+    if not radiance >= 0.0:
+        raise UserError(f"the ambient light must be >= 0, got {radiance!r}")
+    sky = 0.5 * (1.0 + maps.normal[:, 2:3])
+    return radiance * (maps.diffuse * sky + maps.specular)
+
+
 def flash_photo(maps: MaterialMaps, settings: RenderSettings = PAPER, *, noise_std: float = 0.01,
                 seed: int = 0, bits: int = 8, curve: str = "srgb", shoulder: float = 0.0, sharpen: float = 0.0,
-                auto_expose: bool = True) -> tuple[np.ndarray, torch.Tensor]:
+                auto_expose: bool = True, ambient: float = 0.0) -> tuple[np.ndarray, torch.Tensor]:
     """A simulated photo of ``maps`` (batch 1) under ``settings``.
 
     Args:
@@ -151,6 +162,8 @@ def flash_photo(maps: MaterialMaps, settings: RenderSettings = PAPER, *, noise_s
         sharpen: a camera app's unsharp mask after it (:func:`sharpened`; 0: none).
         auto_expose: expose with :func:`auto_exposure` (True) or use ``settings`` as given (False,
             e.g. to simulate a blown-out highlight).
+        ambient: room light beside the flash (:func:`ambient_light`), its radiance relative to the flash's irradiance
+            of a flat sample at the highlight (0: a dark room).
 
     Returns:
         ``(encoded, clean)``: the encoded photo, ``H x W x 3`` RGB, and the noise-free linear render
@@ -161,6 +174,8 @@ def flash_photo(maps: MaterialMaps, settings: RenderSettings = PAPER, *, noise_s
         raise UserError(f"noise_std must be >= 0, got {noise_std!r}")
     check_bits(bits, "bits")
     clean = render(maps, settings)
+    if ambient:
+        clean = clean + ambient_light(maps, ambient * settings.intensity * 2.0 ** settings.exposure)
     if auto_expose:
         # The render is linear in 2^exposure, so scaling it equals rendering with auto_exposure's settings.
         clean = clean * exposure_scale(clean)
@@ -209,13 +224,16 @@ def render_novel(maps: MaterialMaps, settings: RenderSettings = PAPER,
     return {c.name: render_condition(maps, c, settings) for c in conditions}
 
 
-def save_flash_photo(maps: MaterialMaps, path, *, seed: int = 0, shoulder: float = 0.0, sharpen: float = 0.0):
-    """Write an 8-bit sRGB flash photo of ``maps`` (the EGSR 2020 flash, auto-exposed, sensor noise, through a
-    phone's ``shoulder`` and ``sharpen``: :func:`shoulder_curve`, :func:`sharpened`) to ``path``."""
+def save_flash_photo(maps: MaterialMaps, path, *, seed: int = 0, shoulder: float = 0.0, sharpen: float = 0.0,
+                     falloff: str = "none", ambient: float = 0.0):
+    """Write an 8-bit sRGB flash photo of ``maps`` (the EGSR 2020 flash with ``falloff``, auto-exposed, sensor noise,
+    ``ambient`` room light beside it, through a phone's ``shoulder`` and ``sharpen``: :func:`ambient_light`,
+    :func:`shoulder_curve`, :func:`sharpened`) to ``path``."""
     from matforge.io.images import write_png
     from matforge.render.flash import PAPER
 
-    encoded, _ = flash_photo(maps, PAPER, seed=seed, shoulder=shoulder, sharpen=sharpen)
+    encoded, _ = flash_photo(maps, PAPER.replace(falloff=falloff), seed=seed, shoulder=shoulder, sharpen=sharpen,
+                             ambient=ambient)
     return write_png(path, encoded.astype("float32") / 255.0, bits=8)
 
 
