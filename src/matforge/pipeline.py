@@ -138,7 +138,7 @@ class CaptureOptions:
 
         fitted, fit = fit_falloff(prepared, settings.replace(falloff="none"))
         return fitted, {"falloff": fitted.falloff, "cone_exponent": fit.get("cone_exponent"), "source": "fitted",
-                        "costs": fit.get("costs")}
+                        "identified": fit.get("identified"), "costs": fit.get("costs")}
 
     def validate(self) -> None:
         if self.method not in METHODS:
@@ -308,8 +308,9 @@ def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
     if opts.progress and falloff_record["source"] == "fitted" and settings.falloff != "none":
         import sys
 
-        print(f"note: the flash's falloff fitted to the photo: {_falloff_words(settings)} (--falloff none: the EGSR "
-              "2020 paper's light)", file=sys.stderr)
+        how = "fitted to the photo" if falloff_record["identified"] else "not told by the photo, taken as"
+        print(f"note: the flash's falloff {how}: {_falloff_words(settings)} (--falloff none: the EGSR 2020 paper's "
+              "light)", file=sys.stderr)
     timings = {"read_prepare_s": time.perf_counter() - t0}
     record: dict = {"options": to_jsonable(asdict(opts), "options"), "photo": {"path": str(photo), **info},
                     "prepare": prep_record, "falloff": falloff_record}

@@ -207,3 +207,14 @@ def test_the_flashs_falloff_is_fitted_to_the_photo(falloff, cone_exponent, expec
     assert falloff_settings(PAPER, -2.0).falloff == "none" and falloff_settings(PAPER, 0.0).falloff == "inverse_square"
     directional = PAPER.replace(light="directional")
     assert fit_falloff(to_linear(encoded), directional) == (directional, {"fitted": False})
+
+
+def test_a_photo_that_does_not_tell_its_falloff_gets_a_point_sources():
+    """Metal plates under the paper's light: the dark diffuse leaves the lobe all the fit sees, every falloff fits
+    within a few percent, and the fit takes a point source's inverse square rather than the steepest."""
+    from matforge.methods.heuristic import fit_falloff
+
+    maps = preset("metal_plates", 128, seed=3)
+    encoded, _ = flash_photo(maps, auto_exposure(maps, PAPER), seed=1, auto_expose=False)
+    settings, record = fit_falloff(to_linear(encoded), PAPER)
+    assert not record["identified"] and record["cone_exponent"] == 0.0 and settings.falloff == "inverse_square"

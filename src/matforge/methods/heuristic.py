@@ -145,6 +145,12 @@ def fit_highlight(photo: torch.Tensor, settings: RenderSettings = PAPER) -> tupl
 #: EGSR 2020 paper's light (the cosine alone, no falloff), 0 a point source's inverse square, k > 0 an LED's beam
 #: that narrows toward its axis, k < 0 a beam widened to light the frame's edges.
 FALLOFF_GRID = (-2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)
+#: :func:`fit_falloff` reads the falloff only where the worst falloff of :data:`FALLOFF_GRID` fits this much worse
+#: (relative cost) than the best; else a point source's (k = 0). Where the photo's diffuse is dark (a metal, a glossy
+#: black leather) the highlight's lobe is all the fit sees, and the falloff then trades with its width: every k fits
+#: within a few percent and the steepest tends to win (k = 8 makes the diffuse solved from the photo 20 times too
+#: bright at the corners).
+FALLOFF_IDENTIFIED = 0.05
 
 
 def falloff_settings(settings: RenderSettings, cone_exponent: float) -> RenderSettings:
@@ -164,15 +170,17 @@ def fit_falloff(photo: torch.Tensor, settings: RenderSettings = PAPER) -> tuple[
     A real flash is a small source whose light falls with the square of the distance, and an LED's beam with the
     angle from its axis, while the EGSR 2020 paper's light has no falloff; how fast a photo darkens toward its edges
     is the falloff times the mean albedo, since the material's statistics are the same everywhere, and the
-    highlight's lobe falls much faster (a broad lobe and a steep falloff can trade: the fit takes the least squares).
-    Only for a co-located flash seen in perspective; other settings come back as given.
+    highlight's lobe falls much faster (a broad lobe and a steep falloff can trade: the fit takes the least squares;
+    where no falloff fits much better than another, :data:`FALLOFF_IDENTIFIED`, a point source's, the physics of
+    any small flash). Only for a co-located flash seen in perspective; other settings come back as given.
     """
     if settings.light != "colocated" or settings.fov_deg is None:
         return settings, {"fitted": False}
     costs = [_highlight_fit(photo, falloff_settings(settings, k))[3] for k in FALLOFF_GRID]
-    best = FALLOFF_GRID[min(range(len(costs)), key=costs.__getitem__)]
+    identified = max(costs) >= (1.0 + FALLOFF_IDENTIFIED) * min(costs)
+    best = FALLOFF_GRID[min(range(len(costs)), key=costs.__getitem__)] if identified else 0.0
     fitted = falloff_settings(settings, best)
-    return fitted, {"fitted": True, "cone_exponent": best, "falloff": fitted.falloff,
+    return fitted, {"fitted": True, "identified": identified, "cone_exponent": best, "falloff": fitted.falloff,
                     "costs": dict(zip(map(str, FALLOFF_GRID), costs))}
 
 
