@@ -140,6 +140,17 @@ class CaptureOptions:
         return fitted, {"falloff": fitted.falloff, "cone_exponent": fit.get("cone_exponent"), "source": "fitted",
                         "identified": fit.get("identified"), "costs": fit.get("costs")}
 
+    def stationary_config(self):
+        """The stationary fit's :class:`~matforge.methods.stationary.StationaryConfig` with the command line's
+        overrides (it checks their values)."""
+        from matforge.methods.stationary import StationaryConfig
+
+        return StationaryConfig(**({} if self.iterations is None else {"iterations": self.iterations}),
+                                **({} if self.relief is None else {"relief": self.relief}),
+                                **({} if self.relief_prior is None else {"relief_prior": self.relief_prior}),
+                                **({} if self.relief_model is None
+                                   else {"relief_model": str(Path(self.relief_model).resolve())}))
+
     def validate(self) -> None:
         if self.method not in METHODS:
             raise UserError(f"unknown method {self.method!r}; use one of {', '.join(METHODS)}")
@@ -207,6 +218,8 @@ class CaptureOptions:
             if self.method == "gan" and self.preset == "paper":
                 raise UserError("--relief sets the relief of the heuristic maps the fast preset starts from; "
                                 "the paper preset has none (use --preset fast or --method heuristic)")
+        if self.method == "stationary":
+            self.stationary_config()   # the fit's own checks stop the run before anything is read or said
 
 
 def default_formats() -> tuple[str, ...]:
@@ -403,12 +416,7 @@ def _recover(prepared: torch.Tensor, settings, opts: CaptureOptions, record: dic
     method = get(opts.method, "photo")
     if method.name == "heuristic":
         return method.recover(prepared, settings=settings, config=opts.relief)
-    from matforge.methods.stationary import StationaryConfig
-
-    config = StationaryConfig(**({} if opts.iterations is None else {"iterations": opts.iterations}),
-                              **({} if opts.relief is None else {"relief": opts.relief}),
-                              **({} if opts.relief_prior is None else {"relief_prior": opts.relief_prior}),
-                              **({} if opts.relief_model is None else {"relief_model": str(Path(opts.relief_model).resolve())}))
+    config = opts.stationary_config()
     record["stationary"] = asdict(config)
     history: list = []
     with stage_progress(opts.progress, "capture") as bar:
