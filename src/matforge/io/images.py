@@ -332,6 +332,8 @@ def exif_field_of_view(path: str | os.PathLike, width: int, height: int) -> tupl
             exif = img.getexif().get_ifd(_EXIF_IFD)
     except Exception:  # noqa: BLE001  it was read as an image already: no EXIF means the default camera
         return None, "no EXIF"
+    if not exif:
+        return None, "no EXIF"
 
     def number(tag: int) -> float | None:
         try:
