@@ -8,15 +8,16 @@ paper's flash has no falloff (its code's light: the irradiance is the cosine alo
 source whose light falls with the square of the distance, and an LED's beam with the angle from its axis.
 
 For every case of a suite this renders the same material as a photo taken with each camera of ``--fovs`` x
-``--falloffs`` (the suite's flash otherwise, auto-exposed, the suite's 8-bit sRGB and noise; falloff ``none``,
-``inverse_square`` or ``cone``, :class:`matforge.render.flash.RenderSettings`), and captures it twice with the default
-capture: told that camera, assuming the paper's (66°, no falloff), and as ``matforge capture`` does by default, the
-field of view told (a photo's EXIF gives it) and the falloff fitted (``methods.heuristic.fit_falloff``; the cone
-exponent it finds is printed, the truth's: −2 none, 0 inverse square, 4 cone). Prints the novel-light render RMSE (sRGB,
-the bench's conditions under the true camera) after one least-squares gain on the result's renders
-(``eval.metrics.novel_light_rmse_after_gain``), for both, for the capture's base alone (iteration 0) told and
+``--falloffs`` x ``--ambients`` (the suite's flash otherwise, auto-exposed, the suite's 8-bit sRGB and noise; falloff
+``none``, ``inverse_square`` or ``cone``, :class:`matforge.render.flash.RenderSettings`; room light beside the flash,
+``simulation.photo.ambient_light``), and captures it with the default capture three times: told that camera (not the
+room light), assuming the paper's (66°, no falloff), and as ``matforge capture`` does by default, the field of view
+told (a photo's EXIF gives it) and the falloff fitted (``methods.heuristic.fit_falloff``; the cone exponent it finds
+is printed, the truth's: −2 none, 0 inverse square, 4 cone). Prints the novel-light render RMSE (sRGB, the bench's
+conditions under the true camera) after one least-squares gain on the result's renders
+(``eval.metrics.novel_light_rmse_after_gain``), for the three, for the capture's base alone (iteration 0) told and
 assuming, and for the heuristic told; writes ``benchmarks/results/probe_camera_model_{suite}.json`` (other
-``--falloffs`` than ``none`` are named after the suite).
+``--falloffs`` than ``none``, and ``--ambients``, are named after the suite).
 
     .venv/bin/python benchmarks/probe_camera_model.py --suite supertuxkart              # ~12 min, 1 thread
     .venv/bin/python benchmarks/probe_camera_model.py --suite procedural --seed 0 --fovs 66 --falloffs inverse_square
@@ -101,7 +102,8 @@ def main() -> None:
         summary[c] = {k: sum(r["cameras"][c][k] for r in rows) / len(rows) for k in rows[0]["cameras"][c]}
         summary[c]["assumed_worse_on"] = sum(r["cameras"][c]["assumed"] > r["cameras"][c]["told"] for r in rows)
         print(f"  {c}: told {summary[c]['told']:.4f}, assumed {summary[c]['assumed']:.4f} "
-              f"(worse on {summary[c]['assumed_worse_on']}/{len(rows)}), falloff fitted {summary[c]['falloff_fitted']:.4f}, base {summary[c]['base_told']:.4f} / "
+              f"(worse on {summary[c]['assumed_worse_on']}/{len(rows)}), falloff fitted "
+              f"{summary[c]['falloff_fitted']:.4f}, base {summary[c]['base_told']:.4f} / "
               f"{summary[c]['base_assumed']:.4f}, heuristic told {summary[c]['heuristic_told']:.4f}")
     tag = "" if args.falloffs == "none" else "_" + args.falloffs.replace(",", "+")
     tag += "" if args.ambients == "0" else "_ambient" + args.ambients.replace(",", "+")

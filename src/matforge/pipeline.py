@@ -27,7 +27,7 @@ from matforge.io import outdir
 from matforge.io.images import check_bits
 from matforge.io.jsonfile import to_jsonable, write_json
 from matforge.materials.maps import NORMAL_CONVENTIONS
-from matforge.render.flash import PAPER
+from matforge.render.flash import PAPER, RenderSettings
 from matforge.threads import ThreadPolicy
 
 #: Where a GAN capture's training writes its curves (``OUT/model/``).
@@ -126,7 +126,7 @@ class CaptureOptions:
             return DEFAULT_FOV, f"{source}: the EGSR 2020 paper's {DEFAULT_FOV:g}°"
         return fov, source
 
-    def photo_falloff(self, prepared: torch.Tensor, settings) -> tuple[object, dict]:
+    def photo_falloff(self, prepared: torch.Tensor, settings: RenderSettings) -> tuple[RenderSettings, dict]:
         """The render settings of the prepared photo with the flash's falloff (``--falloff``), and a record: as given,
         or for ``auto`` fitted to the photo (:func:`matforge.methods.heuristic.fit_falloff`); the GAN's presets keep
         their renderer's light (the paper's, without falloff)."""
@@ -487,8 +487,9 @@ def stage_progress(enabled: bool, title: str):
     return progress_bar(title) if enabled else contextlib.nullcontext(None)
 
 
-def _falloff_words(settings) -> str:
-    """A fitted falloff as a user reads it: a flat sample's irradiance as a power of the cosine from the flash's axis."""
+def _falloff_words(settings: RenderSettings) -> str:
+    """A fitted falloff as a user reads it: a flat sample's irradiance as a power of the cosine from the flash's
+    axis."""
     power = 3.0 if settings.falloff == "inverse_square" else 3.0 + settings.cone_exponent
     name = "inverse square" if settings.falloff == "inverse_square" else f"cone exponent {settings.cone_exponent:g}"
     return f"{name}, a flat sample lit as cos^{power:g} of the angle from the flash's axis"

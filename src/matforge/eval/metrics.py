@@ -137,7 +137,8 @@ def novel_light_rmse_after_gain(pred: MaterialMaps, true: MaterialMaps, settings
         rp, rt = render_novel(pred, settings), render_novel(true, settings)
     p, t = torch.cat([rp[k].flatten() for k in rp]), torch.cat([rt[k].flatten() for k in rp])
     g = least_squares_gain(p, t, torch.ones_like(t, dtype=torch.bool))
-    errors = [float(rmse(linear_to_srgb((g * rp[k]).clamp(0, 1)), linear_to_srgb(rt[k].clamp(0, 1))).mean()) for k in rp]
+    errors = [float(rmse(linear_to_srgb((g * rp[k]).clamp(0, 1)), linear_to_srgb(rt[k].clamp(0, 1))).mean())
+              for k in rp]
     return sum(errors) / len(errors)
 
 

@@ -359,7 +359,8 @@ def exif_field_of_view(path: str | os.PathLike, width: int, height: int) -> tupl
         diagonal = math.hypot(shot_x / plane_x, shot_y / plane_y) * unit   # the sensor's, mm
         zoom = max(number(_DIGITAL_ZOOM) or 1.0, 1.0)
         fov = math.degrees(2.0 * math.atan(diagonal * across / (2.0 * focal * zoom)))
-        return fov, f"EXIF: {focal:g} mm on a {diagonal:.1f} mm sensor diagonal" + (f", zoom {zoom:g}" if zoom > 1 else "")
+        zoomed = f", zoom {zoom:g}" if zoom > 1 else ""
+        return fov, f"EXIF: {focal:g} mm on a {diagonal:.1f} mm sensor diagonal{zoomed}"
     return None, "no focal length in its EXIF"
 
 
