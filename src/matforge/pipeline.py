@@ -292,25 +292,21 @@ def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
                         f"{discard_border:g} discarded, cropped around the highlight), but the paper preset's "
                         f"{config.tile} px candidate tiles need at least {config.min_photo_side} px on each side "
                         "(paper Sec. 3.1); use a larger photo, or --preset fast")
+    # what the photo says of itself, told once the result folder is taken (an error before it stays one line)
+    notes: list[str] = []
     if response is None and info["curve"] == "srgb":
         from matforge.io.images import exif_camera
 
         info["exif_camera"] = exif_camera(photo)
-        if info["exif_camera"] is not None and opts.progress:
-            import sys
-
-            print(f"note: a camera photo ({info['exif_camera']}) decoded as sRGB; a phone's own tone curve makes the "
-                  "material read less glossy: measure it once with `matforge calibrate-camera` and give --camera "
-                  "(README, Taking a good photo)", file=sys.stderr)
-    if opts.progress and fov_source.startswith(("EXIF", "the photo is")):
-        import sys
-
-        print(f"note: field of view {fov_deg:.1f}° across the photo ({fov_source})", file=sys.stderr)
-    if not prep_record.get("highlight_stands_out", True) and opts.progress:
-        import sys
-
-        print("note: no flash highlight stands out of this photo (a matte material?); the crop is centred on "
-              "the photo's centre", file=sys.stderr)
+        if info["exif_camera"] is not None:
+            notes.append(f"a camera photo ({info['exif_camera']}) decoded as sRGB; a phone's own tone curve makes the "
+                         "material read less glossy: measure it once with `matforge calibrate-camera` and give "
+                         "--camera (README, Taking a good photo)")
+    if fov_source.startswith(("EXIF", "the photo is")):
+        notes.append(f"field of view {fov_deg:.1f}° across the photo ({fov_source})")
+    if not prep_record.get("highlight_stands_out", True):
+        notes.append("no flash highlight stands out of this photo (a matte material?); the crop is centred on the "
+                     "photo's centre")
     # The prepared photo's own field of view: the crop around the highlight (and a discarded border)
     # narrows it, and every render of the prepared photo must see its flash geometry.
     fov = prep_record["fov_deg"]
@@ -318,16 +314,19 @@ def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
         config = config.replace(fov_deg=fov)
     settings = config.render_settings() if config is not None else PAPER.replace(fov_deg=fov)
     settings, falloff_record = opts.photo_falloff(prepared, settings)
-    if opts.progress and falloff_record["source"] == "fitted" and settings.falloff != "none":
-        import sys
-
+    if falloff_record["source"] == "fitted" and settings.falloff != "none":
         how = "fitted to the photo" if falloff_record["identified"] else "not told by the photo, taken as"
-        print(f"note: the flash's falloff {how}: {_falloff_words(settings)} (--falloff none: the EGSR 2020 paper's "
-              "light)", file=sys.stderr)
+        notes.append(f"the flash's falloff {how}: {_falloff_words(settings)} (--falloff none: the EGSR 2020 paper's "
+                     "light)")
     timings = {"read_prepare_s": time.perf_counter() - t0}
     record: dict = {"options": to_jsonable(asdict(opts), "options"), "photo": {"path": str(photo), **info},
                     "prepare": prep_record, "falloff": falloff_record}
     stage = outdir.begin(out, opts.force, resume=opts.resume)
+    if opts.progress:
+        import sys
+
+        for note in notes:
+            print(f"note: {note}", file=sys.stderr)
     try:
         # The GAN's narrow networks are small work; the stationary fit's FFTs and the paper preset are not.
         small = config is not None and config.network.width < 0.5
