@@ -292,15 +292,24 @@ def read_image(path: str | os.PathLike, *, min_side: int = 1, max_side: int = MA
 _EXIF_MAKE, _EXIF_MODEL = 0x010F, 0x0110
 
 
-def exif_camera(path: str | os.PathLike) -> str | None:
-    """The camera a JPEG, PNG or TIFF names in its EXIF (maker and model), or None: a file without the tags, or one
-    Pillow cannot read them from (it was read as an image already; a camera's name is only a hint)."""
+def _header(path: str | os.PathLike, read):
+    """``read(img)`` of the file opened by Pillow, or None where Pillow cannot open it or ``read`` fails: the file was
+    read as an image already, and what its header says (EXIF, JPEG sampling) is only a hint, never a failed
+    capture."""
     try:
         with Image.open(path) as img:
-            exif = img.getexif()
-            name = " ".join(str(exif.get(t, "")).strip().strip("\x00") for t in (_EXIF_MAKE, _EXIF_MODEL)).strip()
-    except Exception:  # noqa: BLE001  any decoder failure means no hint, never a failed capture
+            return read(img)
+    except Exception:  # noqa: BLE001  any decoder failure means no hint
         return None
+
+
+def exif_camera(path: str | os.PathLike) -> str | None:
+    """The camera a JPEG, PNG or TIFF names in its EXIF (maker and model), or None: a file without the tags, or one
+    Pillow cannot read them from."""
+    exif = _header(path, lambda img: img.getexif())
+    if exif is None:
+        return None
+    name = " ".join(str(exif.get(t, "")).strip().strip("\x00") for t in (_EXIF_MAKE, _EXIF_MODEL)).strip()
     return name or None
 
 
@@ -327,11 +336,7 @@ def exif_field_of_view(path: str | os.PathLike, width: int, height: int) -> tupl
     write it), narrowed by the digital zoom. An image whose aspect is not the one it was shot at (the EXIF's pixel
     size) was cropped afterwards: its field of view is unknown.
     """
-    try:
-        with Image.open(path) as img:
-            exif = img.getexif().get_ifd(_EXIF_IFD)
-    except Exception:  # noqa: BLE001  it was read as an image already: no EXIF means the default camera
-        return None, "no EXIF"
+    exif = _header(path, lambda img: img.getexif().get_ifd(_EXIF_IFD))
     if not exif:
         return None, "no EXIF"
 
@@ -375,13 +380,12 @@ def jpeg_chroma_subsampling(path: str | os.PathLike) -> str | None:
     JPEG, or another scheme)."""
     from PIL import JpegImagePlugin
 
-    try:
-        with Image.open(path) as img:
-            if img.format != "JPEG" or img.mode != "RGB":
-                return None
-            return _JPEG_SAMPLING.get(JpegImagePlugin.get_sampling(img))
-    except Exception:  # noqa: BLE001  it was read as an image already: no scheme means no restoration
-        return None
+    def scheme(img) -> str | None:
+        if img.format != "JPEG" or img.mode != "RGB":
+            return None
+        return _JPEG_SAMPLING.get(JpegImagePlugin.get_sampling(img))
+
+    return _header(path, scheme)
 
 
 #: Colour curves :func:`read_photo_tensor` accepts.
