@@ -166,6 +166,14 @@ def test_wrong_arguments(args, fragment, example, tmp_path):
     assert_one_line_error(r, fragment)
 
 
+@pytest.mark.parametrize("args, fragment", [(["--falloff", "cone"], "--falloff"), (["--ambient", "-1"], "--ambient")])
+def test_example_refuses_a_wrong_camera(args, fragment, tmp_path):
+    """`matforge example`'s flash falloff and room light are checked before anything is written."""
+    r = invoke("example", "-o", tmp_path / "ex", "--size", "64", *args)
+    assert_one_line_error(r, fragment)
+    assert not (tmp_path / "ex").exists()
+
+
 def test_calibrate_camera_then_capture_through_it(example, tmp_path):
     """``example --shoulder --sharpen`` writes a phone-like photo and the same camera's grey scale;
     ``calibrate-camera`` writes the response and its plot, says its γ (steeper at the top: the shoulder) and reads
