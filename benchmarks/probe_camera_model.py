@@ -43,8 +43,9 @@ NOISE_STD = 0.01
 FALLOFFS = ("none", "inverse_square", "cone")
 
 
-def camera_name(fov: float, falloff: str, ambient: float) -> str:
-    return f"{fov:g}°" + ("" if falloff == "none" else f" {falloff}") + (f" ambient {ambient:g}" if ambient else "")
+def camera_name(fov: float, falloff: str, ambient: float, offset: float = 0.0) -> str:
+    return (f"{fov:g}°" + ("" if falloff == "none" else f" {falloff}") + (f" ambient {ambient:g}" if ambient else "")
+            + (f" flash offset {offset:g}" if offset else ""))
 
 
 def main() -> None:
@@ -53,6 +54,9 @@ def main() -> None:
     ap.add_argument("--falloffs", default="none", help=f"comma-separated true falloffs: {', '.join(FALLOFFS)}")
     ap.add_argument("--ambients", default="0", help="comma-separated room light beside the flash, relative to it "
                                                      "(simulation.photo.ambient_light; 0: a dark room)")
+    ap.add_argument("--flash-offsets", default="0", help="comma-separated distances of the flash from the lens, along "
+                                                          "the photo's rows, as fractions of the photo's width (0: "
+                                                          "co-located; a phone's 1 cm over a 15 cm wide frame: 0.07)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     try:
@@ -64,6 +68,12 @@ def main() -> None:
         ambients = [float(a) for a in args.ambients.split(",")]
     except ValueError:
         ap.error(f"--ambients takes comma-separated fractions, got {args.ambients!r}")
+    try:
+        offsets = [float(o) for o in args.flash_offsets.split(",")]
+    except ValueError:
+        ap.error(f"--flash-offsets takes comma-separated fractions of the width, got {args.flash_offsets!r}")
+    if not all(0.0 <= o <= 0.5 for o in offsets):
+        ap.error("--flash-offsets must be between 0 and 0.5 of the photo's width")
     if not all(1.0 < f < 179.0 for f in fovs):
         ap.error("--fovs must be between 1 and 179 degrees")
     if not set(falloffs) <= set(FALLOFFS):
@@ -72,9 +82,15 @@ def main() -> None:
     rows = []
     for i, case in enumerate(suite_cases(args)):
         row = {"case": case.name, "cameras": {}}
-        for fov, falloff, ambient in itertools.product(fovs, falloffs, ambients):
-            true = auto_exposure(case.maps, case.settings.replace(fov_deg=fov, falloff=falloff, exposure=0.0))
-            assumed = true.replace(fov_deg=PAPER.fov_deg, falloff=PAPER.falloff)
+        for fov, falloff, ambient, offset in itertools.product(fovs, falloffs, ambients, offsets):
+            camera = case.settings.replace(fov_deg=fov, falloff=falloff, exposure=0.0)
+            if offset:
+                # the sample is 2 units wide; the flash at the lens's height, beside it
+                camera = camera.replace(light="point", light_position=(2.0 * offset, 0.0, camera.camera_distance))
+            true = auto_exposure(case.maps, camera)
+            # what the capture takes: the flash at the lens
+            colocated = true.replace(light="colocated")
+            assumed = colocated.replace(fov_deg=PAPER.fov_deg, falloff=PAPER.falloff)
             encoded, _ = flash_photo(case.maps, true, noise_std=NOISE_STD, seed=i, auto_expose=ambient > 0,
                                      ambient=ambient)
             photo = to_linear(encoded, "srgb")
@@ -83,30 +99,37 @@ def main() -> None:
                 return novel_light_rmse_after_gain(maps, truth, settings)
 
             # what ``matforge capture`` does: the field of view told (from the EXIF), the falloff fitted
-            auto, fit = fit_falloff(photo, true.replace(falloff=PAPER.falloff))
-            row["cameras"][camera_name(fov, falloff, ambient)] = {
-                "told": score(stationary_maps(photo, settings=true)),
+            auto, fit = fit_falloff(photo, colocated.replace(falloff=PAPER.falloff))
+            told = score(stationary_maps(photo, settings=true))
+            base_told = score(stationary_maps(photo, settings=true, config=base))
+            row["cameras"][camera_name(fov, falloff, ambient, offset)] = {
+                "told": told,
+                # told everything but the flash's offset (the same as told for a co-located flash)
+                "colocated": score(stationary_maps(photo, settings=colocated)) if offset else told,
                 "assumed": score(stationary_maps(photo, settings=assumed)),
                 "falloff_fitted": score(stationary_maps(photo, settings=auto)),
                 "fitted_cone_exponent": fit["cone_exponent"],
-                "base_told": score(stationary_maps(photo, settings=true, config=base)),
+                "base_told": base_told,
+                "base_colocated": score(stationary_maps(photo, settings=colocated, config=base)) if offset else base_told,
                 "base_assumed": score(stationary_maps(photo, settings=assumed, config=base)),
                 "heuristic_told": score(heuristic_maps(photo, settings=true))}
         rows.append(row)
         print(f"{case.name:18s} " + " | ".join(
-            f"{c}: told {r['told']:.4f} assumed {r['assumed']:.4f} falloff fitted {r['falloff_fitted']:.4f} "
+            f"{c}: told {r['told']:.4f} colocated {r['colocated']:.4f} assumed {r['assumed']:.4f} falloff fitted {r['falloff_fitted']:.4f} "
             f"(k {r['fitted_cone_exponent']:+.1f}) base {r['base_told']:.4f} / {r['base_assumed']:.4f} "
             f"heur {r['heuristic_told']:.4f}" for c, r in row["cameras"].items()), flush=True)
     summary = {}
     for c in rows[0]["cameras"]:
         summary[c] = {k: sum(r["cameras"][c][k] for r in rows) / len(rows) for k in rows[0]["cameras"][c]}
         summary[c]["assumed_worse_on"] = sum(r["cameras"][c]["assumed"] > r["cameras"][c]["told"] for r in rows)
-        print(f"  {c}: told {summary[c]['told']:.4f}, assumed {summary[c]['assumed']:.4f} "
+        print(f"  {c}: told {summary[c]['told']:.4f}, colocated {summary[c]['colocated']:.4f} (base "
+              f"{summary[c]['base_colocated']:.4f}), assumed {summary[c]['assumed']:.4f} "
               f"(worse on {summary[c]['assumed_worse_on']}/{len(rows)}), falloff fitted "
               f"{summary[c]['falloff_fitted']:.4f}, base {summary[c]['base_told']:.4f} / "
               f"{summary[c]['base_assumed']:.4f}, heuristic told {summary[c]['heuristic_told']:.4f}")
     tag = "" if args.falloffs == "none" else "_" + args.falloffs.replace(",", "+")
     tag += "" if args.ambients == "0" else "_ambient" + args.ambients.replace(",", "+")
+    tag += "" if args.flash_offsets == "0" else "_offset" + args.flash_offsets.replace(",", "+")
     write_record(HERE / "results" / f"probe_camera_model_{suite_stem(args)}{tag}.json", "probe_camera_model.py", args,
                  summary=summary, cases=rows)
 

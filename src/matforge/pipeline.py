@@ -43,8 +43,10 @@ SCALES = (1, 2, 4, 8, 16)
 #: ``auto`` picks the mode of the method: upscaling for the 1x methods (it measures better, see
 #: ``benchmarks/README.md``), for the GAN what its preset does (paper: synthesis, fast: upscale).
 ENLARGE = ("auto", "upscale", "synthesis")
-#: The flash's falloff (``--falloff``): fitted to the photo, the EGSR 2020 paper's light without any, a point source's.
-FALLOFFS = ("auto", "none", "inverse_square")
+#: The falloffs a photo's flash is taken to have: the EGSR 2020 paper's light without any, a point source's.
+FLASH_FALLOFFS = ("none", "inverse_square")
+#: ``capture --falloff``: fitted to the photo (``auto``), or one of :data:`FLASH_FALLOFFS`.
+FALLOFFS = ("auto", *FLASH_FALLOFFS)
 #: Output sides a user may ask for (square maps).
 MIN_OUTPUT_SIZE, MAX_OUTPUT_SIZE = 64, 16384
 #: The field of view of a photo whose EXIF does not give it: the EGSR 2020 paper's camera.
@@ -956,8 +958,8 @@ def example_command(out: Path, *, family: str = "leather", size: int = 1024, see
     # wrong values stop before anything is written
     shoulder_curve(torch.zeros(1), shoulder)
     sharpened(torch.zeros(1, 1, 1, 1), sharpen)
-    if falloff not in ("none", "inverse_square"):
-        raise UserError(f"--falloff must be none or inverse_square, got {falloff!r}")
+    if falloff not in FLASH_FALLOFFS:
+        raise UserError(f"--falloff must be one of {', '.join(FLASH_FALLOFFS)}, got {falloff!r}")
     if not 0.0 <= ambient <= 10.0:
         raise UserError(f"--ambient must be between 0 and 10 (the room's light over the flash's), got {ambient}")
     stage = outdir.begin(out, force)
