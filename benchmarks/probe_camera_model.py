@@ -8,16 +8,18 @@ paper's flash has no falloff (its code's light: the irradiance is the cosine alo
 source whose light falls with the square of the distance, and an LED's beam with the angle from its axis.
 
 For every case of a suite this renders the same material as a photo taken with each camera of ``--fovs`` x
-``--falloffs`` x ``--ambients`` (the suite's flash otherwise, auto-exposed, the suite's 8-bit sRGB and noise; falloff
-``none``, ``inverse_square`` or ``cone``, :class:`matforge.render.flash.RenderSettings`; room light beside the flash,
-``simulation.photo.ambient_light``), and captures it with the default capture three times: told that camera (not the
-room light), assuming the paper's (66°, no falloff), and as ``matforge capture`` does by default, the field of view
+``--falloffs`` x ``--ambients`` x ``--flash-offsets`` (the suite's flash otherwise, auto-exposed, the suite's 8-bit
+sRGB and noise; falloff ``none``, ``inverse_square`` or ``cone``, :class:`matforge.render.flash.RenderSettings`; room
+light beside the flash, ``simulation.photo.ambient_light``; the flash beside the lens, ``flash_photo(flash_offset=)``,
+the photo centred on the highlight as the capture's preparation centres it), and captures it with the default capture
+three times: told that camera (not the room light), assuming the paper's (66°, no falloff), and as ``matforge capture`` does by default, the field of view
 told (a photo's EXIF gives it) and the falloff fitted (``methods.heuristic.fit_falloff``; the cone exponent it finds
 is printed, the truth's: −2 none, 0 inverse square, 4 cone). Prints the novel-light render RMSE (sRGB, the bench's
 conditions under the true camera) after one least-squares gain on the result's renders
 (``eval.metrics.novel_light_rmse_after_gain``), for the three, for the capture's base alone (iteration 0) told and
 assuming, and for the heuristic told; writes ``benchmarks/results/probe_camera_model_{suite}.json`` (other
-``--falloffs`` than ``none``, and ``--ambients``, are named after the suite).
+``--falloffs`` than ``none``, ``--ambients`` and ``--flash-offsets`` are named after the suite). The capture has
+no option for the flash's offset: with one, "told" is told everything else, the flash taken at the lens.
 
     .venv/bin/python benchmarks/probe_camera_model.py --suite supertuxkart              # ~12 min, 1 thread
     .venv/bin/python benchmarks/probe_camera_model.py --suite procedural --seed 0 --fovs 66 --falloffs inverse_square
@@ -83,47 +85,37 @@ def main() -> None:
     for i, case in enumerate(suite_cases(args)):
         row = {"case": case.name, "cameras": {}}
         for fov, falloff, ambient, offset in itertools.product(fovs, falloffs, ambients, offsets):
-            camera = case.settings.replace(fov_deg=fov, falloff=falloff, exposure=0.0)
-            if offset:
-                # the sample is 2 units wide; the flash at the lens's height, beside it
-                camera = camera.replace(light="point", light_position=(2.0 * offset, 0.0, camera.camera_distance))
-            true = auto_exposure(case.maps, camera)
-            # what the capture takes: the flash at the lens
-            colocated = true.replace(light="colocated")
-            assumed = colocated.replace(fov_deg=PAPER.fov_deg, falloff=PAPER.falloff)
+            # the capture has no option for a flash beside the lens: "told" is told the rest, the flash at the lens
+            true = auto_exposure(case.maps, case.settings.replace(fov_deg=fov, falloff=falloff, exposure=0.0))
+            assumed = true.replace(fov_deg=PAPER.fov_deg, falloff=PAPER.falloff)
+            # the sample is 2 units wide
             encoded, _ = flash_photo(case.maps, true, noise_std=NOISE_STD, seed=i, auto_expose=ambient > 0,
-                                     ambient=ambient)
+                                     ambient=ambient, flash_offset=2.0 * offset)
             photo = to_linear(encoded, "srgb")
 
             def score(maps, truth=case.maps, settings=true):
                 return novel_light_rmse_after_gain(maps, truth, settings)
 
             # what ``matforge capture`` does: the field of view told (from the EXIF), the falloff fitted
-            auto, fit = fit_falloff(photo, colocated.replace(falloff=PAPER.falloff))
-            told = score(stationary_maps(photo, settings=true))
-            base_told = score(stationary_maps(photo, settings=true, config=base))
+            auto, fit = fit_falloff(photo, true.replace(falloff=PAPER.falloff))
             row["cameras"][camera_name(fov, falloff, ambient, offset)] = {
-                "told": told,
-                # told everything but the flash's offset (the same as told for a co-located flash)
-                "colocated": score(stationary_maps(photo, settings=colocated)) if offset else told,
+                "told": score(stationary_maps(photo, settings=true)),
                 "assumed": score(stationary_maps(photo, settings=assumed)),
                 "falloff_fitted": score(stationary_maps(photo, settings=auto)),
                 "fitted_cone_exponent": fit["cone_exponent"],
-                "base_told": base_told,
-                "base_colocated": score(stationary_maps(photo, settings=colocated, config=base)) if offset else base_told,
+                "base_told": score(stationary_maps(photo, settings=true, config=base)),
                 "base_assumed": score(stationary_maps(photo, settings=assumed, config=base)),
                 "heuristic_told": score(heuristic_maps(photo, settings=true))}
         rows.append(row)
         print(f"{case.name:18s} " + " | ".join(
-            f"{c}: told {r['told']:.4f} colocated {r['colocated']:.4f} assumed {r['assumed']:.4f} falloff fitted {r['falloff_fitted']:.4f} "
+            f"{c}: told {r['told']:.4f} assumed {r['assumed']:.4f} falloff fitted {r['falloff_fitted']:.4f} "
             f"(k {r['fitted_cone_exponent']:+.1f}) base {r['base_told']:.4f} / {r['base_assumed']:.4f} "
             f"heur {r['heuristic_told']:.4f}" for c, r in row["cameras"].items()), flush=True)
     summary = {}
     for c in rows[0]["cameras"]:
         summary[c] = {k: sum(r["cameras"][c][k] for r in rows) / len(rows) for k in rows[0]["cameras"][c]}
         summary[c]["assumed_worse_on"] = sum(r["cameras"][c]["assumed"] > r["cameras"][c]["told"] for r in rows)
-        print(f"  {c}: told {summary[c]['told']:.4f}, colocated {summary[c]['colocated']:.4f} (base "
-              f"{summary[c]['base_colocated']:.4f}), assumed {summary[c]['assumed']:.4f} "
+        print(f"  {c}: told {summary[c]['told']:.4f}, assumed {summary[c]['assumed']:.4f} "
               f"(worse on {summary[c]['assumed_worse_on']}/{len(rows)}), falloff fitted "
               f"{summary[c]['falloff_fitted']:.4f}, base {summary[c]['base_told']:.4f} / "
               f"{summary[c]['base_assumed']:.4f}, heuristic told {summary[c]['heuristic_told']:.4f}")

@@ -174,3 +174,26 @@ def test_room_light_adds_the_sky_to_the_diffuse_and_the_specular():
     assert ratio(lit) > ratio(dark) + 0.02
     with pytest.raises(UserError):
         ambient_light(flat, -1.0)
+
+
+def test_a_flash_beside_the_lens_keeps_the_highlight_at_the_centre_and_lights_its_own_side_more():
+    """With the flash ``offset`` beside the lens, a flat glossy sample's highlight is still at the photo's centre (the
+    mirror point between the two; within a pixel, as the flash's cosine leans it toward the flash), while the diffuse's shading peaks under the flash: the flash's side is brighter."""
+    ones = torch.ones(1, 1, 65, 65)
+    flat = torch.tensor([0.0, 0.0, 1.0]).view(1, 3, 1, 1).expand(1, 3, 65, 65).contiguous()
+    glossy = MaterialMaps(diffuse=0.0 * ones.expand(1, 3, 65, 65), specular=0.5 * ones, roughness=0.1 * ones,
+                          normal=flat)
+    matte = MaterialMaps(diffuse=0.5 * ones.expand(1, 3, 65, 65).clone(), specular=0.0 * ones, roughness=ones,
+                         normal=flat)
+    for offset in (0.0, 0.3):
+        _, shine = flash_photo(glossy, PAPER, noise_std=0.0, auto_expose=False, flash_offset=offset)
+        row, col = divmod(int(shine[0, 0].argmax()), 65)
+        assert row == 32 and abs(col - 32) <= (1 if offset else 0)
+    centres = PAPER.replace(pixel_centers=True)   # the paper's corner-sampled pixels are not symmetric
+    _, centred = flash_photo(matte, centres, noise_std=0.0, auto_expose=False)
+    _, beside = flash_photo(matte, centres, noise_std=0.0, auto_expose=False, flash_offset=0.3)
+    side = lambda x: float(x[0, 0, :, 48:].mean() / x[0, 0, :, :17].mean())  # noqa: E731  flash's side over the other
+    assert side(centred) == pytest.approx(1.0, abs=1e-4)
+    assert side(beside) > 1.02
+    with pytest.raises(UserError):
+        flash_photo(matte, PAPER.replace(fov_deg=None), flash_offset=0.3)

@@ -150,7 +150,8 @@ def ambient_light(maps: MaterialMaps, radiance: float) -> torch.Tensor:
 
 def flash_photo(maps: MaterialMaps, settings: RenderSettings = PAPER, *, noise_std: float = 0.01,
                 seed: int = 0, bits: int = 8, curve: str = "srgb", shoulder: float = 0.0, sharpen: float = 0.0,
-                auto_expose: bool = True, ambient: float = 0.0) -> tuple[np.ndarray, torch.Tensor]:
+                auto_expose: bool = True, ambient: float = 0.0, flash_offset: float = 0.0
+                ) -> tuple[np.ndarray, torch.Tensor]:
     """A simulated photo of ``maps`` (batch 1) under ``settings``.
 
     Args:
@@ -164,6 +165,10 @@ def flash_photo(maps: MaterialMaps, settings: RenderSettings = PAPER, *, noise_s
             e.g. to simulate a blown-out highlight).
         ambient: room light beside the flash (:func:`ambient_light`), its radiance relative to the flash's irradiance
             of a flat sample at the highlight (0: a dark room).
+        flash_offset: the flash's distance from the lens along the photo's rows, in sample units (the sample is 2
+            wide; a phone's 1 cm over a 20 cm wide frame: 0.1), with ``settings``' co-located flash: the lens and the
+            flash at the camera's height either side of the sample's centre, where a flat sample's highlight then
+            is (as a capture that centres the photo on the highlight sees it).
 
     Returns:
         ``(encoded, clean)``: the encoded photo, ``H x W x 3`` RGB, and the noise-free linear render
@@ -173,7 +178,7 @@ def flash_photo(maps: MaterialMaps, settings: RenderSettings = PAPER, *, noise_s
     if not noise_std >= 0.0:
         raise UserError(f"noise_std must be >= 0, got {noise_std!r}")
     check_bits(bits, "bits")
-    clean = render(maps, settings)
+    clean = render(maps, settings) if not flash_offset else _offset_flash_render(maps, settings, flash_offset)
     if ambient:
         clean = clean + ambient_light(maps, ambient * settings.intensity * 2.0 ** settings.exposure)
     if auto_expose:
@@ -184,6 +189,18 @@ def flash_photo(maps: MaterialMaps, settings: RenderSettings = PAPER, *, noise_s
     noisy = clean + noise_std * torch.randn(clean.shape, generator=gen)
     encoded = sharpened(encode_photo(shoulder_curve(noisy.clamp(0.0, 1.0), shoulder), curve), sharpen)
     return quantise(encoded, bits), clean
+
+
+def _offset_flash_render(maps: MaterialMaps, settings: RenderSettings, offset: float) -> torch.Tensor:
+    """:func:`render` of ``maps`` with the flash ``offset`` beside the lens (:func:`flash_photo`): in the camera's
+    frame the flash is at x = ``offset`` and the sample's centre at x = ``offset`` / 2."""
+    if settings.light != "colocated" or math.isinf(settings.camera_distance):
+        raise UserError("a flash offset needs a co-located flash and a perspective camera")
+    _, h, w = maps.shape
+    points = surface_points(h, w, pixel_centers=settings.pixel_centers, device=maps.diffuse.device,
+                            dtype=maps.diffuse.dtype)
+    lit = settings.replace(light="point", light_position=(offset, 0.0, settings.camera_distance))
+    return render(maps, lit, points=points + points.new_tensor([offset / 2.0, 0.0, 0.0]).view(1, 3, 1, 1))
 
 
 def grey_scale_light(white: float = 0.9, height: int = 48, step_px: int = 32,
