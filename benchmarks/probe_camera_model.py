@@ -12,9 +12,10 @@ For every case of a suite this renders the same material as a photo taken with e
 sRGB and noise; falloff ``none``, ``inverse_square`` or ``cone``, :class:`matforge.render.flash.RenderSettings`; room
 light beside the flash, ``simulation.photo.ambient_light``; the flash beside the lens, ``flash_photo(flash_offset=)``,
 the photo centred on the highlight as the capture's preparation centres it), and captures it with the default capture
-three times: told that camera (not the room light), assuming the paper's (66°, no falloff), and as ``matforge capture`` does by default, the field of view
-told (a photo's EXIF gives it) and the falloff fitted (``methods.heuristic.fit_falloff``; the cone exponent it finds
-is printed, the truth's: −2 none, 0 inverse square, 4 cone). Prints the novel-light render RMSE (sRGB, the bench's
+three times: told that camera (not the room light), assuming the paper's (66°, no falloff), and as ``matforge
+capture`` does by default, the field of view told (a photo's EXIF gives it) and the falloff fitted
+(``methods.heuristic.fit_falloff``; the cone exponent it finds is printed, the truth's: −2 none, 0 inverse square, 4
+cone). Prints the novel-light render RMSE (sRGB, the bench's
 conditions under the true camera) after one least-squares gain on the result's renders
 (``eval.metrics.novel_light_rmse_after_gain``), for the three, for the capture's base alone (iteration 0) told and
 assuming, and for the heuristic told; writes ``benchmarks/results/probe_camera_model_{suite}.json`` (other

@@ -178,7 +178,8 @@ def test_room_light_adds_the_sky_to_the_diffuse_and_the_specular():
 
 def test_a_flash_beside_the_lens_keeps_the_highlight_at_the_centre_and_lights_its_own_side_more():
     """With the flash ``offset`` beside the lens, a flat glossy sample's highlight is still at the photo's centre (the
-    mirror point between the two; within a pixel, as the flash's cosine leans it toward the flash), while the diffuse's shading peaks under the flash: the flash's side is brighter."""
+    mirror point between the two; within a pixel, as the flash's cosine leans it toward the flash), while the
+    diffuse's shading peaks under the flash: the flash's side is brighter."""
     ones = torch.ones(1, 1, 65, 65)
     flat = torch.tensor([0.0, 0.0, 1.0]).view(1, 3, 1, 1).expand(1, 3, 65, 65).contiguous()
     glossy = MaterialMaps(diffuse=0.0 * ones.expand(1, 3, 65, 65), specular=0.5 * ones, roughness=0.1 * ones,
