@@ -247,7 +247,6 @@ def save_flash_photo(maps: MaterialMaps, path, *, seed: int = 0, shoulder: float
     ``ambient`` room light beside it, through a phone's ``shoulder`` and ``sharpen``: :func:`ambient_light`,
     :func:`shoulder_curve`, :func:`sharpened`) to ``path``."""
     from matforge.io.images import write_png
-    from matforge.render.flash import PAPER
 
     encoded, _ = flash_photo(maps, PAPER.replace(falloff=falloff), seed=seed, shoulder=shoulder, sharpen=sharpen,
                              ambient=ambient)
