@@ -970,6 +970,7 @@ def example_command(out: Path, *, family: str = "leather", size: int = 1024, see
     export_all(maps, stage / "truth", formats=["png"], bits=16, normal_convention="opengl",
                config={"family": family, "size": size, "seed": seed, "shoulder": shoulder, "sharpen": sharpen,
                        "falloff": falloff, "ambient": ambient},
-               renderer_settings=PAPER.to_dict(),
+               # the camera that took the photo, its flash's falloff included, so that the truth's renders match it
+               renderer_settings=PAPER.replace(falloff=falloff).to_dict(),
                overwrite=True)
     return outdir.commit(stage, out)

@@ -174,6 +174,14 @@ def test_example_refuses_a_wrong_camera(args, fragment, tmp_path):
     assert not (tmp_path / "ex").exists()
 
 
+def test_example_records_its_flashs_falloff(tmp_path):
+    """The truth of ``example --falloff inverse_square`` records the camera that took its photo, falloff included."""
+    assert invoke("example", "-o", tmp_path / "ex", "--size", "64", "--falloff", "inverse_square").exit_code == 0
+    manifest = json.loads((tmp_path / "ex" / "truth" / "manifest.json").read_text())
+    assert manifest["renderer"]["falloff"] == "inverse_square"
+    assert manifest["config"]["falloff"] == "inverse_square"
+
+
 def test_calibrate_camera_then_capture_through_it(example, tmp_path):
     """``example --shoulder --sharpen`` writes a phone-like photo and the same camera's grey scale;
     ``calibrate-camera`` writes the response and its plot, says its γ (steeper at the top: the shoulder) and reads
