@@ -112,21 +112,21 @@ class CaptureOptions:
             return self.chroma
         return "decoded" if self.method == "gan" and self.preset == "paper" else "guided"
 
-    def photo_fov(self, photo: Path, width: int, height: int) -> tuple[float, str]:
-        """The camera's horizontal field of view over the photo as displayed (``width`` x ``height``), degrees, and
-        where it came from: as given (``--fov``); else, but for the GAN's paper preset (which assumes the paper's
-        camera), what the photo's EXIF says (:func:`matforge.io.images.exif_field_of_view`); else the EGSR 2020
-        paper's 66°."""
+    def photo_fov(self, photo: Path, width: int, height: int) -> tuple[float, str, bool]:
+        """The camera's horizontal field of view over the photo as displayed (``width`` x ``height``), degrees,
+        where it came from, and whether the photo's EXIF had a say (its field of view, or one it no longer holds):
+        as given (``--fov``); else, but for the GAN's paper preset (which assumes the paper's camera), what the
+        photo's EXIF says (:func:`matforge.io.images.exif_field_of_view`); else the EGSR 2020 paper's 66°."""
         if self.fov_deg is not None:
-            return float(self.fov_deg), "--fov"
+            return float(self.fov_deg), "--fov", False
         if self.method == "gan" and self.preset == "paper":
-            return DEFAULT_FOV, "the EGSR 2020 paper's camera (the GAN's paper preset)"
+            return DEFAULT_FOV, "the EGSR 2020 paper's camera (the GAN's paper preset)", False
         from matforge.io.images import exif_field_of_view
 
-        fov, source = exif_field_of_view(photo, width, height)
-        if fov is None or not 1.0 < fov < 179.0:
-            return DEFAULT_FOV, f"{source}: the EGSR 2020 paper's {DEFAULT_FOV:g}°"
-        return fov, source
+        exif = exif_field_of_view(photo, width, height)
+        if exif.deg is None or not 1.0 < exif.deg < 179.0:
+            return DEFAULT_FOV, f"{exif.source}: the EGSR 2020 paper's {DEFAULT_FOV:g}°", exif.stale
+        return exif.deg, exif.source, True
 
     def photo_falloff(self, prepared: torch.Tensor, settings: RenderSettings) -> tuple[RenderSettings, dict]:
         """The render settings of the prepared photo with the flash's falloff (``--falloff``), and a record: as given,
@@ -277,7 +277,7 @@ def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
         curve = config.photo_curve  # as the preset says (paper: x^2.2, fast: the exact sRGB curve)
     linear, info = read_photo_tensor(photo, curve=curve, min_side=64, response=response, chroma=opts.photo_chroma())
     discard_border, working_size = opts.photo_preparation()
-    fov_deg, fov_source = opts.photo_fov(photo, linear.shape[-1], linear.shape[-2])
+    fov_deg, fov_source, fov_from_exif = opts.photo_fov(photo, linear.shape[-1], linear.shape[-2])
     info["fov"] = {"deg": fov_deg, "source": fov_source}
     prepared, prep_record = prepare_photo(linear, discard_border=discard_border, working_size=working_size,
                                          allow_upscale=False, edge_highlight="centre", fov_deg=fov_deg)
@@ -304,7 +304,7 @@ def capture(photo: Path, out: Path, opts: CaptureOptions) -> dict:
             notes.append(f"a camera photo ({info['exif_camera']}) decoded as sRGB; a phone's own tone curve makes the "
                          "material read less glossy: measure it once with `matforge calibrate-camera` and give "
                          "--camera (README, Taking a good photo)")
-    if fov_source.startswith(("EXIF", "the photo is")):
+    if fov_from_exif:
         notes.append(f"field of view {fov_deg:.1f}° across the photo ({fov_source})")
     if not prep_record.get("highlight_stands_out", True):
         notes.append("no flash highlight stands out of this photo (a matte material?); the crop is centred on the "

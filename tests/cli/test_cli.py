@@ -244,6 +244,10 @@ def test_the_field_of_view_comes_from_the_exif_unless_given(example, tmp_path):
     config = json.loads((tmp_path / "a" / "manifest.json").read_text())["config"]
     assert config["photo"]["fov"]["deg"] == pytest.approx(60.9, abs=0.05) and "EXIF" in config["photo"]["fov"]["source"]
     assert config["prepare"]["fov_deg"] <= config["photo"]["fov"]["deg"]
+    exif.get_ifd(0x8769).update({0xA002: 4000})   # shot at 4:3, cropped square since
+    image.save(tmp_path / "cropped.jpg", quality=95, exif=exif)
+    r = invoke("capture", tmp_path / "cropped.jpg", "-o", tmp_path / "d", *args)
+    assert r.exit_code == 0 and "cropped since" in r.output and "field of view 66.0°" in r.output, r.output
     r = invoke("capture", tmp_path / "phone.jpg", "-o", tmp_path / "b", "--fov", "40", *args)
     assert r.exit_code == 0 and "field of view" not in r.output, r.output
     assert json.loads((tmp_path / "b" / "manifest.json").read_text())["config"]["photo"]["fov"] == {

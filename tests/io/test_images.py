@@ -305,11 +305,12 @@ def test_the_field_of_view_is_read_from_the_exif(tmp_path):
     from matforge.io.images import exif_field_of_view
 
     phone = _tagged_jpeg(tmp_path / "phone.jpg", (400, 300), **{"0xA405": 26, "0xA002": 4000, "0xA003": 3000})
-    fov, source = exif_field_of_view(phone, 400, 300)
+    fov, source, _ = exif_field_of_view(phone, 400, 300)
     assert fov == pytest.approx(67.30, abs=0.01) and "26 mm" in source
     assert exif_field_of_view(phone, 300, 400)[0] == pytest.approx(53.06, abs=0.01)   # shown in portrait
-    fov, why = exif_field_of_view(phone, 400, 400)
-    assert fov is None and "cropped" in why
+    cropped = exif_field_of_view(phone, 400, 400)
+    assert cropped.deg is None and cropped.stale and "cropped" in cropped.source
+    assert not exif_field_of_view(phone, 400, 300).stale
     per_inch = {"0xA20E": 6000 / (23.5 / 25.4), "0xA20F": 4000 / (15.6 / 25.4), "0xA210": 2}
     camera = _tagged_jpeg(tmp_path / "camera.jpg", (600, 400), **{"0x920A": 35.0, "0xA002": 6000, "0xA003": 4000},
                           **per_inch)

@@ -25,7 +25,7 @@ import math
 import os
 import warnings
 from pathlib import Path
-from typing import TYPE_CHECKING, Iterator
+from typing import TYPE_CHECKING, Iterator, NamedTuple
 
 import cv2
 import numpy as np
@@ -325,9 +325,20 @@ _PLANE_UNIT_MM = {2: 25.4, 3: 10.0, 4: 1.0}
 FULL_FRAME_DIAGONAL_MM = math.hypot(36.0, 24.0)
 
 
-def exif_field_of_view(path: str | os.PathLike, width: int, height: int) -> tuple[float | None, str]:
+class ExifFieldOfView(NamedTuple):
+    """What a photo's EXIF says of its field of view (:func:`exif_field_of_view`)."""
+
+    #: Horizontal field of view across the image, degrees; None when the EXIF does not give one that holds.
+    deg: float | None
+    #: Where it came from, or why there is none (for a user to read).
+    source: str
+    #: The EXIF named how the photo was shot, but the image was cropped since (so ``deg`` is None).
+    stale: bool = False
+
+
+def exif_field_of_view(path: str | os.PathLike, width: int, height: int) -> ExifFieldOfView:
     """The horizontal field of view, in degrees across ``width``, of a photo whose EXIF says how it was taken, and
-    where it came from; ``(None, why not)`` when its EXIF does not say, or no longer holds for the image.
+    where it came from; no field of view (and why not) when its EXIF does not say, or no longer holds for the image.
 
     ``width`` and ``height`` are the image's as displayed (after its orientation), so a portrait photo's field of
     view is its short side's. Read from the 35 mm equivalent focal length (phones write it): the lens sees the
@@ -338,7 +349,7 @@ def exif_field_of_view(path: str | os.PathLike, width: int, height: int) -> tupl
     """
     exif = _header(path, lambda img: img.getexif().get_ifd(_EXIF_IFD))
     if not exif:
-        return None, "no EXIF"
+        return ExifFieldOfView(None, "no EXIF")
 
     def number(tag: int) -> float | None:
         try:
@@ -351,13 +362,14 @@ def exif_field_of_view(path: str | os.PathLike, width: int, height: int) -> tupl
     if shot_x and shot_y:
         aspect, shot = max(width, height) / min(width, height), max(shot_x, shot_y) / min(shot_x, shot_y)
         if abs(aspect / shot - 1.0) > 0.01:
-            return None, (f"the photo is {width}x{height} px, but its EXIF says it was shot at {shot_x:.0f}x"
-                          f"{shot_y:.0f} px: cropped since, so its EXIF focal length no longer gives its field of view")
+            return ExifFieldOfView(None, f"the photo is {width}x{height} px, but its EXIF says it was shot at "
+                                   f"{shot_x:.0f}x{shot_y:.0f} px: cropped since, so its EXIF focal length no longer "
+                                   "gives its field of view", stale=True)
     across = width / math.hypot(width, height)   # the width's share of the diagonal
     f35 = number(_FOCAL_35MM)
     if f35:
         fov = math.degrees(2.0 * math.atan(FULL_FRAME_DIAGONAL_MM * across / (2.0 * f35)))
-        return fov, f"EXIF: {f35:g} mm (35 mm equivalent)"
+        return ExifFieldOfView(fov, f"EXIF: {f35:g} mm (35 mm equivalent)")
     focal, plane_x, plane_y = number(_FOCAL_LENGTH), number(_PLANE_X), number(_PLANE_Y)
     unit = _PLANE_UNIT_MM.get(int(number(_PLANE_UNIT) or 2))
     if focal and plane_x and plane_y and shot_x and shot_y and unit:
@@ -365,8 +377,8 @@ def exif_field_of_view(path: str | os.PathLike, width: int, height: int) -> tupl
         zoom = max(number(_DIGITAL_ZOOM) or 1.0, 1.0)
         fov = math.degrees(2.0 * math.atan(diagonal * across / (2.0 * focal * zoom)))
         zoomed = f", zoom {zoom:g}" if zoom > 1 else ""
-        return fov, f"EXIF: {focal:g} mm on a {diagonal:.1f} mm sensor diagonal{zoomed}"
-    return None, "no focal length in its EXIF"
+        return ExifFieldOfView(fov, f"EXIF: {focal:g} mm on a {diagonal:.1f} mm sensor diagonal{zoomed}")
+    return ExifFieldOfView(None, "no focal length in its EXIF")
 
 
 #: Pillow's JPEG sampling codes (``JpegImagePlugin.get_sampling``) as chroma subsampling schemes.
