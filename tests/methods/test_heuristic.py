@@ -209,6 +209,26 @@ def test_the_flashs_falloff_is_fitted_to_the_photo(falloff, cone_exponent, expec
     assert fit_falloff(to_linear(encoded), directional) == (directional, {"fitted": False})
 
 
+def test_the_photos_colour_tells_the_falloff_where_its_luminance_does_not():
+    """Brown leather under an LED's beam (cone exponent 4): the highlight's lobe trades with the falloff, so every
+    falloff fits the luminance within a few percent; the colour (the photo less its luminance) holds the diffuse alone
+    and reads the beam. A grey material under a strong, sharp highlight has no colour at all (the specular is the
+    flash's white), so that term then costs nothing."""
+    from matforge.methods.heuristic import falloff_reading, fit_falloff
+
+    maps = preset("brown_leather", 128, seed=3)
+    true = auto_exposure(maps, PAPER.replace(falloff="cone", cone_exponent=4.0))
+    encoded, _ = flash_photo(maps, true, seed=1, auto_expose=False)
+    _, record = fit_falloff(to_linear(encoded), PAPER)
+    assert falloff_reading([list(record["luminance_costs"].values())]) == (False, 0.0), record
+    assert record["identified"] and 3.0 <= record["cone_exponent"] <= 5.0, record
+
+    grey = _uniform(albedo=(0.3, 0.3, 0.3), specular=0.4, roughness=0.2)
+    _, clean = flash_photo(grey, PAPER.replace(falloff="inverse_square"), noise_std=0.0)
+    _, record = fit_falloff(clean.clamp(0.0, 1.0), PAPER)
+    assert max(record["chroma_costs"].values()) < 1e-9 * min(record["luminance_costs"].values()), record
+
+
 def test_a_photo_that_does_not_tell_its_falloff_gets_a_point_sources():
     """Metal plates under the paper's light: the dark diffuse leaves the lobe all the fit sees, every falloff fits
     within a few percent, and the fit takes a point source's inverse square rather than the steepest."""

@@ -146,7 +146,7 @@ def fit_highlight(photo: torch.Tensor, settings: RenderSettings = PAPER) -> tupl
 #: that narrows toward its axis, k < 0 a beam widened to light the frame's edges.
 FALLOFF_GRID = (-2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)
 #: :func:`fit_falloff` reads the falloff only where the worst falloff of :data:`FALLOFF_GRID` fits this much worse
-#: (relative cost) than the best; else a point source's (k = 0). Where the photo's diffuse is dark (a metal, a glossy
+#: (relative cost, of the luminance or of the colour) than the best; else a point source's (k = 0). Where the photo's diffuse is dark (a metal, a glossy
 #: black leather) the highlight's lobe is all the fit sees, and the falloff then trades with its width: every k fits
 #: within a few percent and the steepest tends to win (k = 8 makes the diffuse solved from the photo 20 times too
 #: bright at the corners).
@@ -172,27 +172,70 @@ def fit_falloff(photo: torch.Tensor, settings: RenderSettings = PAPER) -> tuple[
     is the falloff times the mean albedo, since the material's statistics are the same everywhere, and the
     highlight's lobe falls much faster (a broad lobe and a steep falloff can trade: the fit takes the least squares;
     where no falloff fits much better than another, :data:`FALLOFF_IDENTIFIED`, a point source's, the physics of
-    any small flash). Only for a co-located flash seen in perspective; other settings come back as given.
+    any small flash). The cost is the luminance fit's plus :func:`_chroma_cost`, the colour's, which the lobe does not
+    reach; both are in the record. Only for a co-located flash seen in perspective; other settings come back as given.
     """
     if settings.light != "colocated" or settings.fov_deg is None:
         return settings, {"fitted": False}
-    costs = [_highlight_fit(photo, falloff_settings(settings, k))[3] for k in FALLOFF_GRID]
-    identified = max(costs) >= (1.0 + FALLOFF_IDENTIFIED) * min(costs)
-    best = FALLOFF_GRID[min(range(len(costs)), key=costs.__getitem__)] if identified else 0.0
+    luminance_costs = [_highlight_fit(photo, falloff_settings(settings, k))[3] for k in FALLOFF_GRID]
+    chroma_costs = [_chroma_cost(photo, falloff_settings(settings, k)) for k in FALLOFF_GRID]
+    identified, best = falloff_reading([luminance_costs, chroma_costs])
     fitted = falloff_settings(settings, best)
+    costs = [a + b for a, b in zip(luminance_costs, chroma_costs)]
     return fitted, {"fitted": True, "identified": identified, "cone_exponent": best, "falloff": fitted.falloff,
-                    "costs": dict(zip(map(str, FALLOFF_GRID), costs))}
+                    "costs": dict(zip(map(str, FALLOFF_GRID), costs)),
+                    "luminance_costs": dict(zip(map(str, FALLOFF_GRID), luminance_costs)),
+                    "chroma_costs": dict(zip(map(str, FALLOFF_GRID), chroma_costs))}
+
+
+def falloff_reading(terms: list[list[float]]) -> tuple[bool, float]:
+    """Whether the costs of :func:`fit_falloff`'s terms (each a cost per exponent of :data:`FALLOFF_GRID`) tell the
+    falloff, and its cone exponent: the least summed cost's where one term tells it, else a point source's (0).
+
+    A term tells it where its worst exponent costs :data:`FALLOFF_IDENTIFIED` more than its best, each term on its
+    own: a colour that follows no falloff (a weave of blue and white threads) adds a large flat cost that would hide
+    what the luminance tells, and a grey's colour costs nothing but rounding, which tells nothing either.
+    """
+    floor = 1e-6 * min(terms[0])
+    identified = any(max(c) - min(c) > FALLOFF_IDENTIFIED * min(c) + floor for c in terms)
+    costs = [sum(c) for c in zip(*terms)]
+    return identified, (FALLOFF_GRID[min(range(len(costs)), key=costs.__getitem__)] if identified else 0.0)
+
+
+def _fit_grid(photo: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The photo at :data:`FIT_SIDE` pixels on the long side, averaged over its unclipped pixels, the share of them in
+    each fit pixel, and the full average (clipped pixels included): ``(1, 3, h, w)``, ``(1, 1, h, w)``, ``(1, 3, h, w)``."""
+    h, w = photo.shape[-2:]
+    f = min(1.0, FIT_SIDE / max(h, w))
+    size = (max(4, round(h * f)), max(4, round(w * f)))
+    unclipped = (photo.amax(dim=1, keepdim=True) < CLIP_LEVEL).to(photo.dtype)
+    coverage = F.interpolate(unclipped, size=size, mode="area")
+    kept = F.interpolate(photo * unclipped, size=size, mode="area") / coverage.clamp_min(1e-6)
+    return kept, coverage, F.interpolate(photo, size=size, mode="area")
+
+
+def _chroma_cost(photo: torch.Tensor, settings: RenderSettings) -> float:
+    """How badly the flash's irradiance E of ``settings`` explains the photo's colour: Σ_c Σ w (d_c − β_c·E)², with
+    d = I − lum(I) per channel and β_c its least-squares gain.
+
+    The dichromatic model: the specular reflection has the flash's colour (white after white balance) and the
+    luminance of the photo, so d holds the diffuse alone, d_c = (ρ_c − lum(ρ))·E. There the falloff cannot trade with
+    the highlight's lobe, as it can in :func:`fit_highlight`'s luminance; a grey material has d = 0 everywhere and
+    adds nothing.
+    """
+    kept, coverage, _ = _fit_grid(photo)
+    weight = (coverage > 0.5).to(photo.dtype) * coverage
+    d = kept - luminance(kept)
+    irr, _ = flat_terms(*kept.shape[-2:], ROUGHNESS_GRID[:1], settings, photo)
+    beta = (weight * irr * d).sum(dim=(-2, -1), keepdim=True) / (weight * irr * irr).sum().clamp_min(1e-20)
+    return float((weight * (d - beta * irr) ** 2).sum())
 
 
 def _highlight_fit(photo: torch.Tensor, settings: RenderSettings) -> tuple[float, float, float, float]:
     """:func:`fit_highlight`, and the fit's cost (the weighted squared residual, clipped pixels as lower bounds)."""
-    h, w = photo.shape[-2:]
-    f = min(1.0, FIT_SIDE / max(h, w))
-    hf, wf = max(4, round(h * f)), max(4, round(w * f))
-    unclipped = (photo.amax(dim=1, keepdim=True) < CLIP_LEVEL).to(photo.dtype)
-    coverage = F.interpolate(unclipped, size=(hf, wf), mode="area")
-    lum_all = F.interpolate(luminance(photo), size=(hf, wf), mode="area")
-    lum = F.interpolate(luminance(photo) * unclipped, size=(hf, wf), mode="area") / coverage.clamp_min(1e-6)
+    kept, coverage, full = _fit_grid(photo)
+    hf, wf = kept.shape[-2:]
+    lum, lum_all = luminance(kept), luminance(full)
     weight = (coverage > 0.5).to(photo.dtype) * coverage
     clipped = (coverage <= 0.5).to(photo.dtype)
     irr, lobes = flat_terms(hf, wf, ROUGHNESS_GRID, settings, photo)
