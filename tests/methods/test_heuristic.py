@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import pytest
 import torch
 
@@ -211,9 +213,10 @@ def test_the_flashs_falloff_is_fitted_to_the_photo(falloff, cone_exponent, expec
 
 def test_the_photos_colour_tells_the_falloff_where_its_luminance_does_not():
     """Brown leather under an LED's beam (cone exponent 4): the highlight's lobe trades with the falloff, so every
-    falloff fits the luminance within a few percent; the colour (the photo less its luminance) holds the diffuse alone
-    and reads the beam. A grey material under a strong, sharp highlight has no colour at all (the specular is the
-    flash's white), so that term then costs nothing."""
+    falloff fits the luminance within a few percent; the colour (the photo less its luminance) holds the diffuse and
+    the highlight's tint, which the fit takes out, and reads the beam. A highlight left warm by the white balance does
+    not make a metal's colour read a falloff (without the tint it reads k = 8). A grey material under a strong, sharp
+    white highlight has no colour at all, so that term then costs nothing."""
     from matforge.methods.heuristic import falloff_reading, fit_falloff
 
     maps = preset("brown_leather", 128, seed=3)
@@ -222,6 +225,15 @@ def test_the_photos_colour_tells_the_falloff_where_its_luminance_does_not():
     _, record = fit_falloff(to_linear(encoded), PAPER)
     assert falloff_reading([list(record["luminance_costs"].values())]) == (False, 0.0), record
     assert record["identified"] and 3.0 <= record["cone_exponent"] <= 5.0, record
+
+    # a white balance that leaves the flash's highlight warm: metal plates, whose photo is mostly that highlight
+    maps = preset("metal_plates", 128, seed=3)
+    true = auto_exposure(maps, PAPER.replace(falloff="inverse_square"))
+    diffuse = render(replace(maps, specular=0.0 * maps.specular), true)
+    lobe = render(replace(maps, diffuse=0.0 * maps.diffuse), true)
+    warm = (diffuse + lobe * torch.tensor([1.08, 1.0, 0.88]).view(1, 3, 1, 1)).clamp(0.0, 1.0)
+    _, record = fit_falloff(warm, PAPER)
+    assert record["cone_exponent"] == 0.0, record
 
     grey = _uniform(albedo=(0.3, 0.3, 0.3), specular=0.4, roughness=0.2)
     _, clean = flash_photo(grey, PAPER.replace(falloff="inverse_square"), noise_std=0.0)

@@ -177,8 +177,9 @@ def fit_falloff(photo: torch.Tensor, settings: RenderSettings = PAPER) -> tuple[
     """
     if settings.light != "colocated" or settings.fov_deg is None:
         return settings, {"fitted": False}
-    luminance_costs = [_highlight_fit(photo, falloff_settings(settings, k))[3] for k in FALLOFF_GRID]
-    chroma_costs = [_chroma_cost(photo, falloff_settings(settings, k)) for k in FALLOFF_GRID]
+    fits = [_highlight_fit(photo, falloff_settings(settings, k)) for k in FALLOFF_GRID]
+    luminance_costs = [fit[3] for fit in fits]
+    chroma_costs = [_chroma_cost(photo, falloff_settings(settings, k), fit[4]) for k, fit in zip(FALLOFF_GRID, fits)]
     identified, best = falloff_reading([luminance_costs, chroma_costs])
     fitted = falloff_settings(settings, best)
     costs = [a + b for a, b in zip(luminance_costs, chroma_costs)]
@@ -214,25 +215,38 @@ def _fit_grid(photo: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Te
     return kept, coverage, F.interpolate(photo, size=size, mode="area")
 
 
-def _chroma_cost(photo: torch.Tensor, settings: RenderSettings) -> float:
-    """How badly the flash's irradiance E of ``settings`` explains the photo's colour: Σ_c Σ w (d_c − β_c·E)², with
-    d = I − lum(I) per channel and β_c its least-squares gain.
+def _chroma_cost(photo: torch.Tensor, settings: RenderSettings, lobe: torch.Tensor) -> float:
+    """How badly the flash's irradiance E of ``settings`` explains the photo's colour: Σ_c Σ w (d_c − β_c·E − γ_c·L)²,
+    with d = I − lum(I) per channel, L the highlight fit's ``lobe`` (s·E·L_r, at :func:`_fit_grid`'s size) and β_c,
+    γ_c their least-squares gains.
 
-    The dichromatic model: the specular reflection has the flash's colour (white after white balance) and the
-    luminance of the photo, so d holds the diffuse alone, d_c = (ρ_c − lum(ρ))·E. There the falloff cannot trade with
-    the highlight's lobe, as it can in :func:`fit_highlight`'s luminance; a grey material has d = 0 everywhere and
-    adds nothing.
+    The dichromatic model: the specular reflection has the flash's colour and the diffuse the material's, so
+    d_c = (ρ_c − lum(ρ))·E + (t_c − lum(t))·L for a flash of colour t. There the falloff cannot trade with the lobe's
+    width, as it can in :func:`fit_highlight`'s luminance. The camera's white balance makes t nearly white, but not
+    quite (a warmer room light it balanced for), and a metal's or a black leather's photo is then mostly the lobe's
+    tint: γ takes it, so that only the diffuse's colour reads the falloff. A grey material has d = 0 and adds nothing.
     """
     kept, coverage, _ = _fit_grid(photo)
     weight = (coverage > 0.5).to(photo.dtype) * coverage
     d = kept - luminance(kept)
     irr, _ = flat_terms(*kept.shape[-2:], ROUGHNESS_GRID[:1], settings, photo)
-    beta = (weight * irr * d).sum(dim=(-2, -1), keepdim=True) / (weight * irr * irr).sum().clamp_min(1e-20)
-    return float((weight * (d - beta * irr) ** 2).sum())
+
+    def wsum(x: torch.Tensor) -> torch.Tensor:
+        return (weight * x).sum(dim=(-2, -1), keepdim=True)
+
+    see, sll, sel, sed, sld = wsum(irr * irr), wsum(lobe * lobe), wsum(irr * lobe), wsum(irr * d), wsum(lobe * d)
+    det = see * sll - sel * sel
+    if float(det) <= 1e-9 * float(see * sll):  # no lobe (s = 0), or one the shape of E: β alone
+        beta, gamma = sed / see.clamp_min(1e-20), torch.zeros_like(sed)
+    else:
+        beta, gamma = (sll * sed - sel * sld) / det, (see * sld - sel * sed) / det
+    return float((weight * (d - beta * irr - gamma * lobe) ** 2).sum())
 
 
-def _highlight_fit(photo: torch.Tensor, settings: RenderSettings) -> tuple[float, float, float, float]:
-    """:func:`fit_highlight`, and the fit's cost (the weighted squared residual, clipped pixels as lower bounds)."""
+def _highlight_fit(photo: torch.Tensor, settings: RenderSettings
+                   ) -> tuple[float, float, float, float, torch.Tensor]:
+    """:func:`fit_highlight`, the fit's cost (the weighted squared residual, clipped pixels as lower bounds) and its
+    lobe s·E·L_r ``(1, 1, h, w)`` at :func:`_fit_grid`'s size."""
     kept, coverage, full = _fit_grid(photo)
     hf, wf = kept.shape[-2:]
     lum, lum_all = luminance(kept), luminance(full)
@@ -259,7 +273,8 @@ def _highlight_fit(photo: torch.Tensor, settings: RenderSettings) -> tuple[float
     # ties, above all no lobe at any roughness (s = 0 everywhere: a photo whose highlight a tone curve rolled off
     # looks so), go to the roughest: at the specular floor a narrow lobe would still show as a sharp highlight
     best = int(torch.nonzero(score <= score.min()).max())
-    return float(a[best]), float(s[best]), float(ROUGHNESS_GRID[best]), float(cost(a, s)[best])
+    return (float(a[best]), float(s[best]), float(ROUGHNESS_GRID[best]), float(cost(a, s)[best]),
+            s[best] * lobes[best:best + 1])
 
 
 def _percentile_rescale(x: torch.Tensor, lo: float = 0.01, hi: float = 0.99) -> torch.Tensor:
