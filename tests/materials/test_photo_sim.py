@@ -113,9 +113,19 @@ def test_moved_camera_uses_the_view_from_that_camera(leather):
     assert torch.allclose(got, expected, rtol=1e-4, atol=1e-6)
 
 
-@pytest.mark.parametrize("kwargs", [{"bits": 12}, {"noise_std": -0.1}, {"curve": "log"}])
+def test_a_white_balance_off_the_flash_tints_the_whole_photo(leather):
+    """The camera's gains multiply the render, the flash's highlight with the diffuse."""
+    settings = auto_exposure(leather, PAPER)
+    _, white = flash_photo(leather, settings, noise_std=0.0, auto_expose=False)
+    _, warm = flash_photo(leather, settings, noise_std=0.0, auto_expose=False, white_balance=(1.1, 1.0, 0.85))
+    assert torch.allclose(warm, white * torch.tensor([1.1, 1.0, 0.85]).view(1, 3, 1, 1))
+
+
+@pytest.mark.parametrize("kwargs", [{"bits": 12}, {"noise_std": -0.1}, {"curve": "log"},
+                                    {"white_balance": (1.0, 0.0, 1.0)}, {"white_balance": (1.0, 1.0)}])
 def test_bad_photo_options_are_user_errors(leather, kwargs):
-    """Unsupported bit depths, negative noise and unknown curves raise UserError."""
+    """Unsupported bit depths, negative noise, unknown curves and white balances that are not three gains raise
+    UserError."""
     with pytest.raises(UserError):
         flash_photo(leather, **kwargs)
 

@@ -215,16 +215,23 @@ def _fit_grid(photo: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Te
     return kept, coverage, F.interpolate(photo, size=size, mode="area")
 
 
+#: The most the highlight's tint may set each channel of the photo's colour off its luminance, as a share of the lobe
+#: (:func:`_chroma_cost`'s γ_c = t_c − lum(t) for a flash of colour t after the white balance): a white balance within
+#: about 15% of the flash's. A free tint also takes the falloff's colour (a broad bright lobe at a wrong falloff has
+#: nearly the falloff's shape), which is what the colour term is there to read.
+TINT_MAX = 0.15
+
+
 def _chroma_cost(photo: torch.Tensor, settings: RenderSettings, lobe: torch.Tensor) -> float:
     """How badly the flash's irradiance E of ``settings`` explains the photo's colour: Σ_c Σ w (d_c − β_c·E − γ_c·L)²,
     with d = I − lum(I) per channel, L the highlight fit's ``lobe`` (s·E·L_r, at :func:`_fit_grid`'s size) and β_c,
-    γ_c their least-squares gains.
+    γ_c their least-squares gains, |γ_c| <= :data:`TINT_MAX`.
 
     The dichromatic model: the specular reflection has the flash's colour and the diffuse the material's, so
     d_c = (ρ_c − lum(ρ))·E + (t_c − lum(t))·L for a flash of colour t. There the falloff cannot trade with the lobe's
     width, as it can in :func:`fit_highlight`'s luminance. The camera's white balance makes t nearly white, but not
     quite (a warmer room light it balanced for), and a metal's or a black leather's photo is then mostly the lobe's
-    tint: γ takes it, so that only the diffuse's colour reads the falloff. A grey material has d = 0 and adds nothing.
+    tint: γ takes it, so that the diffuse's colour reads the falloff. A grey material has d = 0 and adds nothing.
     """
     kept, coverage, _ = _fit_grid(photo)
     weight = (coverage > 0.5).to(photo.dtype) * coverage
@@ -240,6 +247,9 @@ def _chroma_cost(photo: torch.Tensor, settings: RenderSettings, lobe: torch.Tens
         beta, gamma = sed / see.clamp_min(1e-20), torch.zeros_like(sed)
     else:
         beta, gamma = (sll * sed - sel * sld) / det, (see * sld - sel * sed) / det
+        clamped = gamma.clamp(-TINT_MAX, TINT_MAX)
+        beta = torch.where(clamped == gamma, beta, (sed - clamped * sel) / see.clamp_min(1e-20))
+        gamma = clamped
     return float((weight * (d - beta * irr - gamma * lobe) ** 2).sum())
 
 

@@ -150,8 +150,8 @@ def ambient_light(maps: MaterialMaps, radiance: float) -> torch.Tensor:
 
 def flash_photo(maps: MaterialMaps, settings: RenderSettings = PAPER, *, noise_std: float = 0.01,
                 seed: int = 0, bits: int = 8, curve: str = "srgb", shoulder: float = 0.0, sharpen: float = 0.0,
-                auto_expose: bool = True, ambient: float = 0.0, flash_offset: float = 0.0
-                ) -> tuple[np.ndarray, torch.Tensor]:
+                auto_expose: bool = True, ambient: float = 0.0, flash_offset: float = 0.0,
+                white_balance: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> tuple[np.ndarray, torch.Tensor]:
     """A simulated photo of ``maps`` (batch 1) under ``settings``.
 
     Args:
@@ -169,6 +169,9 @@ def flash_photo(maps: MaterialMaps, settings: RenderSettings = PAPER, *, noise_s
             wide; a phone's 1 cm over a 20 cm wide frame: 0.1), with ``settings``' co-located flash: the lens and the
             flash at the camera's height either side of the sample's centre, where a flat sample's highlight then
             is (as a capture that centres the photo on the highlight sees it).
+        white_balance: the camera's gains per channel, relative to those that make the flash white (a white balance
+            set for a warmer room light: above 1 in red, below in blue); the highlight then takes the flash's colour
+            times these, and the diffuse the albedo's.
 
     Returns:
         ``(encoded, clean)``: the encoded photo, ``H x W x 3`` RGB, and the noise-free linear render
@@ -181,6 +184,10 @@ def flash_photo(maps: MaterialMaps, settings: RenderSettings = PAPER, *, noise_s
     clean = render(maps, settings) if not flash_offset else _offset_flash_render(maps, settings, flash_offset)
     if ambient:
         clean = clean + ambient_light(maps, ambient * settings.intensity * 2.0 ** settings.exposure)
+    if tuple(white_balance) != (1.0, 1.0, 1.0):
+        if len(white_balance) != 3 or not all(g > 0.0 for g in white_balance):
+            raise UserError(f"white_balance takes three positive gains, got {white_balance!r}")
+        clean = clean * clean.new_tensor(white_balance).view(1, 3, 1, 1)
     if auto_expose:
         # The render is linear in 2^exposure, so scaling it equals rendering with auto_exposure's settings.
         clean = clean * exposure_scale(clean)
