@@ -173,20 +173,24 @@ def fit_falloff(photo: torch.Tensor, settings: RenderSettings = PAPER) -> tuple[
     highlight's lobe falls much faster (a broad lobe and a steep falloff can trade: the fit takes the least squares;
     where no falloff fits much better than another, :data:`FALLOFF_IDENTIFIED`, a point source's, the physics of
     any small flash). The cost is the luminance fit's plus :func:`_chroma_cost`, the colour's, which the lobe does not
-    reach; both are in the record. Only for a co-located flash seen in perspective; other settings come back as given.
+    reach, where the diffuse rather than the highlight's tint gives the photo its colour; both are in the record. Only for a co-located flash seen in perspective; other settings come back as given.
     """
     if settings.light != "colocated" or settings.fov_deg is None:
         return settings, {"fitted": False}
     fits = [_highlight_fit(photo, falloff_settings(settings, k)) for k in FALLOFF_GRID]
     luminance_costs = [fit[3] for fit in fits]
-    chroma_costs = [_chroma_cost(photo, falloff_settings(settings, k), fit[4]) for k, fit in zip(FALLOFF_GRID, fits)]
+    chroma = [_chroma_cost(photo, falloff_settings(settings, k), fit[4]) for k, fit in zip(FALLOFF_GRID, fits)]
+    # where the tint explains more of the colour than the diffuse does (a metal, a black leather under a white
+    # balance off the flash's), what is left is the lobe's shape, not the falloff's
+    colour_told = min(chroma)[1] >= 0.5
+    chroma_costs = [c if colour_told else 0.0 for c, _ in chroma]
     identified, best = falloff_reading([luminance_costs, chroma_costs])
     fitted = falloff_settings(settings, best)
     costs = [a + b for a, b in zip(luminance_costs, chroma_costs)]
     return fitted, {"fitted": True, "identified": identified, "cone_exponent": best, "falloff": fitted.falloff,
                     "costs": dict(zip(map(str, FALLOFF_GRID), costs)),
                     "luminance_costs": dict(zip(map(str, FALLOFF_GRID), luminance_costs)),
-                    "chroma_costs": dict(zip(map(str, FALLOFF_GRID), chroma_costs))}
+                    "chroma_costs": dict(zip(map(str, FALLOFF_GRID), chroma_costs)), "colour_used": colour_told}
 
 
 def falloff_reading(terms: list[list[float]]) -> tuple[bool, float]:
@@ -222,8 +226,9 @@ def _fit_grid(photo: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Te
 TINT_MAX = 0.15
 
 
-def _chroma_cost(photo: torch.Tensor, settings: RenderSettings, lobe: torch.Tensor) -> float:
-    """How badly the flash's irradiance E of ``settings`` explains the photo's colour: Σ_c Σ w (d_c − β_c·E − γ_c·L)²,
+def _chroma_cost(photo: torch.Tensor, settings: RenderSettings, lobe: torch.Tensor) -> tuple[float, float]:
+    """How badly the flash's irradiance E of ``settings`` explains the photo's colour, Σ_c Σ w (d_c − β_c·E − γ_c·L)²,
+    and the diffuse's share of what is explained, Σ w (β·E)² / (Σ w (β·E)² + Σ w (γ·L)²),
     with d = I − lum(I) per channel, L the highlight fit's ``lobe`` (s·E·L_r, at :func:`_fit_grid`'s size) and β_c,
     γ_c their least-squares gains, |γ_c| <= :data:`TINT_MAX`.
 
@@ -250,7 +255,8 @@ def _chroma_cost(photo: torch.Tensor, settings: RenderSettings, lobe: torch.Tens
         clamped = gamma.clamp(-TINT_MAX, TINT_MAX)
         beta = torch.where(clamped == gamma, beta, (sed - clamped * sel) / see.clamp_min(1e-20))
         gamma = clamped
-    return float((weight * (d - beta * irr - gamma * lobe) ** 2).sum())
+    diffuse, tint = float((weight * (beta * irr) ** 2).sum()), float((weight * (gamma * lobe) ** 2).sum())
+    return float((weight * (d - beta * irr - gamma * lobe) ** 2).sum()), diffuse / max(diffuse + tint, 1e-30)
 
 
 def _highlight_fit(photo: torch.Tensor, settings: RenderSettings
