@@ -3,12 +3,12 @@
 ``methods.heuristic.fit_falloff`` runs the highlight fit under each cone exponent k of ``FALLOFF_GRID`` (−2: no
 falloff, the EGSR 2020 paper's light; 0: inverse square; 4: an LED's beam) and adds a colour term (the photo less its
 luminance, which the white highlight does not reach). For every case of a suite this takes the photo under each of
-``--falloffs`` (as ``probe_camera_model.py`` takes it: auto-exposed for the true light, the suite's 8-bit sRGB and
-noise, the suite's 66°; ``--white-balance``: the camera's gains off the flash's white,
-``simulation.photo.flash_photo(white_balance=)``) and prints the k read from the luminance's costs alone and from both terms (the same rule,
-``methods.heuristic.falloff_reading``), and the mean |k read − k true|; writes
-``benchmarks/results/probe_falloff_reading_{suite}[_wb{gains}].json``. It fits no maps: what the k costs in novel-light error is
-``probe_camera_model.py``'s.
+``--falloffs`` as ``probe_camera_model.py`` takes it: auto-exposed for the true light, the suite's 8-bit sRGB and
+noise, the suite's 66°; ``--white-balance``: the camera's gains off the flash's white
+(``simulation.photo.flash_photo(white_balance=)``). It prints the k read from the luminance's costs alone and from
+both terms (the same rule, ``methods.heuristic.falloff_reading``), and the mean |k read − k true|; writes
+``benchmarks/results/probe_falloff_reading_{suite}[_wb{gains}].json``. It fits no maps: what the k costs in
+novel-light error is ``probe_camera_model.py``'s.
 
     .venv/bin/python benchmarks/probe_falloff_reading.py --suite supertuxkart      # ~2 min, 1 thread
     .venv/bin/python benchmarks/probe_falloff_reading.py --suite procedural --seed 2

@@ -140,7 +140,8 @@ class CaptureOptions:
 
         fitted, fit = fit_falloff(prepared, settings.replace(falloff="none"))
         return fitted, {"falloff": fitted.falloff, "cone_exponent": fit.get("cone_exponent"), "source": "fitted",
-                        "identified": fit.get("identified"), "costs": fit.get("costs")}
+                        "identified": fit.get("identified"), "costs": fit.get("costs"),
+                        "colour_used": fit.get("colour_used")}
 
     def stationary_config(self):
         """The stationary fit's :class:`~matforge.methods.stationary.StationaryConfig` with the command line's

@@ -146,10 +146,10 @@ def fit_highlight(photo: torch.Tensor, settings: RenderSettings = PAPER) -> tupl
 #: that narrows toward its axis, k < 0 a beam widened to light the frame's edges.
 FALLOFF_GRID = (-2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)
 #: :func:`fit_falloff` reads the falloff only where the worst falloff of :data:`FALLOFF_GRID` fits this much worse
-#: (relative cost, of the luminance or of the colour) than the best; else a point source's (k = 0). Where the photo's diffuse is dark (a metal, a glossy
-#: black leather) the highlight's lobe is all the fit sees, and the falloff then trades with its width: every k fits
-#: within a few percent and the steepest tends to win (k = 8 makes the diffuse solved from the photo 20 times too
-#: bright at the corners).
+#: (relative cost, of the luminance or of the colour) than the best; else a point source's (k = 0). Where the photo's
+#: diffuse is dark (a metal, a glossy black leather) the highlight's lobe is all the fit sees, and the falloff then
+#: trades with its width: every k fits within a few percent and the steepest tends to win (k = 8 makes the diffuse
+#: solved from the photo 20 times too bright at the corners).
 FALLOFF_IDENTIFIED = 0.05
 
 
@@ -173,7 +173,8 @@ def fit_falloff(photo: torch.Tensor, settings: RenderSettings = PAPER) -> tuple[
     highlight's lobe falls much faster (a broad lobe and a steep falloff can trade: the fit takes the least squares;
     where no falloff fits much better than another, :data:`FALLOFF_IDENTIFIED`, a point source's, the physics of
     any small flash). The cost is the luminance fit's plus :func:`_chroma_cost`, the colour's, which the lobe does not
-    reach, where the diffuse rather than the highlight's tint gives the photo its colour; both are in the record. Only for a co-located flash seen in perspective; other settings come back as given.
+    reach, where the diffuse rather than the highlight's tint gives the photo its colour; both are in the record. Only
+    for a co-located flash seen in perspective; other settings come back as given.
     """
     if settings.light != "colocated" or settings.fov_deg is None:
         return settings, {"fitted": False}
@@ -182,7 +183,7 @@ def fit_falloff(photo: torch.Tensor, settings: RenderSettings = PAPER) -> tuple[
     chroma = [_chroma_cost(photo, falloff_settings(settings, k), fit[4]) for k, fit in zip(FALLOFF_GRID, fits)]
     # where the tint explains more of the colour than the diffuse does (a metal, a black leather under a white
     # balance off the flash's), what is left is the lobe's shape, not the falloff's
-    colour_told = min(chroma)[1] >= 0.5
+    colour_told = min(chroma, key=lambda c: c[0])[1] >= 0.5
     chroma_costs = [c if colour_told else 0.0 for c, _ in chroma]
     identified, best = falloff_reading([luminance_costs, chroma_costs])
     fitted = falloff_settings(settings, best)
@@ -209,7 +210,8 @@ def falloff_reading(terms: list[list[float]]) -> tuple[bool, float]:
 
 def _fit_grid(photo: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The photo at :data:`FIT_SIDE` pixels on the long side, averaged over its unclipped pixels, the share of them in
-    each fit pixel, and the full average (clipped pixels included): ``(1, 3, h, w)``, ``(1, 1, h, w)``, ``(1, 3, h, w)``."""
+    each fit pixel, and the full average (clipped pixels included): ``(1, 3, h, w)``, ``(1, 1, h, w)`` and
+    ``(1, 3, h, w)``."""
     h, w = photo.shape[-2:]
     f = min(1.0, FIT_SIDE / max(h, w))
     size = (max(4, round(h * f)), max(4, round(w * f)))
