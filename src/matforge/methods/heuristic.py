@@ -38,6 +38,7 @@ best re-renders the photo (least squares), with no specular and flat normals.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
@@ -137,7 +138,7 @@ def fit_highlight(photo: torch.Tensor, settings: RenderSettings = PAPER) -> tupl
     stronger one both explain a slowly varying image equally well and real dielectrics are weakly
     specular (the paper notes that its GAN over-estimates specular on fabric).
     """
-    return _highlight_fit(photo, settings)[:3]
+    return _highlight_fit(_fit_grid(photo), settings)[:3]
 
 
 #: The flash falloffs :func:`fit_falloff` tries, as cone exponents k of the renderer's ``"cone"`` falloff: for a
@@ -178,9 +179,10 @@ def fit_falloff(photo: torch.Tensor, settings: RenderSettings = PAPER) -> tuple[
     """
     if settings.light != "colocated" or settings.fov_deg is None:
         return settings, {"fitted": False}
-    fits = [_highlight_fit(photo, falloff_settings(settings, k)) for k in FALLOFF_GRID]
-    luminance_costs = [fit[3] for fit in fits]
-    chroma = [_chroma_cost(photo, falloff_settings(settings, k), fit[4]) for k, fit in zip(FALLOFF_GRID, fits)]
+    grid = _fit_grid(photo)
+    fits = [_highlight_fit(grid, falloff_settings(settings, k)) for k in FALLOFF_GRID]
+    luminance_costs = [fit.cost for fit in fits]
+    chroma = [_chroma_cost(grid, fit) for fit in fits]
     # where the tint explains more of the colour than the diffuse does (a metal, a black leather under a white
     # balance off the flash's), what is left is the lobe's shape, not the falloff's
     colour_told = min(chroma, key=lambda c: c[0])[1] >= 0.5
@@ -208,17 +210,40 @@ def falloff_reading(terms: list[list[float]]) -> tuple[bool, float]:
     return identified, (FALLOFF_GRID[min(range(len(costs)), key=costs.__getitem__)] if identified else 0.0)
 
 
-def _fit_grid(photo: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """The photo at :data:`FIT_SIDE` pixels on the long side, averaged over its unclipped pixels, the share of them in
-    each fit pixel, and the full average (clipped pixels included): ``(1, 3, h, w)``, ``(1, 1, h, w)`` and
-    ``(1, 3, h, w)``."""
+class _FitGrid(NamedTuple):
+    """The photo as the highlight fit sees it (:func:`_fit_grid`)."""
+
+    #: ``(1, 3, h, w)``: the average over the photo's unclipped pixels.
+    kept: torch.Tensor
+    #: ``(1, 1, h, w)``: the share of unclipped pixels.
+    coverage: torch.Tensor
+    #: ``(1, 3, h, w)``: the full average, clipped pixels included.
+    full: torch.Tensor
+
+
+class _HighlightFit(NamedTuple):
+    """:func:`_highlight_fit`'s global material and what :func:`_chroma_cost` needs of it."""
+
+    albedo: float
+    specular: float
+    roughness: float
+    #: The weighted squared residual, clipped pixels as lower bounds.
+    cost: float
+    #: s·E·L_r ``(1, 1, h, w)``.
+    lobe: torch.Tensor
+    #: E ``(1, 1, h, w)``.
+    irradiance: torch.Tensor
+
+
+def _fit_grid(photo: torch.Tensor) -> _FitGrid:
+    """The photo at :data:`FIT_SIDE` pixels on the long side, once for every falloff the fit tries."""
     h, w = photo.shape[-2:]
     f = min(1.0, FIT_SIDE / max(h, w))
     size = (max(4, round(h * f)), max(4, round(w * f)))
     unclipped = (photo.amax(dim=1, keepdim=True) < CLIP_LEVEL).to(photo.dtype)
     coverage = F.interpolate(unclipped, size=size, mode="area")
     kept = F.interpolate(photo * unclipped, size=size, mode="area") / coverage.clamp_min(1e-6)
-    return kept, coverage, F.interpolate(photo, size=size, mode="area")
+    return _FitGrid(kept, coverage, F.interpolate(photo, size=size, mode="area"))
 
 
 #: The most the highlight's tint may set each channel of the photo's colour off its luminance, as a share of the lobe
@@ -228,11 +253,11 @@ def _fit_grid(photo: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Te
 TINT_MAX = 0.15
 
 
-def _chroma_cost(photo: torch.Tensor, settings: RenderSettings, lobe: torch.Tensor) -> tuple[float, float]:
+def _chroma_cost(grid: _FitGrid, fit: _HighlightFit) -> tuple[float, float]:
     """How badly the flash's irradiance E of ``settings`` explains the photo's colour, Σ_c Σ w (d_c − β_c·E − γ_c·L)²,
     and the diffuse's share of what is explained, Σ w (β·E)² / (Σ w (β·E)² + Σ w (γ·L)²),
-    with d = I − lum(I) per channel, L the highlight fit's ``lobe`` (s·E·L_r, at :func:`_fit_grid`'s size) and β_c,
-    γ_c their least-squares gains, |γ_c| <= :data:`TINT_MAX`.
+    with d = I − lum(I) per channel, E and L the highlight ``fit``'s irradiance and lobe (s·E·L_r) and β_c, γ_c their
+    least-squares gains, |γ_c| <= :data:`TINT_MAX`.
 
     The dichromatic model: the specular reflection has the flash's colour and the diffuse the material's, so
     d_c = (ρ_c − lum(ρ))·E + (t_c − lum(t))·L for a flash of colour t. There the falloff cannot trade with the lobe's
@@ -240,10 +265,9 @@ def _chroma_cost(photo: torch.Tensor, settings: RenderSettings, lobe: torch.Tens
     quite (a warmer room light it balanced for), and a metal's or a black leather's photo is then mostly the lobe's
     tint: γ takes it, so that the diffuse's colour reads the falloff. A grey material has d = 0 and adds nothing.
     """
-    kept, coverage, _ = _fit_grid(photo)
-    weight = (coverage > 0.5).to(photo.dtype) * coverage
-    d = kept - luminance(kept)
-    irr, _ = flat_terms(*kept.shape[-2:], ROUGHNESS_GRID[:1], settings, photo)
+    weight = (grid.coverage > 0.5).to(grid.kept.dtype) * grid.coverage
+    d = grid.kept - luminance(grid.kept)
+    irr, lobe = fit.irradiance, fit.lobe
 
     def wsum(x: torch.Tensor) -> torch.Tensor:
         return (weight * x).sum(dim=(-2, -1), keepdim=True)
@@ -261,16 +285,14 @@ def _chroma_cost(photo: torch.Tensor, settings: RenderSettings, lobe: torch.Tens
     return float((weight * (d - beta * irr - gamma * lobe) ** 2).sum()), diffuse / max(diffuse + tint, 1e-30)
 
 
-def _highlight_fit(photo: torch.Tensor, settings: RenderSettings
-                   ) -> tuple[float, float, float, float, torch.Tensor]:
-    """:func:`fit_highlight`, the fit's cost (the weighted squared residual, clipped pixels as lower bounds) and its
-    lobe s·E·L_r ``(1, 1, h, w)`` at :func:`_fit_grid`'s size."""
-    kept, coverage, full = _fit_grid(photo)
+def _highlight_fit(grid: _FitGrid, settings: RenderSettings) -> _HighlightFit:
+    """:func:`fit_highlight` on the photo's :func:`_fit_grid`, with the fit's cost, lobe and irradiance."""
+    kept, coverage, full = grid
     hf, wf = kept.shape[-2:]
     lum, lum_all = luminance(kept), luminance(full)
-    weight = (coverage > 0.5).to(photo.dtype) * coverage
-    clipped = (coverage <= 0.5).to(photo.dtype)
-    irr, lobes = flat_terms(hf, wf, ROUGHNESS_GRID, settings, photo)
+    weight = (coverage > 0.5).to(kept.dtype) * coverage
+    clipped = (coverage <= 0.5).to(kept.dtype)
+    irr, lobes = flat_terms(hf, wf, ROUGHNESS_GRID, settings, kept)
     s_max = SPEC_RANGE[1]
 
     def model(a: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
@@ -282,17 +304,17 @@ def _highlight_fit(photo: torch.Tensor, settings: RenderSettings
 
     a, s = _box_least_squares(weight, lum, irr, lobes, s_max)
     for _ in range(CLIP_ROUNDS):
-        active = clipped * (model(a, s) < lum_all).to(photo.dtype)
+        active = clipped * (model(a, s) < lum_all).to(kept.dtype)
         a, s = _box_least_squares(weight + active, torch.where(active > 0, lum_all, lum), irr, lobes, s_max)
     a_lambert = (weight * irr * lum).sum() / (weight * irr * irr).sum().clamp_min(1e-20)
-    gain = cost(a_lambert.view(1), torch.zeros(1, dtype=photo.dtype)) - cost(a, s)
+    gain = cost(a_lambert.view(1), torch.zeros(1, dtype=kept.dtype)) - cost(a, s)
     near = gain >= (1.0 - FIT_TOLERANCE) * gain.max()
     score = torch.where(near, s, torch.full_like(s, math.inf))
     # ties, above all no lobe at any roughness (s = 0 everywhere: a photo whose highlight a tone curve rolled off
     # looks so), go to the roughest: at the specular floor a narrow lobe would still show as a sharp highlight
     best = int(torch.nonzero(score <= score.min()).max())
-    return (float(a[best]), float(s[best]), float(ROUGHNESS_GRID[best]), float(cost(a, s)[best]),
-            s[best] * lobes[best:best + 1])
+    return _HighlightFit(float(a[best]), float(s[best]), float(ROUGHNESS_GRID[best]), float(cost(a, s)[best]),
+                         s[best] * lobes[best:best + 1], irr)
 
 
 def _percentile_rescale(x: torch.Tensor, lo: float = 0.01, hi: float = 0.99) -> torch.Tensor:
