@@ -181,12 +181,13 @@ def flash_photo(maps: MaterialMaps, settings: RenderSettings = PAPER, *, noise_s
     if not noise_std >= 0.0:
         raise UserError(f"noise_std must be >= 0, got {noise_std!r}")
     check_bits(bits, "bits")
+    balanced = tuple(white_balance) != (1.0, 1.0, 1.0)
+    if balanced and (len(white_balance) != 3 or not all(g > 0.0 for g in white_balance)):
+        raise UserError(f"white_balance takes three positive gains, got {white_balance!r}")
     clean = render(maps, settings) if not flash_offset else _offset_flash_render(maps, settings, flash_offset)
     if ambient:
         clean = clean + ambient_light(maps, ambient * settings.intensity * 2.0 ** settings.exposure)
-    if tuple(white_balance) != (1.0, 1.0, 1.0):
-        if len(white_balance) != 3 or not all(g > 0.0 for g in white_balance):
-            raise UserError(f"white_balance takes three positive gains, got {white_balance!r}")
+    if balanced:
         clean = clean * clean.new_tensor(white_balance).view(1, 3, 1, 1)
     if auto_expose:
         # The render is linear in 2^exposure, so scaling it equals rendering with auto_exposure's settings.
