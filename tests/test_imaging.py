@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from matforge.errors import UserError
-from matforge.imaging import guided_chroma_upsampling, push_pull_fill
+from matforge.imaging import guided_chroma_upsampling, push_pull_fill, smooth_chromaticity
 
 
 def test_push_pull_fills_holes_of_any_size_from_their_surroundings():
@@ -71,3 +71,25 @@ def test_guided_chroma_upsampling_leaves_flat_luma_and_full_chroma_alone():
     assert torch.allclose(turned, guided_chroma_upsampling(x, "4:2:2"), atol=1e-5)
     with pytest.raises(UserError, match="chroma subsampling"):
         guided_chroma_upsampling(x, "4:1:1")
+
+
+def test_smooth_chromaticity_takes_colour_noise_out_and_keeps_intensity_and_colour_edges():
+    """A brown and a blue half of different brightness, with colour noise of a dark channel: every pixel keeps its
+    r + g + b, the noise's spread falls at least threefold, and the colours on either side of the edge stay within
+    0.02 of their own chromaticity (a Gaussian blur of the colour would mix them half and half there)."""
+    g = torch.Generator().manual_seed(0)
+    brown, blue = torch.tensor([0.30, 0.10, 0.03]), torch.tensor([0.05, 0.08, 0.20])
+    left = (torch.arange(64) < 32).view(1, 1, 1, 64)
+    clean = torch.where(left, brown.view(1, 3, 1, 1), blue.view(1, 3, 1, 1)).expand(1, 3, 64, 64).clone()
+    noisy = clean.clone()
+    noisy[:, 2] += 0.01 * torch.randn(64, 64, generator=g)
+    out = smooth_chromaticity(noisy, 2.0, 0.1)
+    assert torch.allclose(out.sum(dim=1), noisy.sum(dim=1), atol=1e-5)
+    chroma = lambda x: x / x.sum(dim=1, keepdim=True)  # noqa: E731
+    spread = lambda x: float(chroma(x)[:, :, :, 4:28].std(dim=(-2, -1)).mean())  # noqa: E731
+    assert spread(out) < spread(noisy) / 3
+    for col, colour in ((31, brown), (32, blue)):
+        got = chroma(out)[0, :, 8:56, col].mean(dim=-1)
+        assert torch.allclose(got, colour / colour.sum(), rtol=0.0, atol=0.02)
+    assert smooth_chromaticity(noisy, 0.0, 0.1) is noisy
+

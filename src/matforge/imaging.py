@@ -1,7 +1,8 @@
 """Image operations shared by the methods: wide Gaussian blurs, local mean and deviation, hole filling
-(:func:`push_pull_fill`), undoing a JPEG's chroma subsampling (:func:`guided_chroma_upsampling`) and an unsharp mask
-(:func:`unsharpen`), and the guessed diffuse map of the per-photo GAN (EGSR 2020, paper eq. 4-7),
-which the heuristic method also builds on.
+(:func:`push_pull_fill`), undoing a JPEG's chroma subsampling (:func:`guided_chroma_upsampling`), an
+edge-preserving smoothing of the chromaticity (:func:`smooth_chromaticity`) and an unsharp mask (:func:`unsharpen`),
+and the guessed diffuse map of the per-photo GAN (EGSR 2020, paper eq. 4-7), which the heuristic method also builds
+on.
 
 The paper normalises the linear photo X by a strong local mean and standard deviation (after
 [AAL16]) and uses the result as the target of the diffuse map:
@@ -25,6 +26,7 @@ import math
 
 import torch
 import torch.nn.functional as F
+from kornia.filters import joint_bilateral_blur
 
 from matforge.errors import UserError
 
@@ -253,3 +255,16 @@ def unsharpen(encoded: torch.Tensor, amount: float) -> torch.Tensor:
     blur = torch.exp(-2.0 * math.pi ** 2 * (fy * fy + fx * fx))
     out = torch.fft.irfft2(torch.fft.rfft2(big) / (1.0 + amount * (1.0 - blur)), s=(hp, wp))
     return out[..., pad:pad + h, pad:pad + w].clamp(0.0, 1.0)
+
+
+def smooth_chromaticity(rgb: torch.Tensor, sigma: float, range_: float) -> torch.Tensor:
+    """``rgb`` ``(B, 3, H, W)`` with its intensity r + g + b kept at each pixel and its chromaticity rgb / (r + g + b)
+    smoothed by a bilateral filter guided by the log intensity (reach ``sigma`` px, range ``range_``): colour noise
+    goes, colour edges that come with an intensity edge stay. ``sigma`` 0 returns ``rgb``."""
+    if sigma <= 0:
+        return rgb
+    intensity = rgb.sum(dim=1, keepdim=True).clamp_min(1e-6)
+    k = 2 * math.ceil(3.0 * sigma) + 1
+    chroma = joint_bilateral_blur(rgb / intensity, intensity.clamp_min(1e-4).log(), (k, k), range_, (sigma, sigma),
+                                  border_type="reflect")
+    return (chroma * intensity).clamp(0.0, 1.0)

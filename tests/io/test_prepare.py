@@ -183,3 +183,29 @@ def test_paper_preset_prepares_photos_as_the_paper():
         == (0.0, 800)
     assert CaptureOptions().photo_preparation() == (0.0, 1024)
     assert CaptureOptions(method="gan").photo_preparation() == (0.0, 1024)
+
+
+def test_a_highlight_within_the_searchs_scatter_of_the_centre_keeps_the_whole_photo():
+    """A highlight 2 px off the centre of a 256 px photo (within CENTRE_TOLERANCE) is taken to be at the centre: the
+    photo is kept whole (no 252 px crop, which made the demo's maps 1010 px); 12 px off, the crop is centred on it."""
+    photo = _flash_photo(256, 256, 129, 125)
+    prepared, rec = prepare_photo(photo)
+    assert rec["highlight_near_centre"] and rec["crop_box"] == rec["kept_box"] and prepared.shape[-2:] == (256, 256)
+    prepared, rec = prepare_photo(_flash_photo(256, 256, 127, 140))
+    assert not rec["highlight_near_centre"] and rec["crop_box"]["width"] < 256
+
+
+def test_a_faint_lobe_off_the_centre_does_not_move_the_crop():
+    """A matte sample under the flash with a broad bright patch of albedo off the centre (20% brighter): the flash
+    model placed on the patch fits much better than at the centre, but only through a lobe of a few percent of the
+    lit level, which is the albedo's layout, not a highlight: the centre is kept (the patch drew it 18 px off)."""
+    from matforge.render.flash import PAPER, light_and_view, surface_points
+
+    h = w = 256
+    cos = light_and_view(surface_points(h, w, pixel_centers=PAPER.pixel_centers), PAPER)[0][:, 2:3]
+    yy, xx = torch.arange(h, dtype=torch.float32)[:, None], torch.arange(w, dtype=torch.float32)[None, :]
+    patch = 0.2 * torch.exp(-((yy - 180) ** 2 + (xx - 180) ** 2) / (2 * (0.15 * 256) ** 2))
+    grain = 1 + 0.05 * torch.rand(3, h, w, generator=torch.Generator().manual_seed(0))
+    row, col = find_highlight((0.3 * (1 + patch) * grain * cos[0]).unsqueeze(0))
+    assert abs(row - 127.5) <= 4 and abs(col - 127.5) <= 4
+

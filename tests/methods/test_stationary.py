@@ -69,19 +69,21 @@ def test_snapshots_history_and_progress(leather):
 
 
 def test_zero_iterations_is_the_base(leather):
+    """Without the result's chroma smoothing (its own test), 0 steps give the base's maps."""
     _, photo = leather
     base = heuristic_maps(photo, settings=PAPER, relief=BASE_RELIEF)
-    out = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=0, equalise_base=False), base=base)
+    out = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=0, equalise_base=False,
+                                                                         chroma_sigma=0.0), base=base)
     assert float((out.diffuse - base.diffuse).abs().max()) < 2e-3
     assert float((out.normal - base.normal).abs().max()) < 1e-4
     # the equalised base keeps the diffuse and changes only the height's contrast
-    eq = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=0), base=base)
+    eq = stationary_maps(photo, settings=PAPER, config=StationaryConfig(iterations=0, chroma_sigma=0.0), base=base)
     assert float((eq.diffuse - base.diffuse).abs().max()) < 2e-3
     assert imprint_scores(eq)["imprint/height/contrast"] < imprint_scores(base)["imprint/height/contrast"]
 
 
 @pytest.mark.parametrize("kwargs", [{"iterations": -1}, {"lr": 0}, {"relief": 5.0}, {"lambda_base": -1.0},
-                                    {"diffuse_floor": 1.0}])
+                                    {"diffuse_floor": 1.0}, {"chroma_sigma": -1.0}, {"chroma_range": 0.0}])
 def test_bad_config(kwargs):
     with pytest.raises(UserError):
         StationaryConfig(**kwargs)
@@ -270,7 +272,7 @@ def test_the_chroma_term_keeps_the_flash_colour_out_of_the_diffuse(leather):
     _, photo = leather
 
     def imprint_with(lam: float) -> float:
-        cfg = StationaryConfig(iterations=30, lambda_chroma=lam)
+        cfg = StationaryConfig(iterations=30, lambda_chroma=lam, chroma_sigma=0.0)   # the fit's own diffuse
         return chroma_imprint(stationary_maps(photo, settings=PAPER, config=cfg).diffuse)
 
     assert imprint_with(0.0) > 0.3
@@ -309,7 +311,7 @@ def test_the_diffuse_floor_lifts_a_clipped_channel_under_the_highlight_only(leat
 
     def blue(floor: float) -> tuple[float, float]:
         # the deshaded start alone (with the diffuse from the photo it is the part under the highlight)
-        cfg = StationaryConfig(iterations=0, diffuse_floor=floor, from_photo=False)
+        cfg = StationaryConfig(iterations=0, diffuse_floor=floor, from_photo=False, chroma_sigma=0.0)
         m = stationary_maps(photo, settings=PAPER, base=base, config=cfg)
         b = m.diffuse[0, 2]
         return float(b[56:72, 56:72].mean()), float(b[:8, :8].mean())
@@ -325,8 +327,9 @@ def test_from_photo_renders_the_photo_away_from_the_highlight(leather):
     _, photo = leather
     far = torch.zeros(128, 128, dtype=torch.bool)
     far[:20, :20] = far[-20:, -20:] = True
-    for cfg in (StationaryConfig(iterations=0, from_photo=True),
-                StationaryConfig(iterations=20, from_photo=True, fitted=("relief_gain",), lr=0.05)):
+    # the fit's own diffuse (the result's chroma smoothing, which keeps the intensity, has its own test)
+    for cfg in (StationaryConfig(iterations=0, from_photo=True, chroma_sigma=0.0),
+                StationaryConfig(iterations=20, from_photo=True, fitted=("relief_gain",), lr=0.05, chroma_sigma=0.0)):
         m = stationary_maps(photo, settings=PAPER, config=cfg)
         off = (render(m, PAPER) - photo).abs().amax(1)[0]
         usable = ((m.diffuse > 0.002) & (m.diffuse < 0.998)).all(1)[0] & far
@@ -485,3 +488,16 @@ def test_the_lobe_detail_is_held_after_its_steps(leather):
     assert state["rough_w"].tolist() == pytest.approx(small[4].extra["brdf_detail"]["roughness"], abs=1e-6)
     with pytest.raises(UserError, match="detail_steps"):
         StationaryConfig(detail_steps=-1)
+
+
+def test_the_results_diffuse_has_its_colour_noise_smoothed(leather):
+    """The photo's sensor noise and unrendered glints give a brown leather's diffuse colour noise the true map does
+    not have: the result keeps each pixel's r + g + b and takes the chromaticity smoothed (``chroma_sigma``), closer
+    to the truth's spread; with ``chroma_sigma=0`` it is the fit's own."""
+    maps, photo = leather
+    config = StationaryConfig(iterations=10)
+    raw = stationary_maps(photo, settings=PAPER, config=dataclasses.replace(config, chroma_sigma=0.0))
+    out = stationary_maps(photo, settings=PAPER, config=config)
+    spread = lambda d: float((d / d.sum(dim=1, keepdim=True)).std(dim=(-2, -1)).mean())  # noqa: E731
+    assert torch.allclose(out.diffuse.sum(dim=1), raw.diffuse.sum(dim=1), atol=1e-4)
+    assert spread(maps.diffuse) < spread(out.diffuse) < 0.75 * spread(raw.diffuse)

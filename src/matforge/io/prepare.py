@@ -10,7 +10,8 @@ move the brightest part to image center and then resize the remaining part to 16
    photo, and the maximum of a strongly blurred luminance near it is the highlight
    (:func:`find_highlight`).
 3. The largest window centred on the highlight that fits in the kept region is cropped, so the
-   highlight sits at the centre of the result, as the co-located flash model expects.
+   highlight sits at the centre of the result, as the co-located flash model expects (a highlight
+   within the search's own scatter of the centre, :data:`CENTRE_TOLERANCE`, keeps the whole region).
 4. The crop is resized (bilinear, antialiased) to the working size.
 
 Every choice is returned in a JSON-serialisable record, so a result can be traced back to the
@@ -115,6 +116,17 @@ MIN_HIGHLIGHT_STRENGTH = 0.02
 #: and on rough or matte materials bright albedo fits a lobe almost as well anywhere
 #: (``benchmarks/bench_highlight.py``: off-centre highlights gain 0.5-0.7, wandering fits 0.1-0.3).
 MIN_OFF_CENTRE_GAIN = 0.35
+#: Nor does it leave the centre for a lobe weaker than this fraction of the lit level: the off-centre gain of a
+#: faint lobe is the albedo's layout fitted by the falloff (glmark2's grass at 256 px: gain 0.55 for a lobe of 0.05,
+#: placed 34 px off; 512 px photos with the highlight off the centre: leather and wood 1.4-2.7, stone 0.12-0.28;
+#: ``benchmarks/results/notes/highlight.md``).
+MIN_OFF_CENTRE_STRENGTH = 0.1
+#: A highlight found within this fraction of the kept region's short side from its centre is taken to be at the
+#: centre, and the whole kept region is used: closer than that the search cannot tell it from the centre (on
+#: simulated photos whose flash is over the centre it lands up to 1.5% of the side away: procedural families and
+#: Cube 2 at 256 and 512 px, ``benchmarks/results/notes/highlight.md``), and a crop would only cut the photo to an
+#: odd size (the demo photo's 512 px to 505, so that its maps came out 1010 px) and move the flash off its centre.
+CENTRE_TOLERANCE = 0.02
 
 
 def find_highlight(photo: torch.Tensor, *, blur_sigma_frac: float = 0.05, analysis_size: int = 256,
@@ -180,7 +192,7 @@ def locate_highlight(photo: torch.Tensor, *, blur_sigma_frac: float = 0.05, anal
         return (h - 1) // 2, (w - 1) // 2, strength
     # The highlight: the blurred luminance's maximum within a cell of the finest fit.
     (fr, fc), fsize = previous
-    if first_gain < MIN_OFF_CENTRE_GAIN:
+    if first_gain < MIN_OFF_CENTRE_GAIN or strength < MIN_OFF_CENTRE_STRENGTH:
         fr, fc = (fsize[0] - 1) // 2, (fsize[1] - 1) // 2   # the maximum is then looked for at the centre
     r0, r1 = _window(fr, 1, fsize[0], small_size[0])
     c0, c1 = _window(fc, 1, fsize[1], small_size[1])
@@ -237,7 +249,8 @@ def prepare_photo(photo: torch.Tensor, *, discard_border: float = 0.0,
             The paper uses 0.37.
         working_size: ``None`` (keep the crop's size), an int (the long side; the aspect ratio of
             the crop is kept) or ``(height, width)`` (the crop takes that aspect ratio).
-        center_highlight: centre the crop on the flash highlight; otherwise on the kept region.
+        center_highlight: centre the crop on the flash highlight (one within :data:`CENTRE_TOLERANCE` of the kept
+            region's centre counts as there, and the whole kept region is used); otherwise on the kept region.
         blur_sigma_frac, analysis_size: see :func:`find_highlight`.
         fov_deg: the camera's horizontal field of view over the whole photo; the kept region's
             (narrower when a border is discarded) is what :func:`find_highlight` is given.
@@ -252,7 +265,7 @@ def prepare_photo(photo: torch.Tensor, *, discard_border: float = 0.0,
     Returns:
         ``(prepared, record)``: the ``(1, 3, h, w)`` result and a JSON-serialisable dict with
         ``input_size``, ``discard_border``, ``kept_box``, ``highlight`` (row, col in the input's
-        pixels), ``center_highlight``, ``crop_box``, ``output_size``, ``scale`` (output / crop, per
+        pixels), ``center_highlight``, ``highlight_near_centre``, ``crop_box``, ``output_size``, ``scale`` (output / crop, per
         axis), ``resize``, ``fov_deg`` (the prepared photo's own horizontal field of view, which renders
         of it must use: :func:`cropped_fov`) and the search settings.
     """
@@ -276,10 +289,11 @@ def prepare_photo(photo: torch.Tensor, *, discard_border: float = 0.0,
                                                 fov_deg=kept_fov)
     hl_row, hl_col = hl_row + kept_top, hl_col + kept_left
 
-    if center_highlight:
-        center2 = (2 * hl_row + 1, 2 * hl_col + 1)
-    else:
-        center2 = (2 * kept_top + kept_h, 2 * kept_left + kept_w)
+    kept_centre2 = (2 * kept_top + kept_h, 2 * kept_left + kept_w)
+    # doubled coordinates: half the largest difference is the offset in pixels
+    offset = max(abs(2 * hl_row + 1 - kept_centre2[0]), abs(2 * hl_col + 1 - kept_centre2[1])) / 2
+    near_centre = offset <= CENTRE_TOLERANCE * min(kept_h, kept_w)
+    center2 = (2 * hl_row + 1, 2 * hl_col + 1) if center_highlight and not near_centre else kept_centre2
     rows = (kept_top, kept_top + kept_h)
     cols = (kept_left, kept_left + kept_w)
 
@@ -303,7 +317,7 @@ def prepare_photo(photo: torch.Tensor, *, discard_border: float = 0.0,
     if (crop_h < min_crop_frac * kept_h or crop_w < min_crop_frac * kept_w) and edge_highlight == "centre":
         fallback = (f"highlight found at row {hl_row}, column {hl_col}, too near the edge to centre on; "
                     "cropped around the image centre instead")
-        top, left, crop_h, crop_w = window((2 * kept_top + kept_h, 2 * kept_left + kept_w))
+        top, left, crop_h, crop_w = window(kept_centre2)
     if crop_h < min_crop_frac * kept_h or crop_w < min_crop_frac * kept_w:
         raise UserError(
             f"the flash highlight is at row {hl_row}, column {hl_col} of the {h}x{w} photo, so near the edge "
@@ -329,6 +343,7 @@ def prepare_photo(photo: torch.Tensor, *, discard_border: float = 0.0,
         "highlight": {"row": int(hl_row), "col": int(hl_col)},
         "center_highlight": bool(center_highlight and fallback is None),
         "highlight_fallback": fallback,
+        "highlight_near_centre": bool(near_centre),
         "highlight_strength": float(strength),
         "highlight_stands_out": bool(strength >= MIN_HIGHLIGHT_STRENGTH),
         "crop_box": _box(top, left, crop_h, crop_w),

@@ -65,6 +65,7 @@ import torch
 import torch.nn.functional as F
 
 from matforge.errors import UserError
+from matforge.imaging import smooth_chromaticity
 from matforge.materials.maps import MaterialMaps, chromaticity, height_to_normal, linear_to_srgb, luminance, normalize
 from matforge.methods.heuristic import CLIP_LEVEL, HEIGHT_RELIEF, flat_terms, heuristic_maps
 from matforge.render.flash import (PAPER, RenderSettings, deshade, light_and_view, shade, shade_terms,
@@ -123,6 +124,12 @@ LAMBDA_CHROMA = 0.3
 #: novel-light error as it is (0.0481) and lowers the chromaticity imprint (0.049 to 0.044; the demo photo's
 #: 0.13 to 0.05; ``benchmarks/probe_loss_weight.py --term floor``).
 DIFFUSE_FLOOR = 0.3
+#: The result's diffuse chromaticity smoothing (:func:`smooth_chromaticity`): reach σ in pixels and range in the
+#: log intensity. Chosen on procedural materials of seed 2 at 200 steps (0.0444 → 0.0431; σ 1-4 px and ranges
+#: 0.03-0.17 all 0.0430-0.0434; a Gaussian without the range, 0.0452 at σ 1 px, blurs denim's and the bricks'
+#: colour edges; ``benchmarks/results/notes/capture_maps.md``, session 37).
+CHROMA_SIGMA = 2.0
+CHROMA_RANGE = 0.1
 
 
 @dataclass(frozen=True)
@@ -224,6 +231,12 @@ class StationaryConfig:
             ``benchmarks/results/notes/capture_maps.md``, session 29).
         relief_model: the learned relief prior's weights (a ``matforge train-relief`` run's
             ``relief.safetensors``); None: ``$MATFORGE_RELIEF_MODEL``, else the shipped prior.
+        chroma_sigma, chroma_range: the result's diffuse keeps its intensity at each pixel and takes its chromaticity
+            smoothed (:func:`smooth_chromaticity`, reach ``chroma_sigma`` px, range ``chroma_range`` in the log
+            intensity; 0: not smoothed). One photo's colour at a pixel is the material's times the flash's plus
+            the sensor's noise, strongest in a dark material's weakest channel, and the flash's white where the
+            relief does not render a glint, while a material's colour changes at its features' edges, where the
+            intensity changes too.
     """
 
     iterations: int = 200
@@ -254,6 +267,8 @@ class StationaryConfig:
     coarse_share: float = 0.75
     fitted: tuple[str, ...] = DEFAULT_FITTED
     relief_model: str | None = None
+    chroma_sigma: float = CHROMA_SIGMA
+    chroma_range: float = CHROMA_RANGE
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "fitted", tuple(self.fitted))
@@ -283,6 +298,9 @@ class StationaryConfig:
             raise UserError(f"detail_steps must be non-negative or None, got {self.detail_steps}")
         if not 0.0 <= self.coarse_share < 1.0:
             raise UserError(f"coarse_share must be in [0, 1), got {self.coarse_share}")
+        if not (0.0 <= self.chroma_sigma <= 16.0 and self.chroma_range > 0):
+            raise UserError(f"chroma_sigma must be in [0, 16] px and chroma_range positive, got {self.chroma_sigma} "
+                            f"and {self.chroma_range}")
 
 
 def _gauss(x: torch.Tensor, sigma: float) -> torch.Tensor:
@@ -635,11 +653,12 @@ def stationary_maps(linear_photo: torch.Tensor, *, settings: RenderSettings = PA
         with torch.no_grad():
             m = current()
             z = m["z"]
+            diffuse = smooth_chromaticity(m["diffuse"], config.chroma_sigma, config.chroma_range)
             lo, hi = torch.quantile(z.flatten(), torch.tensor([0.001, 0.999], dtype=dt, device=dev))
             span = float((hi - lo).clamp_min(1e-6))
             height = ((z - lo) / span).clamp(0.0, 1.0)
             a_fit = float(fit[0, 0]) if fit is not None else 0.0
-            return MaterialMaps(diffuse=m["diffuse"].clone(), specular=m["specular"].contiguous().clone(),
+            return MaterialMaps(diffuse=diffuse, specular=m["specular"].contiguous().clone(),
                                 roughness=m["roughness"].contiguous().clone(), normal=m["normal"], height=height,
                                 extra={"method": "stationary", "settings": settings.to_dict(), "height_scale": span,
                                        "relief_gain": float(params["log_gain"].exp()) * config.relief,
