@@ -266,8 +266,8 @@ def prepare_photo(photo: torch.Tensor, *, discard_border: float = 0.0,
         ``(prepared, record)``: the ``(1, 3, h, w)`` result and a JSON-serialisable dict with
         ``input_size``, ``discard_border``, ``kept_box``, ``highlight`` (row, col in the input's
         pixels), ``center_highlight``, ``highlight_near_centre``, ``crop_box``, ``output_size``, ``scale``
-        (output / crop, per axis), ``resize``, ``fov_deg`` (the prepared photo's own horizontal field of view, which renders
-        of it must use: :func:`cropped_fov`) and the search settings.
+        (output / crop, per axis), ``resize``, ``fov_deg`` (the prepared photo's own horizontal field of view,
+        which renders of it must use: :func:`cropped_fov`) and the search settings.
     """
     if photo.dim() != 4 or photo.shape[:2] != (1, 3):
         raise UserError(f"photo must have shape (1, 3, H, W), got {tuple(photo.shape)}")
