@@ -10,10 +10,10 @@ Every function here is what a command does, without the command line::
     >>> photo = matforge.simulate_photo(truth, work / "photo.png")     # a flash photo of known maps
     >>> maps = matforge.capture(photo, method="heuristic")             # in memory; out=... also writes a folder
     >>> maps.shape                                                     # (batch, height, width): 2x, square
-    (1, 254, 254)
+    (1, 256, 256)
     >>> image = matforge.render(maps, light="point", light_position=(0.5, 0.5, 1.5))   # linear (1, 3, H, W)
     >>> tuple(image.shape)
-    (1, 3, 254, 254)
+    (1, 3, 256, 256)
     >>> files = matforge.export(maps, work / "engine", formats=["png", "glb"], presets=["unreal"], name="denim")
     >>> sorted(p.name for p in files["unreal"])
     ['denim_BaseColor.png', 'denim_Height.png', 'denim_Normal.png', 'denim_ORM.png']
