@@ -742,7 +742,9 @@ def _coarse_to_fine(photo, settings, config, centre, base, progress, history, st
     small_centre = None if centre is None else ((centre[0] + 0.5) * size[0] / h - 0.5,
                                                 (centre[1] + 0.5) * size[1] / w - 0.5)
     total = config.iterations
-    stationary_maps(small, settings=settings, config=dataclasses.replace(config, iterations=n_coarse, coarse_side=None),
+    # the coarse result itself is not used (only ``carried``): its chromaticity is not smoothed
+    stationary_maps(small, settings=settings, config=dataclasses.replace(config, iterations=n_coarse, coarse_side=None,
+                                                                         chroma_sigma=0.0),
                     centre=small_centre, progress=None if progress is None else (lambda i, n: progress(i, total)),
                     history=history, state=carried)
     # per-pixel corrections enlarged; heights are in pixel units, so they grow with the pixel count
