@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 
 #: The photo suites with ground truth the scripts run on.
-SUITES = ["procedural", "supertuxkart", "glmark2", "cube2"]
+SUITES = ["procedural", "supertuxkart", "glmark2", "cube2", "0ad"]
 
 
 def suite_parser(doc: str | None) -> argparse.ArgumentParser:

@@ -578,6 +578,27 @@ def test_every_command_result_opens_in_the_viewer(heuristic_result, example, tmp
         server.server_close()
 
 
+def test_train_relief_takes_several_texture_sets(tmp_path):
+    """`train-relief --texture-set A --texture-set B` trains on both folders' sets, and says so in its history."""
+    import cv2
+
+    from matforge.materials.maps import encode_normal
+    from matforge.materials.procedural import preset
+
+    maps = preset("brown_leather", 64, seed=0)
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        for suffix, rgb in (("", maps.diffuse.clamp(0, 1)), ("_n", encode_normal(maps.normal))):
+            cv2.imwrite(str(tmp_path / folder / f"{folder}{suffix}.png"),
+                        (rgb[0].permute(1, 2, 0).numpy()[..., ::-1] * 255).round().astype(np.uint8))
+    run = tmp_path / "run"
+    r = invoke("train-relief", "-o", run, "--texture-set", tmp_path / "a", "--texture-set", tmp_path / "b",
+               "--steps", "1", "--materials", "2", "--widths", "4,8", "--batch", "2", "--threads", "1")
+    assert r.exit_code == 0, r.output
+    history = json.loads((run / "history.json").read_text())
+    assert history["textures"] == [str((tmp_path / "a").resolve()), str((tmp_path / "b").resolve())]
+
+
 def test_relief_options_refuse_bad_values(example, tmp_path):
     """An unknown --relief-prior, a --texture-set that is no folder, and a --relief-model that is missing, not a
     relief model or unused get one line and exit 2, and nothing is written."""

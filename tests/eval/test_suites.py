@@ -132,6 +132,60 @@ def test_cube2_sets_when_cached():
         assert lo <= float(c.maps.roughness.mean()) <= hi
 
 
+def test_0ad_terrain_suite_from_its_archive(tmp_path, monkeypatch):
+    """0 A.D.'s terrain sets, read from the package's archive as it lies in the cache (a small stand-in here): every
+    5th pair in sorted order, unit OpenGL normals, the licence the package's copyright file gives, roughness within
+    the documented spread; no download when cached. The scan suite scans the same materials."""
+    import io
+    import zipfile
+
+    from PIL import Image
+
+    from matforge.materials.texture_sets import ZERO_AD_TERRAIN
+
+    root = tmp_path / S.ZERO_AD_PACKAGE
+    copyright_path = f"usr/share/doc/{S.ZERO_AD_PACKAGE}/copyright"
+    (root / S.ZERO_AD_ARCHIVE).parent.mkdir(parents=True)
+    (root / copyright_path).parent.mkdir(parents=True)
+    (root / copyright_path).write_text("Format: https://www.debian.org/doc/packaging-manuals/copyright-format/1.0/\n\n"
+                                       "Files: binaries/data/mods/public/art/*\nCopyright: 2010 Wildfire Games\n"
+                                       "License: CC-BY-SA-3.0\n")
+    (root / ".complete").write_text(f"{S.ZERO_AD_ARCHIVE}\n{copyright_path}")
+    rng = np.random.default_rng(0)
+
+    def dds(rgb: np.ndarray, pixel_format: str) -> bytes:
+        buf = io.BytesIO()
+        Image.fromarray(rgb).save(buf, "DDS", pixel_format=pixel_format)
+        return buf.getvalue()
+
+    bump = np.zeros((64, 64, 3), np.uint8)
+    bump[..., 0] = 128 + (40 * np.sin(np.arange(64) / 4.0)).astype(np.uint8)[None, :]
+    bump[..., 1], bump[..., 2] = 128, 240
+    with zipfile.ZipFile(root / S.ZERO_AD_ARCHIVE, "w") as z:
+        for i in range(6):
+            name = f"{ZERO_AD_TERRAIN}biome/ground_{i:02d}"
+            z.writestr(f"{name}.png.cached.dds", dds(rng.integers(0, 255, (64, 64, 3), dtype=np.uint8), "DXT1"))
+            z.writestr(f"{name}_norm.png.cached.dds", dds(bump, "DXT5"))
+    cases = S.zero_ad(size=32, cache_dir=tmp_path, download=False)
+    assert [c.name for c in cases] == ["biome_ground_00", "biome_ground_05"]
+    lo, hi = S.ZERO_AD_ROUGHNESS
+    for c in cases:
+        assert c.maps.shape == (1, 32, 32) and c.photo.shape == (1, 3, 32, 32)
+        assert "CC-BY-SA-3.0 (2010 Wildfire Games)" in c.licence
+        assert torch.allclose(c.maps.normal.norm(dim=1), torch.ones(1, 32, 32), atol=1e-5)
+        assert float(c.maps.normal[:, 0].abs().mean()) > 0.05                   # the relief came through
+        assert lo <= float(c.maps.roughness.mean()) <= hi
+    assert "0ad" in S.SUITES
+    import functools
+
+    from matforge.eval.scans import scan_suite
+
+    monkeypatch.setattr(S, "zero_ad", functools.partial(S.zero_ad, cache_dir=tmp_path, download=False))
+    scans = scan_suite("scans-0ad", size=32)
+    assert [c.name.split(" · ")[0] for c in scans] == ["biome_ground_00", "biome_ground_05"]
+    assert all(torch.equal(a.maps.normal, b.maps.normal) for a, b in zip(scans, cases))
+
+
 def test_photo_suite():
     """scikit-image's brick, grass and gravel: grey linear photos without ground truth, CC0."""
     pytest.importorskip("skimage")

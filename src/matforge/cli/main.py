@@ -77,6 +77,12 @@ TextureSet = Annotated[Optional[str], typer.Option(help="Real texture sets to ad
                                                         "(train-scan: as opaque layers): 'redeclipse' (Debian's "
                                                         "redeclipse-data, 862 MB, fetched and cached) or a folder "
                                                         "of X.jpg + X_n.jpg pairs.")]
+#: ``--texture-set`` of ``train-relief``, repeatable.
+TextureSets = Annotated[Optional[list[str]], typer.Option("--texture-set", metavar="SET",
+                                                          help="Real texture sets to add to the procedural materials, "
+                                                               "repeatable: 'redeclipse' (Debian's redeclipse-data, "
+                                                               "862 MB, fetched and cached) or a folder of X.jpg + "
+                                                               "X_n.jpg pairs.")]
 MapsDir = Annotated[Path, typer.Argument(metavar="MAPS_DIR", help="A folder of maps written by matforge (with manifest.json).")]
 
 
@@ -600,7 +606,8 @@ def _densities(densities: str | None) -> tuple[float, ...] | None:
 
 def _texture_set_folder(texture_set: str | None) -> Path | None:
     """``--texture-set``: 'redeclipse' (Debian's redeclipse-data, fetched from the package registry and
-    cached), a folder of texture sets, or None."""
+    cached), a folder of texture sets, or None. (0 A.D.'s terrain sets are an evaluation suite, never offered for
+    training.)"""
     if texture_set is None:
         return None
     if texture_set == "redeclipse":
@@ -667,7 +674,7 @@ def train_relief(
                                                           "map (albedo without relief), in [0, 1)."),
     resume: bool = typer.Option(False, help="Continue from the run's checkpoint."),
     threads: Optional[int] = typer.Option(None, help="torch CPU threads."),
-    texture_set: TextureSet = None,
+    texture_set: TextureSets = None,
 ) -> None:
     """Train the relief prior of the default capture on simulated flash photos (the shipped one: with
     --texture-set redeclipse, ~20 minutes on 2 threads)."""
@@ -689,7 +696,7 @@ def train_relief(
         except ValueError:
             raise UserError(f"--widths {widths!r}: give channel counts separated by commas, e.g. 16,32,48,64") from None
     cfg = dataclasses.replace(SHIP, **changes)
-    textures = _texture_set_folder(texture_set)
+    textures = [_texture_set_folder(t) for t in texture_set] if texture_set else None
     with progress_bar("relief prior") as bar:
         task = bar.add_task("", total=cfg.steps)
         path = train(cfg, out, resume=resume, progress=lambda i, n: bar.update(task, completed=i),
@@ -703,8 +710,9 @@ DEFAULT_BENCH_METHODS = "flat,heuristic,stationary-base,stationary,fast"
 
 @_command()
 def bench(
-    suite: str = typer.Option(..., help="Photo suites: procedural, supertuxkart, glmark2, cube2, photos; scan suites "
-                                         "(flatbed 2025): scans-procedural, scans-supertuxkart, scans-lace."),
+    suite: str = typer.Option(..., help="Photo suites: procedural, supertuxkart, glmark2, cube2, 0ad, photos; "
+                                         "scan suites (flatbed 2025): scans-procedural, scans-supertuxkart, scans-0ad, "
+                                         "scans-lace."),
     methods: str = typer.Option(DEFAULT_BENCH_METHODS,
                                 help="Comma-separated: flat, heuristic, stationary (the default capture), "
                                      "stationary-base (its base alone), stationary-tileable, fast, paper, "

@@ -386,6 +386,52 @@ def cube2(size: int = 256, seed: int = 0, *, settings: RenderSettings = PAPER, n
 
 
 # ---------------------------------------------------------------------------------------------
+# 0ad-data (0 A.D.)
+# ---------------------------------------------------------------------------------------------
+ZERO_AD_PACKAGE = "0ad-data"
+#: The game's art is packed in one archive (3.3 GB unpacked from the 1.4 GB package).
+ZERO_AD_ARCHIVE = "usr/share/games/0ad/mods/public/public.zip"
+#: Every 5th of 0 A.D.'s 81 terrain texture sets in sorted order (17): textures made from photographs of cliffs,
+#: dirt, grass, paving, sand and forest floor. A source none of the trained models or tuning suites holds.
+ZERO_AD_STRIDE = 5
+#: The terrain's specular maps are shader masks without physical units: a dielectric F0 and a roughness that
+#: varies between materials, as for Cube 2 (documented constants, not data).
+ZERO_AD_SPECULAR = 0.04
+ZERO_AD_ROUGHNESS = (0.35, 0.8)
+
+
+def zero_ad_terrain(cache_dir: str | Path | None = None, *, download: bool = True) -> tuple[Path, Path]:
+    """The folder of 0 A.D.'s terrain texture sets (:func:`~matforge.materials.texture_sets.unpack_0ad_terrain`,
+    unpacked once beside the package's cache) and the package's copyright file."""
+    from matforge.materials.texture_sets import unpack_0ad_terrain
+
+    copyright_path = f"usr/share/doc/{ZERO_AD_PACKAGE}/copyright"
+    root = fetch_debian_package(ZERO_AD_PACKAGE, [ZERO_AD_ARCHIVE, copyright_path], cache_dir, download=download)
+    return unpack_0ad_terrain(root / ZERO_AD_ARCHIVE, data_dir(cache_dir) / "0ad-terrain"), root / copyright_path
+
+
+def zero_ad(size: int = 256, seed: int = 0, *, settings: RenderSettings = PAPER, noise_std: float = 0.01,
+            cache_dir: str | Path | None = None, download: bool = True) -> list[Case]:
+    """Every :data:`ZERO_AD_STRIDE`-th terrain texture set of Debian's ``0ad-data`` (CC-BY-SA) as simulated flash
+    photos at ``size`` (noise seed ``seed + i``); roughness spread over :data:`ZERO_AD_ROUGHNESS` by the
+    golden-ratio sequence, as for :func:`cube2`."""
+    from matforge.materials.texture_sets import texture_set_pairs
+
+    folder, copyright_file = zero_ad_terrain(cache_dir, download=download)
+    lo, hi = ZERO_AD_ROUGHNESS
+    licence = f"{dep5_licence(copyright_file, 'binaries/data/mods/public/art/textures/terrain/*')} [{copyright_file}]"
+    cases = []
+    for i, (colour, normal) in enumerate(texture_set_pairs(folder)[::ZERO_AD_STRIDE]):
+        diffuse = srgb_to_linear(_resize(_read_rgb(colour), size))
+        ones = torch.ones_like(diffuse[:, :1])
+        r = lo + (hi - lo) * ((0.5 + i * 0.6180339887) % 1.0)
+        maps = MaterialMaps(diffuse=diffuse, specular=ZERO_AD_SPECULAR * ones, roughness=r * ones,
+                            normal=_read_normal(normal, size), extra={"source": f"{ZERO_AD_PACKAGE} {colour.stem}"})
+        cases.append(_simulate(colour.stem.replace("__", "_"), maps, settings, seed + i, noise_std, licence))
+    return cases
+
+
+# ---------------------------------------------------------------------------------------------
 # real photos without ground truth
 # ---------------------------------------------------------------------------------------------
 PHOTO_LICENCES = {
@@ -410,7 +456,8 @@ def photos(size: int = 256) -> list[Case]:
     return cases
 
 
-SUITES = {"procedural": procedural, "supertuxkart": supertuxkart, "glmark2": glmark2, "cube2": cube2, "photos": photos}
+SUITES = {"procedural": procedural, "supertuxkart": supertuxkart, "glmark2": glmark2, "cube2": cube2, "0ad": zero_ad,
+          "photos": photos}
 
 
 def load_suite(name: str, **kwargs) -> list[Case]:

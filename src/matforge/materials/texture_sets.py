@@ -2,12 +2,17 @@
 
 The sets come from folders such as Debian's game-data packages, fetched at run time and never committed;
 the relief prior and the flatbed estimator both train on them (:func:`texture_set_pairs`,
-:func:`texture_set_material`).
+:func:`texture_set_material`). Sets packed in an archive are unpacked into such a folder first
+(:func:`unpack_0ad_terrain`).
 """
 
 from __future__ import annotations
 
+import io
 import math
+import os
+import zipfile
+from collections.abc import Sequence
 from pathlib import Path
 
 import cv2
@@ -23,9 +28,11 @@ NORMAL_SUFFIXES = ("_n", "_nm")
 COLOUR_SUFFIXES = ("", "_d", "_c")
 
 
-def texture_set_pairs(root: str | Path) -> list[tuple[Path, Path]]:
-    """(colour image, normal map) pairs under ``root``: every ``X_n`` / ``X_nm`` .jpg/.png with an ``X``,
-    ``X_d`` or ``X_c`` image beside it, in sorted order."""
+def texture_set_pairs(root: str | os.PathLike | Sequence[str | os.PathLike]) -> list[tuple[Path, Path]]:
+    """(colour image, normal map) pairs under ``root`` (a folder, or several, taken in turn): every ``X_n`` /
+    ``X_nm`` .jpg/.png with an ``X``, ``X_d`` or ``X_c`` image beside it, in sorted order."""
+    if not isinstance(root, (str, os.PathLike)):
+        return [pair for r in root for pair in texture_set_pairs(r)]
     pairs = []
     for normal in sorted(p for p in Path(root).rglob("*") if p.suffix.lower() in (".jpg", ".png")):
         stem = normal.stem
@@ -72,3 +79,43 @@ def texture_set_material(colour: Path, normal: Path, size: int, gen: torch.Gener
                         specular=ones * math.exp(math.log(0.02) + u * (math.log(0.3) - math.log(0.02))),
                         roughness=ones * (0.2 + 0.7 * float(torch.rand((), generator=gen))), normal=n,
                         height=0.5 * ones, extra={"family": "texture-set", "source": str(colour)})
+
+
+#: Where 0 A.D.'s terrain textures lie in its ``public.zip`` (Debian's ``0ad-data``): photographed ground, rock,
+#: paving, sand and snow, each colour image ``X.png.cached.dds`` beside its normal map ``X_norm.png.cached.dds``
+#: (block-compressed DDS, which Pillow decodes).
+ZERO_AD_TERRAIN = "art/textures/terrain/types/"
+_ZERO_AD_NORMAL, _ZERO_AD_CACHED = "_norm.png.cached.dds", ".png.cached.dds"
+
+
+def unpack_0ad_terrain(zip_path: str | os.PathLike, out: str | os.PathLike, size: int = 512) -> Path:
+    """0 A.D.'s terrain texture sets from its ``public.zip`` as a folder :func:`texture_set_pairs` reads: each
+    pair as ``X.png`` + ``X_n.png``, resampled to ``size`` px (area mean). Idempotent: a completed folder is
+    reused; a pair whose colour image is missing is left out."""
+    from PIL import Image
+
+    out = Path(out)
+    marker = out / ".complete"
+    if marker.is_file() and marker.read_text() == str(size):
+        return out
+    out.mkdir(parents=True, exist_ok=True)
+
+    def png(data: bytes, path: Path) -> None:
+        with Image.open(io.BytesIO(data)) as img:
+            rgb = np.asarray(img.convert("RGB"))
+        rgb = cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA) if rgb.shape[0] != size else rgb
+        if not cv2.imwrite(str(path), np.ascontiguousarray(rgb[..., ::-1])):
+            raise OSError(f"could not write {path}")
+
+    with zipfile.ZipFile(zip_path) as z:
+        names = set(z.namelist())
+        for normal in sorted(n for n in names if n.startswith(ZERO_AD_TERRAIN) and n.endswith(_ZERO_AD_NORMAL)):
+            colour = normal[: -len(_ZERO_AD_NORMAL)] + _ZERO_AD_CACHED
+            if colour not in names:
+                continue
+            # the folders name the biome (temperate/grass_01): keep it, since the names repeat across biomes
+            stem = normal[len(ZERO_AD_TERRAIN): -len(_ZERO_AD_NORMAL)].replace("/", "__")
+            png(z.read(colour), out / f"{stem}.png")
+            png(z.read(normal), out / f"{stem}_n.png")
+    marker.write_text(str(size))
+    return out

@@ -179,6 +179,72 @@ def test_texture_sets_pair_colour_and_normal_maps(tmp_path):
     assert feats.shape[0] == TINY.materials + TEXTURE_REPEATS * 2
 
 
+def test_several_texture_set_folders_are_read_in_turn(tmp_path):
+    """Texture sets from two folders: the pairs of each in turn, and the dataset renders every one of them."""
+    import cv2
+    import numpy as np
+
+    from matforge.materials.maps import encode_normal
+    from matforge.materials.procedural import preset
+    from matforge.materials.texture_sets import texture_set_pairs
+    from matforge.methods.relief.data import TEXTURE_REPEATS
+
+    maps = preset("red_bricks", 64, seed=0)
+    for folder, names in (("b", ("wall", "floor")), ("a", ("rock",))):
+        (tmp_path / folder).mkdir()
+        for name in names:
+            for suffix, rgb in (("", maps.diffuse.clamp(0, 1)), ("_n", encode_normal(maps.normal))):
+                cv2.imwrite(str(tmp_path / folder / f"{name}{suffix}.png"),
+                            (rgb[0].permute(1, 2, 0).numpy()[..., ::-1] * 255).round().astype(np.uint8))
+    folders = [tmp_path / "b", tmp_path / "a"]
+    pairs = texture_set_pairs(folders)
+    assert [(c.parent.name, c.name) for c, _ in pairs] == [("b", "floor.png"), ("b", "wall.png"), ("a", "rock.png")]
+    feats, _ = build_dataset(dataclasses.replace(TINY, size=64, crop=32), textures=[str(f) for f in folders])
+    assert feats.shape[0] == TINY.materials + TEXTURE_REPEATS * 3
+
+
+def test_0ad_terrain_sets_are_unpacked_from_the_archive(tmp_path):
+    """0 A.D.'s terrain textures, block-compressed DDS pairs in a zip, become X.png + X_n.png pairs at the size
+    asked for, named by biome; a colour image without its normal map and other folders are left out; a second
+    call reuses the folder."""
+    import io
+    import zipfile
+
+    import cv2
+    import numpy as np
+    from PIL import Image
+
+    from matforge.materials.texture_sets import ZERO_AD_TERRAIN, texture_set_pairs, unpack_0ad_terrain
+
+    def dds(rgb: np.ndarray, pixel_format: str) -> bytes:
+        buf = io.BytesIO()
+        Image.fromarray(rgb).save(buf, "DDS", pixel_format=pixel_format)
+        return buf.getvalue()
+
+    colour = np.zeros((64, 64, 3), np.uint8)
+    colour[:, :32] = (200, 40, 30)
+    colour[:, 32:] = (30, 60, 210)
+    normal = np.full((64, 64, 3), (128, 128, 255), np.uint8)
+    archive = tmp_path / "public.zip"
+    with zipfile.ZipFile(archive, "w") as z:
+        for biome in ("temperate", "desert"):
+            z.writestr(f"{ZERO_AD_TERRAIN}{biome}/grass_01.png.cached.dds", dds(colour, "DXT1"))
+            z.writestr(f"{ZERO_AD_TERRAIN}{biome}/grass_01_norm.png.cached.dds", dds(normal, "DXT5"))
+        z.writestr(f"{ZERO_AD_TERRAIN}temperate/sand_01.png.cached.dds", dds(colour, "DXT1"))
+        z.writestr("art/textures/skins/wall.png.cached.dds", dds(colour, "DXT1"))
+        z.writestr("art/textures/skins/wall_norm.png.cached.dds", dds(normal, "DXT5"))
+    out = unpack_0ad_terrain(archive, tmp_path / "sets", size=32)
+    pairs = texture_set_pairs(out)
+    assert [(c.name, n.name) for c, n in pairs] == [("desert__grass_01.png", "desert__grass_01_n.png"),
+                                                   ("temperate__grass_01.png", "temperate__grass_01_n.png")]
+    rgb = cv2.imread(str(pairs[0][0]))[..., ::-1]
+    assert rgb.shape == (32, 32, 3)
+    assert np.abs(rgb[:, :12].astype(int) - (200, 40, 30)).max() <= 8      # the colours survive the block coding
+    assert np.abs(rgb[:, 20:].astype(int) - (30, 60, 210)).max() <= 8
+    archive.unlink()
+    assert unpack_0ad_terrain(archive, tmp_path / "sets", size=32) == out
+
+
 def test_a_trained_prior_reaches_the_stationary_fit(tmp_path, monkeypatch):
     """A `train-relief` run's weights are what the stationary fit starts from when named, by the config or by
     $MATFORGE_RELIEF_MODEL; otherwise the shipped prior."""

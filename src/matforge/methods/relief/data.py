@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 
 import torch
 import torch.nn.functional as F
@@ -141,10 +142,10 @@ def render_example(maps: MaterialMaps, index: int, cfg: ReliefConfig) -> tuple[t
 TEXTURE_REPEATS = 2
 
 
-def build_dataset(cfg: ReliefConfig, progress=None, textures: str | Path | None = None
+def build_dataset(cfg: ReliefConfig, progress=None, textures: str | Path | Sequence[str | Path] | None = None
                   ) -> tuple[torch.Tensor, torch.Tensor]:
     """All training pairs, stacked: features ``(N, 5, S, S)`` and normals ``(N, 3, S, S)``: ``cfg.materials``
-    procedural materials, then, with ``textures`` (a folder of texture sets, :func:`texture_set_pairs`),
+    procedural materials, then, with ``textures`` (a folder of texture sets, or several, :func:`texture_set_pairs`),
     each of its materials :data:`TEXTURE_REPEATS` times."""
     xs, ns = [], []
     for i in range(cfg.materials):

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import torch
@@ -67,14 +68,19 @@ def validate(net: ReliefNet, features: torch.Tensor, normals: torch.Tensor) -> d
 
 
 def train(cfg: ReliefConfig, out_dir: str | os.PathLike, *, resume: bool = False, progress=None,
-          log=print, textures: str | os.PathLike | None = None) -> Path:
+          log=print, textures: str | os.PathLike | Sequence[str | os.PathLike] | None = None) -> Path:
     """Train (or, ``resume``, go on with) the relief prior in ``out_dir``; returns the model file.
 
     ``textures``: a folder of texture sets (colour image + normal map pairs,
-    :func:`~matforge.materials.texture_sets.texture_set_pairs`) added to the procedural materials; a resumed
-    run must be given the same folder.
+    :func:`~matforge.materials.texture_sets.texture_set_pairs`), or several, added to the procedural materials;
+    a resumed run must be given the same folders.
     """
-    source = None if textures is None else str(Path(textures).resolve())
+    if textures is None or isinstance(textures, (str, os.PathLike)):
+        source = None if textures is None else str(Path(textures).resolve())
+    else:
+        # one folder is recorded as a string, as runs before several folders were possible recorded it
+        folders = [str(Path(t).resolve()) for t in textures]
+        source = folders[0] if len(folders) == 1 else folders
     out = Path(out_dir)
     state_path = out / STATE_NAME
     if state_path.exists() and not resume:
