@@ -90,7 +90,7 @@ _ZERO_AD_NORMAL, _ZERO_AD_CACHED = "_norm.png.cached.dds", ".png.cached.dds"
 
 def unpack_0ad_terrain(zip_path: str | os.PathLike, out: str | os.PathLike, size: int = 512) -> Path:
     """0 A.D.'s terrain texture sets from its ``public.zip`` as a folder :func:`texture_set_pairs` reads: each
-    pair as ``X.png`` + ``X_n.png``, resampled to ``size`` px (area mean). Idempotent: a completed folder is
+    pair as ``X.png`` + ``X_n.png``, resampled to ``size`` px on the short side (area mean). Idempotent: a completed folder is
     reused; a pair whose colour image is missing is left out."""
     from PIL import Image
 
@@ -103,7 +103,9 @@ def unpack_0ad_terrain(zip_path: str | os.PathLike, out: str | os.PathLike, size
     def png(data: bytes, path: Path) -> None:
         with Image.open(io.BytesIO(data)) as img:
             rgb = np.asarray(img.convert("RGB"))
-        rgb = cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA) if rgb.shape[0] != size else rgb
+        f = size / min(rgb.shape[:2])   # the short side to ``size``, the aspect kept
+        if f != 1.0:
+            rgb = cv2.resize(rgb, (round(rgb.shape[1] * f), round(rgb.shape[0] * f)), interpolation=cv2.INTER_AREA)
         if not cv2.imwrite(str(path), np.ascontiguousarray(rgb[..., ::-1])):
             raise OSError(f"could not write {path}")
 
