@@ -9,6 +9,9 @@
 - :func:`glmark2`: the small ``glmark2-data`` grass pair (diffuse + normal, 512 px), for CI.
 - :func:`cube2`: 18 tiling colour + normal pairs of ``cube2-data`` (Cube 2: Sauerbraten's textures), a
   validation set that no training or tuning of the default capture used.
+- :func:`zero_ad`: 17 of the 81 terrain texture sets of ``0ad-data`` (0 A.D.'s cliffs, dirt, grass, paving,
+  sand, made from photographs; 1.4 GB download, one archive unpacked once), a source no training and no choice
+  of the default used.
 - :func:`photos`: real photos without ground truth, scikit-image's ``brick``, ``grass`` and
   ``gravel`` (grayscale, not flash-lit; for the synthesis metrics and visual checks).
 
@@ -23,6 +26,7 @@ Licences (recorded per case in :attr:`Case.licence`, read from the package's DEP
   normal and gloss maps are CC-BY-SA-3.0, 2017 Jean-Manuel Clémençon.
 - glmark2-data 2023.01: GPL-3+ (glmark2 developers).
 - cube2-data 1.3: CC-BY-3.0 (Mozilla Foundation; Gregor Koch, John 'geartrooper' Siar, the Apricot project).
+- 0ad-data 0.0.26: the art is CC-BY-SA-3.0 (Wildfire Games).
 - scikit-image data: CC0 (brick: CC0Textures Bricks25; grass: linolafett "Grass-01"; gravel:
   CC0Textures Gravel04).
 - procedural: generated, no third-party content.
