@@ -184,6 +184,13 @@ def test_0ad_terrain_suite_from_its_archive(tmp_path, monkeypatch):
     scans = scan_suite("scans-0ad", size=32)
     assert [c.name.split(" · ")[0] for c in scans] == ["biome_ground_00", "biome_ground_05"]
     assert all(torch.equal(a.maps.normal, b.maps.normal) for a, b in zip(scans, cases))
+    # an archive the cache holds cut short: one line that says what to do, not a traceback
+    (root / S.ZERO_AD_ARCHIVE).write_bytes(b"PK\x03\x04 cut short")
+    import shutil
+
+    shutil.rmtree(tmp_path / "0ad-terrain")
+    with pytest.raises(S.SuiteUnavailable, match="delete"):
+        S.zero_ad(size=32, cache_dir=tmp_path, download=False)
 
 
 def test_photo_suite():

@@ -44,6 +44,7 @@ import shutil
 import subprocess
 import tarfile
 import tempfile
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -411,7 +412,12 @@ def zero_ad_terrain(cache_dir: str | Path | None = None, *, download: bool = Tru
 
     copyright_path = f"usr/share/doc/{ZERO_AD_PACKAGE}/copyright"
     root = fetch_debian_package(ZERO_AD_PACKAGE, [ZERO_AD_ARCHIVE, copyright_path], cache_dir, download=download)
-    return unpack_0ad_terrain(root / ZERO_AD_ARCHIVE, data_dir(cache_dir) / "0ad-terrain"), root / copyright_path
+    try:
+        folder = unpack_0ad_terrain(root / ZERO_AD_ARCHIVE, data_dir(cache_dir) / "0ad-terrain")
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise SuiteUnavailable(f"{root / ZERO_AD_ARCHIVE} cannot be read ({exc}); delete {root} and the suite fetches "
+                               "it again") from None
+    return folder, root / copyright_path
 
 
 def zero_ad(size: int = 256, seed: int = 0, *, settings: RenderSettings = PAPER, noise_std: float = 0.01,

@@ -75,12 +75,10 @@ def train(cfg: ReliefConfig, out_dir: str | os.PathLike, *, resume: bool = False
     :func:`~matforge.materials.texture_sets.texture_set_pairs`), or several, added to the procedural materials;
     a resumed run must be given the same folders.
     """
-    if textures is None or isinstance(textures, (str, os.PathLike)):
-        source = None if textures is None else str(Path(textures).resolve())
-    else:
-        # one folder is recorded as a string, as runs before several folders were possible recorded it
-        folders = [str(Path(t).resolve()) for t in textures]
-        source = folders[0] if len(folders) == 1 else folders
+    given = [] if textures is None else [textures] if isinstance(textures, (str, os.PathLike)) else list(textures)
+    folders = [str(Path(t).resolve()) for t in given]
+    # one folder is recorded as a string, as runs before several folders were possible recorded it
+    source = (folders[0] if len(folders) == 1 else folders) if folders else None
     out = Path(out_dir)
     state_path = out / STATE_NAME
     if state_path.exists() and not resume:
